@@ -1,0 +1,22 @@
+//! skycov-core: the physics of sky coverage for laser-assisted adaptive optics, in pure Rust.
+//!
+//! Modules mirror the concepts of the field: [`zernike`] (Noll modes and their pupil Fourier
+//! transforms), [`atmosphere`] (Cn2 profiles, von Kármán spectrum, telescope pupil),
+//! [`covariance`] (spatio-angular Zernike covariances, exact and tabulated), [`wfs`]
+//! (Shack-Hartmann Zernike-to-slope matrices) and [`special`] (Bessel, Gamma, quadrature).
+//! Units and axes are those of docs/conventions.md: metres of OPD, radians inside, Noll indices.
+
+// Index loops over several parallel arrays read better than zipped iterators in numeric code.
+#![allow(clippy::needless_range_loop)]
+
+pub mod atmosphere;
+pub mod covariance;
+pub mod error;
+pub mod special;
+pub mod wfs;
+pub mod zernike;
+
+pub use atmosphere::{Atmosphere, Layer, Telescope};
+pub use covariance::{CovarianceModel, CovarianceTable};
+pub use error::{Error, Result};
+pub use zernike::Mode;

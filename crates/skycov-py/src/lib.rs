@@ -1,0 +1,436 @@
+//! Thin PyO3 bindings of skycov-core. No physics here: argument conversion, GIL release around
+//! long computations, and core errors mapped to `ValueError` (their text names the argument,
+//! the value and what is allowed). Angles are radians at this level; the Python package
+//! converts the public API's arcseconds.
+
+use numpy::ndarray::{Array2, Array3};
+use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use skycov_core as core;
+
+fn to_py(e: core::Error) -> PyErr {
+    PyValueError::new_err(e.to_string())
+}
+
+fn reshape2(v: Vec<f64>, rows: usize, cols: usize) -> Array2<f64> {
+    Array2::from_shape_vec((rows, cols), v).expect("core returns rows·cols values")
+}
+
+/// Layered Cn2 profile with von Kármán spectrum (see skycov.Atmosphere for the documented API).
+#[pyclass(name = "Atmosphere", module = "skycov._core", frozen)]
+#[derive(Clone)]
+struct PyAtmosphere {
+    inner: core::Atmosphere,
+}
+
+#[pymethods]
+impl PyAtmosphere {
+    #[new]
+    #[pyo3(signature = (heights_m, weights, wind_speed_mps, wind_dir_deg, r0_m, L0_m, zenith_deg))]
+    #[allow(non_snake_case)]
+    fn new(
+        heights_m: Vec<f64>,
+        weights: Vec<f64>,
+        wind_speed_mps: Vec<f64>,
+        wind_dir_deg: Vec<f64>,
+        r0_m: f64,
+        L0_m: f64,
+        zenith_deg: f64,
+    ) -> PyResult<Self> {
+        core::Atmosphere::new(
+            &heights_m,
+            &weights,
+            &wind_speed_mps,
+            &wind_dir_deg,
+            r0_m,
+            L0_m,
+            zenith_deg,
+        )
+        .map(|inner| PyAtmosphere { inner })
+        .map_err(to_py)
+    }
+    #[getter]
+    fn heights_m(&self) -> Vec<f64> {
+        self.inner.layers().iter().map(|l| l.height_m).collect()
+    }
+    #[getter]
+    fn weights(&self) -> Vec<f64> {
+        self.inner.layers().iter().map(|l| l.weight).collect()
+    }
+    #[getter]
+    fn wind_speed_mps(&self) -> Vec<f64> {
+        self.inner.layers().iter().map(|l| l.wind_speed_mps).collect()
+    }
+    #[getter]
+    fn wind_dir_deg(&self) -> Vec<f64> {
+        self.inner
+            .layers()
+            .iter()
+            .map(|l| l.wind_dir_rad.to_degrees())
+            .collect()
+    }
+    #[getter]
+    fn r0_m(&self) -> f64 {
+        self.inner.r0_zenith_m()
+    }
+    #[getter]
+    #[allow(non_snake_case)]
+    fn L0_m(&self) -> f64 {
+        self.inner.l0_m()
+    }
+    #[getter]
+    fn zenith_deg(&self) -> f64 {
+        self.inner.zenith_rad().to_degrees()
+    }
+    #[getter]
+    fn renormalised_from(&self) -> Option<f64> {
+        self.inner.renormalised_from()
+    }
+    fn r0_los_m(&self) -> f64 {
+        self.inner.r0_los_m()
+    }
+    fn r0_at(&self, wavelength_m: f64) -> PyResult<f64> {
+        core::error::positive("wavelength_m", wavelength_m).map_err(to_py)?;
+        Ok(self.inner.r0_at(wavelength_m))
+    }
+    fn seeing_arcsec(&self, wavelength_m: f64) -> PyResult<f64> {
+        core::error::positive("wavelength_m", wavelength_m).map_err(to_py)?;
+        Ok(self.inner.seeing_arcsec(wavelength_m))
+    }
+    fn seeing_kolmogorov_arcsec(&self, wavelength_m: f64) -> PyResult<f64> {
+        core::error::positive("wavelength_m", wavelength_m).map_err(to_py)?;
+        Ok(self.inner.seeing_kolmogorov_arcsec(wavelength_m))
+    }
+    fn theta0_arcsec(&self, wavelength_m: f64) -> PyResult<f64> {
+        core::error::positive("wavelength_m", wavelength_m).map_err(to_py)?;
+        Ok(self.inner.theta0_arcsec(wavelength_m))
+    }
+    fn tau0_s(&self, wavelength_m: f64) -> PyResult<f64> {
+        core::error::positive("wavelength_m", wavelength_m).map_err(to_py)?;
+        Ok(self.inner.tau0_s(wavelength_m))
+    }
+    fn mean_range_m(&self) -> f64 {
+        self.inner.mean_range_m()
+    }
+    fn mean_wind_mps(&self) -> f64 {
+        self.inner.mean_wind_mps()
+    }
+    /// Phase PSD at 500 nm along the line of sight, rad² m², at frequencies f (cycles/m).
+    fn phase_psd<'py>(
+        &self,
+        py: Python<'py>,
+        f: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<f64>>> {
+        let f = f.as_slice()?;
+        Ok(f.iter()
+            .map(|&v| self.inner.phase_psd(v))
+            .collect::<Vec<_>>()
+            .into_pyarray(py))
+    }
+}
+
+#[pyclass(name = "Telescope", module = "skycov._core", frozen)]
+#[derive(Clone)]
+struct PyTelescope {
+    inner: core::Telescope,
+}
+
+#[pymethods]
+impl PyTelescope {
+    #[new]
+    fn new(diameter_m: f64, obstruction: f64) -> PyResult<Self> {
+        core::Telescope::new(diameter_m, obstruction)
+            .map(|inner| PyTelescope { inner })
+            .map_err(to_py)
+    }
+    #[getter]
+    fn diameter_m(&self) -> f64 {
+        self.inner.diameter_m
+    }
+    #[getter]
+    fn obstruction(&self) -> f64 {
+        self.inner.obstruction
+    }
+}
+
+fn pairs(a: &[f64], name: &str) -> PyResult<Vec<(f64, f64)>> {
+    if a.len() % 2 != 0 {
+        return Err(PyValueError::new_err(format!(
+            "invalid {name}: expected (x, y) pairs"
+        )));
+    }
+    Ok(a.chunks(2).map(|c| (c[0], c[1])).collect())
+}
+
+/// Exact covariance matrix (m² OPD) between direction sets given as flat [x0, y0, x1, y1, …]
+/// radians; shape (n_a·n_modes, n_b·n_modes).
+#[pyfunction]
+#[pyo3(signature = (atm, tel, modes, directions_a, directions_b, source_height_m, source_height_b_m))]
+#[allow(clippy::too_many_arguments)]
+fn zernike_covariance_exact<'py>(
+    py: Python<'py>,
+    atm: &PyAtmosphere,
+    tel: &PyTelescope,
+    modes: Vec<u32>,
+    directions_a: Vec<f64>,
+    directions_b: Vec<f64>,
+    source_height_m: f64,
+    source_height_b_m: f64,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let da = pairs(&directions_a, "directions_a")?;
+    let db = pairs(&directions_b, "directions_b")?;
+    let (atm, tel) = (atm.inner.clone(), tel.inner);
+    let nm = modes.len();
+    let m = py
+        .detach(move || {
+            let model = core::CovarianceModel::new(&atm, &tel, &modes, source_height_m, source_height_b_m)?;
+            model.matrix_exact(&da, &db)
+        })
+        .map_err(to_py)?;
+    Ok(reshape2(m, directions_a.len() / 2 * nm, directions_b.len() / 2 * nm).into_pyarray(py))
+}
+
+/// Tabulated radial covariance functions for one system (profile, telescope, modes, sources).
+#[pyclass(name = "CovarianceTable", module = "skycov._core", frozen)]
+struct PyCovarianceTable {
+    inner: core::CovarianceTable,
+    modes: Vec<u32>,
+}
+
+#[pymethods]
+impl PyCovarianceTable {
+    #[new]
+    #[pyo3(signature = (atm, tel, modes, max_separation_rad, source_height_m, source_height_b_m, n_nodes=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        atm: &PyAtmosphere,
+        tel: &PyTelescope,
+        modes: Vec<u32>,
+        max_separation_rad: f64,
+        source_height_m: f64,
+        source_height_b_m: f64,
+        n_nodes: Option<usize>,
+    ) -> PyResult<Self> {
+        let (atm, tel) = (atm.inner.clone(), tel.inner);
+        let m2 = modes.clone();
+        let inner = py
+            .detach(move || {
+                let model = core::CovarianceModel::new(&atm, &tel, &m2, source_height_m, source_height_b_m)?;
+                model.table(max_separation_rad, n_nodes)
+            })
+            .map_err(to_py)?;
+        Ok(PyCovarianceTable { inner, modes })
+    }
+    #[getter]
+    fn modes(&self) -> Vec<u32> {
+        self.modes.clone()
+    }
+    #[getter]
+    fn max_separation_rad(&self) -> f64 {
+        self.inner.max_separation()
+    }
+    #[getter]
+    fn n_nodes(&self) -> usize {
+        self.inner.n_nodes()
+    }
+    /// Matrix between direction sets (flat [x0, y0, …] radians).
+    fn matrix<'py>(
+        &self,
+        py: Python<'py>,
+        directions_a: Vec<f64>,
+        directions_b: Vec<f64>,
+    ) -> PyResult<Bound<'py, PyArray2<f64>>> {
+        let da = pairs(&directions_a, "directions_a")?;
+        let db = pairs(&directions_b, "directions_b")?;
+        let nm = self.modes.len();
+        let m = py.detach(|| self.inner.matrix(&da, &db)).map_err(to_py)?;
+        Ok(reshape2(m, da.len() * nm, db.len() * nm).into_pyarray(py))
+    }
+    /// Blocks for separation vectors (dx[k], dy[k]) radians: array (N, n_modes, n_modes).
+    fn blocks<'py>(
+        &self,
+        py: Python<'py>,
+        dx: PyReadonlyArray1<'py, f64>,
+        dy: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray3<f64>>> {
+        let (dx, dy) = (dx.as_slice()?, dy.as_slice()?);
+        let nm = self.modes.len();
+        let mut out = vec![0.0; dx.len() * nm * nm];
+        py.detach(|| self.inner.blocks(dx, dy, &mut out)).map_err(to_py)?;
+        Ok(Array3::from_shape_vec((dx.len(), nm, nm), out)
+            .expect("sized above")
+            .into_pyarray(py))
+    }
+}
+
+type ArrayPair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+
+/// Zernike-to-average-slope matrix: returns (D with shape (2·n_valid, n_modes),
+/// sub-apertures with columns ix, iy, x_centre, y_centre, fill; normalised pupil units).
+#[pyfunction]
+fn slope_matrix<'py>(
+    py: Python<'py>,
+    n_subapertures: usize,
+    obstruction: f64,
+    fill_threshold: f64,
+    modes: Vec<u32>,
+) -> PyResult<ArrayPair<'py>> {
+    let nm = modes.len();
+    let (d, subs) = py
+        .detach(|| core::wfs::slope_matrix(n_subapertures, obstruction, fill_threshold, &modes))
+        .map_err(to_py)?;
+    let nv = subs.len();
+    let table: Vec<f64> = subs
+        .iter()
+        .flat_map(|s| {
+            [
+                s.ix as f64,
+                s.iy as f64,
+                0.5 * (s.x0 + s.x1),
+                0.5 * (s.y0 + s.y1),
+                s.fill,
+            ]
+        })
+        .collect();
+    Ok((
+        reshape2(d, 2 * nv, nm).into_pyarray(py),
+        reshape2(table, nv, 5).into_pyarray(py),
+    ))
+}
+
+#[pyfunction]
+fn noll_to_nm(j: u32) -> PyResult<(u32, u32)> {
+    let m = core::Mode::from_noll(j).map_err(to_py)?;
+    Ok((m.n, m.m))
+}
+
+/// Noll index of (n, m); `sine` selects the sin(mθ) member of an m > 0 pair.
+#[pyfunction]
+#[pyo3(signature = (n, m, sine=false))]
+fn nm_to_noll(n: u32, m: u32, sine: bool) -> PyResult<u32> {
+    let az = if sine {
+        core::zernike::Azimuth::Sin
+    } else {
+        core::zernike::Azimuth::Cos
+    };
+    core::zernike::nm_to_noll(n, m, az).map_err(to_py)
+}
+
+#[pyfunction]
+fn zernike_radial<'py>(
+    py: Python<'py>,
+    n: u32,
+    m: u32,
+    rho: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    if m > n || (n - m) % 2 == 1 {
+        return Err(PyValueError::new_err(format!(
+            "invalid m = {m}: need 0 ≤ m ≤ n and n − m even (n = {n})"
+        )));
+    }
+    let rho = rho.as_slice()?;
+    Ok(rho
+        .iter()
+        .map(|&r| core::zernike::radial(n, m, r))
+        .collect::<Vec<_>>()
+        .into_pyarray(py))
+}
+
+/// Modes on an n_pix × n_pix grid over [−1, 1]²: array (n_modes, n_pix, n_pix).
+#[pyfunction]
+fn zernike_grid<'py>(
+    py: Python<'py>,
+    modes: Vec<u32>,
+    n_pix: usize,
+    obstruction: f64,
+) -> PyResult<Bound<'py, PyArray3<f64>>> {
+    if n_pix == 0 {
+        return Err(PyValueError::new_err(
+            "invalid n_pix = 0: need at least one pixel",
+        ));
+    }
+    if !(obstruction.is_finite() && (0.0..1.0).contains(&obstruction)) {
+        return Err(PyValueError::new_err(format!(
+            "invalid obstruction = {obstruction}: must be in [0, 1)"
+        )));
+    }
+    let ms: Vec<core::Mode> = modes
+        .iter()
+        .map(|&j| core::Mode::from_noll(j))
+        .collect::<Result<_, _>>()
+        .map_err(to_py)?;
+    let v = core::zernike::eval_grid(&ms, n_pix, obstruction);
+    Ok(Array3::from_shape_vec((ms.len(), n_pix, n_pix), v)
+        .expect("sized")
+        .into_pyarray(py))
+}
+
+/// Pupil Fourier transform M_j(f, φ) for diameter D (complex array).
+#[pyfunction]
+fn zernike_ft<'py>(
+    py: Python<'py>,
+    j: u32,
+    f: PyReadonlyArray1<'py, f64>,
+    phi: PyReadonlyArray1<'py, f64>,
+    diameter_m: f64,
+) -> PyResult<Bound<'py, PyArray1<numpy::Complex64>>> {
+    let mode = core::Mode::from_noll(j).map_err(to_py)?;
+    let (f, phi) = (f.as_slice()?, phi.as_slice()?);
+    if f.len() != phi.len() {
+        return Err(PyValueError::new_err("invalid phi: must have the length of f"));
+    }
+    let v: Vec<numpy::Complex64> = f
+        .iter()
+        .zip(phi)
+        .map(|(&f, &p)| {
+            let (re, im) = core::zernike::fourier_transform(&mode, f, p, diameter_m);
+            numpy::Complex64::new(re, im)
+        })
+        .collect();
+    Ok(v.into_pyarray(py))
+}
+
+/// Bessel J_n(x) (exposed for tests against scipy).
+#[pyfunction]
+fn bessel_j<'py>(
+    py: Python<'py>,
+    n: usize,
+    x: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    if n > core::special::BESSEL_MAX_ORDER {
+        return Err(PyValueError::new_err(format!(
+            "invalid n = {n}: order ≤ {}",
+            core::special::BESSEL_MAX_ORDER
+        )));
+    }
+    let x = x.as_slice()?;
+    Ok(x.iter()
+        .map(|&v| core::special::bessel_j(n, v))
+        .collect::<Vec<_>>()
+        .into_pyarray(py))
+}
+
+#[pyfunction]
+fn vk_constant() -> f64 {
+    core::atmosphere::vk_constant()
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyAtmosphere>()?;
+    m.add_class::<PyTelescope>()?;
+    m.add_class::<PyCovarianceTable>()?;
+    m.add_function(wrap_pyfunction!(zernike_covariance_exact, m)?)?;
+    m.add_function(wrap_pyfunction!(slope_matrix, m)?)?;
+    m.add_function(wrap_pyfunction!(noll_to_nm, m)?)?;
+    m.add_function(wrap_pyfunction!(nm_to_noll, m)?)?;
+    m.add_function(wrap_pyfunction!(zernike_radial, m)?)?;
+    m.add_function(wrap_pyfunction!(zernike_grid, m)?)?;
+    m.add_function(wrap_pyfunction!(zernike_ft, m)?)?;
+    m.add_function(wrap_pyfunction!(bessel_j, m)?)?;
+    m.add_function(wrap_pyfunction!(vk_constant, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,30 @@
+"""skycov — a Rust-accelerated sky-coverage engine for laser-assisted adaptive optics.
+
+Quick start::
+
+    import skycov
+    atm = skycov.Atmosphere.eso_median()
+    tel = skycov.Telescope.elt()
+    C = skycov.zernike_covariance(atm, tel, modes=[2, 3], directions_a=[(0, 0)],
+                                  directions_b=[(30, 0), (0, 45)])   # m² OPD, arcsec
+
+Units and conventions: docs/conventions.md.
+"""
+
+from . import zernike
+from ._core import __version__
+from .atmosphere import Atmosphere, Telescope
+from .covariance import CovarianceTable, tilt_anisoplanatism_mas, zernike_covariance
+from .wfs import slope_matrix, valid_subapertures
+
+__all__ = [
+    "Atmosphere",
+    "CovarianceTable",
+    "Telescope",
+    "__version__",
+    "slope_matrix",
+    "tilt_anisoplanatism_mas",
+    "valid_subapertures",
+    "zernike",
+    "zernike_covariance",
+]
