@@ -6,10 +6,10 @@ import math
 
 import numpy as np
 import pytest
-from conftest import RAD2_PER_M2
 from scipy.special import gamma
 
 import skycov
+from conftest import RAD2_PER_M2
 
 INF = float("inf")
 

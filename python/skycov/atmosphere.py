@@ -8,12 +8,12 @@ renormalised to sum to 1, with a warning when the input did not. L0 may be ``flo
 from __future__ import annotations
 
 import math
-import tomllib
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import tomllib
 
 from . import _core
 from ._data import data_path, read_table
@@ -119,7 +119,9 @@ class Atmosphere:
         return cls._eso("median", L0_m, zenith_deg, wind_dir)
 
     @classmethod
-    def eso_quartile(cls, q: int, *, L0_m: float = 25.0, zenith_deg: float = 0.0, wind_dir: str = "morfeo") -> Atmosphere:  # noqa: N803
+    def eso_quartile(
+        cls, q: int, *, L0_m: float = 25.0, zenith_deg: float = 0.0, wind_dir: str = "morfeo"  # noqa: N803
+    ) -> Atmosphere:
         """ESO ELT 35-layer quartile profile Q1 (best) … Q4 (worst), r0 from the ESO summary
         (0.234, 0.178, 0.139, 0.097 m), wind speeds scaled per quartile (provenance in data/)."""
         if q not in (1, 2, 3, 4):

@@ -22,7 +22,7 @@
 //! on a grid of separations once per system and interpolates (cubic Hermite).
 //!
 //! Quadrature (x = πfD): x = t³ on [0, 2] (removes the x^{-2/3} Kolmogorov singularity of
-//! tilt), then Gauss–Legendre panels of width ≤ 2π/k (k the fastest oscillation rate) up to a
+//! tilt), then 16-point Gauss–Legendre panels of width ≤ 4π/k (k the fastest oscillation rate) up to a
 //! cut-off where the x^{-17/3} envelope of the integrand has fallen below 1e-12 of the total.
 //! Accuracy (tests): ≤ 1e-9 relative against Noll's closed form.
 
@@ -33,7 +33,12 @@ use crate::zernike::{Azimuth, Mode};
 use rayon::prelude::*;
 use std::f64::consts::PI;
 
-const GL_POINTS: usize = 12;
+/// Gauss–Legendre points per panel on [0, 2] (in t = x^{1/3}) and beyond.
+const GL_FIRST: usize = 8;
+const GL_PANEL: usize = 16;
+/// Panel width × fastest oscillation rate (radians of phase per panel; 16 points resolve 4π
+/// to ~1e-10 of the local amplitude).
+const PANEL_PHASE: f64 = 4.0 * PI;
 const FIRST_PANEL_END: f64 = 2.0;
 const FIRST_PANEL_SPLITS: usize = 8;
 
@@ -67,8 +72,9 @@ pub struct CovarianceModel {
     /// Distinct (n_a, n_b) radial pairs.
     radial_pairs: Vec<(u32, u32)>,
     keys: Vec<Key>,
-    /// Terms of each mode pair, index i*n_modes + j.
-    terms: Vec<Vec<Term>>,
+    /// Terms of all mode pairs, flat; pair i*n_modes + j owns terms[offsets[k]..offsets[k+1]].
+    terms: Vec<Term>,
+    offsets: Vec<usize>,
     pmax: usize,
     nmax: u32,
 }
@@ -167,7 +173,8 @@ impl CovarianceModel {
             .collect();
         let mut radial_pairs: Vec<(u32, u32)> = Vec::new();
         let mut keys: Vec<Key> = Vec::new();
-        let mut terms = Vec::with_capacity(modes.len() * modes.len());
+        let mut terms = Vec::new();
+        let mut offsets = vec![0];
         let mut pmax = 0;
         for a in &modes {
             for b in &modes {
@@ -178,7 +185,6 @@ impl CovarianceModel {
                         radial_pairs.len() - 1
                     }
                 };
-                let mut ts = Vec::new();
                 for (p, sine, coef) in pair_terms(a, b) {
                     let key = Key { nn, p };
                     let k = match keys.iter().position(|&x| x == key) {
@@ -189,14 +195,14 @@ impl CovarianceModel {
                         }
                     };
                     pmax = pmax.max(p);
-                    ts.push(Term {
+                    terms.push(Term {
                         key: k,
                         p,
                         sine,
                         coef,
                     });
                 }
-                terms.push(ts);
+                offsets.push(terms.len());
             }
         }
         let nmax = modes.iter().map(|m| m.n).max().unwrap_or(0);
@@ -215,6 +221,7 @@ impl CovarianceModel {
             radial_pairs,
             keys,
             terms,
+            offsets,
             pmax,
             nmax,
         })
@@ -228,6 +235,10 @@ impl CovarianceModel {
     }
     pub fn n_radial(&self) -> usize {
         self.keys.len()
+    }
+    /// Scratch length needed by [`CovarianceTable::block`]: radial values, then cos/sin(pψ).
+    pub fn scratch_len(&self) -> usize {
+        self.keys.len() + 2 * (self.pmax + 1)
     }
     fn is_ngs(&self) -> bool {
         self.source_range.0.is_infinite() && self.source_range.1.is_infinite()
@@ -267,7 +278,7 @@ impl CovarianceModel {
         let k_max = 2.0 + 2.0 * rho_over_d;
         // Envelope of the integrand ~ x^{-17/3} past x ≈ n; footprint shrink stretches B.
         let x_max = (90.0 + 15.0 * (self.nmax as f64 + 1.0)) / foot;
-        let (gx, gw) = gauss_legendre(GL_POINTS);
+        let (gx, gw) = gauss_legendre(GL_FIRST);
         let mut x = Vec::new();
         let mut w = Vec::new();
         // [0, 2]: x = t³, uniform panels in t, refined geometrically around the outer-scale
@@ -295,7 +306,8 @@ impl CovarianceModel {
                 w.push(0.5 * dt * wu * 3.0 * t * t);
             }
         }
-        let width = (2.0 * PI / k_max).min(PI);
+        let (gx, gw) = gauss_legendre(GL_PANEL);
+        let width = (PANEL_PHASE / k_max).min(2.0 * PI);
         let n_panels = ((x_max - FIRST_PANEL_END) / width).ceil() as usize;
         for k in 0..n_panels {
             let a = FIRST_PANEL_END + k as f64 * width;
@@ -383,33 +395,36 @@ impl CovarianceModel {
 
     /// Covariance block (n_modes × n_modes, row-major: row = mode of side a) for the separation
     /// vector θ_b − θ_a = (dx, dy) radians, from radial values at s = |(dx, dy)|.
-    fn assemble(&self, radial: &[f64], dx: f64, dy: f64, out: &mut [f64]) {
-        let s = dx.hypot(dy);
+    /// `trig` holds 2·(pmax+1) values: cos(pψ) at 2p, sin(pψ) at 2p+1.
+    fn assemble(&self, radial: &[f64], dx: f64, dy: f64, trig: &mut [f64], out: &mut [f64]) {
+        let s = (dx * dx + dy * dy).sqrt();
         let (c1, s1) = if s > 0.0 { (dx / s, dy / s) } else { (1.0, 0.0) };
-        // cos(pψ), sin(pψ) by repeated rotation.
-        let mut cs = [(1.0, 0.0); BESSEL_MAX_ORDER + 1];
+        // cos(pψ), sin(pψ) by repeated rotation: no transcendental calls.
+        trig[0] = 1.0;
+        trig[1] = 0.0;
         for p in 1..=self.pmax {
-            let (c, sn) = cs[p - 1];
-            cs[p] = (c * c1 - sn * s1, sn * c1 + c * s1);
+            let (c, sn) = (trig[2 * p - 2], trig[2 * p - 1]);
+            trig[2 * p] = c * c1 - sn * s1;
+            trig[2 * p + 1] = sn * c1 + c * s1;
         }
-        for (idx, ts) in self.terms.iter().enumerate() {
+        for (idx, o) in out.iter_mut().enumerate() {
             let mut v = 0.0;
-            for t in ts {
-                let trig = if t.sine { cs[t.p].1 } else { cs[t.p].0 };
-                v += t.coef * radial[t.key] * trig;
+            for t in &self.terms[self.offsets[idx]..self.offsets[idx + 1]] {
+                v += t.coef * radial[t.key] * trig[2 * t.p + t.sine as usize];
             }
-            out[idx] = v;
+            *o = v;
         }
     }
 
     /// Exact covariance block for one separation vector (radians).
     pub fn block_exact(&self, dx: f64, dy: f64, out: &mut [f64]) -> Result<()> {
         check_direction("separation", dx, dy)?;
-        let s = dx.hypot(dy);
+        let s = (dx * dx + dy * dy).sqrt();
         let prep = self.prepare(s);
-        let mut r = vec![0.0; self.keys.len()];
-        self.radial(&prep, s, &mut r, None);
-        self.assemble(&r, dx, dy, out);
+        let mut r = vec![0.0; self.scratch_len()];
+        let (radial, trig) = r.split_at_mut(self.keys.len());
+        self.radial(&prep, s, radial, None);
+        self.assemble(radial, dx, dy, trig, out);
         Ok(())
     }
 
@@ -433,10 +448,11 @@ impl CovarianceModel {
             .par_iter()
             .map(|&(i, j)| {
                 let (dx, dy) = (dirs_b[j].0 - dirs_a[i].0, dirs_b[j].1 - dirs_a[i].1);
-                let mut r = vec![0.0; self.keys.len()];
-                self.radial(&prep, dx.hypot(dy), &mut r, None);
+                let mut r = vec![0.0; self.scratch_len()];
+                let (radial, trig) = r.split_at_mut(self.keys.len());
+                self.radial(&prep, dx.hypot(dy), radial, None);
                 let mut blk = vec![0.0; nm * nm];
-                self.assemble(&r, dx, dy, &mut blk);
+                self.assemble(radial, dx, dy, trig, &mut blk);
                 blk
             })
             .collect();
@@ -580,10 +596,10 @@ impl CovarianceTable {
     }
 
     /// Covariance block for the separation vector θ_b − θ_a = (dx, dy) radians.
-    /// `scratch` must hold at least `model().n_radial()` values.
+    /// `scratch` must hold at least `model().scratch_len()` values.
     #[inline]
     pub fn block(&self, dx: f64, dy: f64, out: &mut [f64], scratch: &mut [f64]) -> Result<()> {
-        let s = dx.hypot(dy);
+        let s = (dx * dx + dy * dy).sqrt();
         if !s.is_finite() {
             return Err(Error::invalid(
                 "separation",
@@ -601,8 +617,9 @@ impl CovarianceTable {
                 ),
             ));
         }
-        self.interpolate(s, scratch);
-        self.model.assemble(scratch, dx, dy, out);
+        let (radial, trig) = scratch.split_at_mut(self.model.keys.len());
+        self.interpolate(s, radial);
+        self.model.assemble(radial, dx, dy, trig, out);
         Ok(())
     }
 
@@ -611,7 +628,7 @@ impl CovarianceTable {
         check_directions("directions_a", dirs_a)?;
         check_directions("directions_b", dirs_b)?;
         let nm = self.model.n_modes();
-        let mut scratch = vec![0.0; self.model.n_radial()];
+        let mut scratch = vec![0.0; self.model.scratch_len()];
         let pairs: Vec<(usize, usize)> = (0..dirs_a.len())
             .flat_map(|i| (0..dirs_b.len()).map(move |j| (i, j)))
             .collect();
@@ -632,7 +649,7 @@ impl CovarianceTable {
     /// Blocks for many separation vectors at once (parallel): out[k·nm² ..] for pair k.
     pub fn blocks(&self, dx: &[f64], dy: &[f64], out: &mut [f64]) -> Result<()> {
         let nm = self.model.n_modes();
-        let nk = self.model.n_radial();
+        let nk = self.model.scratch_len();
         if dx.len() != dy.len() {
             return Err(Error::invalid(
                 "dy",

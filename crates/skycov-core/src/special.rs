@@ -37,7 +37,7 @@ pub fn bessel_j_all(x: f64, nmax: usize, out: &mut [f64]) {
     }
     if x < 6.0 {
         series_then_downward(x, nmax, out);
-    } else if x >= 25.0 && x >= 2.0 * nmax as f64 {
+    } else if x >= 17.0 && x >= 2.0 * nmax as f64 {
         asymptotic_then_forward(x, nmax, out);
     } else {
         miller(x, nmax, out);
@@ -98,7 +98,7 @@ fn series(n: usize, x: f64) -> f64 {
 /// J0 + 2 Σ_{k≥1} J_2k = 1 (DLMF 10.12.4). Rescales on the way to avoid overflow.
 fn miller(x: f64, nmax: usize, out: &mut [f64]) {
     let big = (nmax as f64).max(x);
-    let mut m = (big + 16.0 + (40.0 * big).sqrt()) as usize;
+    let mut m = (big + 8.0 + (40.0 * big).sqrt()) as usize;
     if m % 2 == 1 {
         m += 1;
     }
@@ -141,7 +141,8 @@ fn miller(x: f64, nmax: usize, out: &mut [f64]) {
 }
 
 /// Hankel asymptotic expansion (DLMF 10.17.3) for J0 and J1, then the forward recurrence, stable
-/// for n < x. Used for x ≥ max(25, 2·nmax), where the truncated series reaches 1e-16.
+/// for n < x. Used for x ≥ max(17, 2·nmax), where the smallest term of the divergent series
+/// (near k ≈ 2x) is below 1e-15.
 fn asymptotic_then_forward(x: f64, nmax: usize, out: &mut [f64]) {
     out[0] = hankel_asymptotic(0.0, x);
     if nmax == 0 {
@@ -269,9 +270,10 @@ mod tests {
 
     #[test]
     fn bessel_matches_integral_representation_all_regimes() {
-        // Covers series (x<6), Miller (6 ≤ x < 25 or x < 2n) and asymptotic (x ≥ 25) branches.
+        // Covers series (x<6), Miller (6 ≤ x < 17 or x < 2n) and asymptotic (x ≥ 17) branches.
         let xs = [
-            1e-6, 0.3, 1.0, 2.5, 5.99, 6.0, 9.7, 17.3, 24.9, 25.0, 31.4, 47.0, 120.0, 400.0,
+            1e-6, 0.3, 1.0, 2.5, 5.99, 6.0, 9.7, 12.0, 16.99, 17.0, 17.3, 24.9, 25.0, 31.4, 47.0, 120.0,
+            400.0,
         ];
         let mut buf = vec![0.0; 41];
         for &x in &xs {

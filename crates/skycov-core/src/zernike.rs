@@ -35,12 +35,16 @@ impl Mode {
     /// Mode from Noll index j ≥ 1.
     pub fn from_noll(j: u32) -> Result<Self> {
         if j < 1 {
-            return Err(Error::invalid("mode", j, "Noll indices start at 1 (piston)"));
+            return Err(Error::invalid(
+                "modes entry",
+                j,
+                "Noll indices start at 1 (piston)",
+            ));
         }
         let (n, m) = noll_to_nm(j);
         if n > MAX_RADIAL_ORDER {
             return Err(Error::invalid(
-                "mode",
+                "modes entry",
                 j,
                 format!("Noll index ≤ 231 (radial order ≤ {MAX_RADIAL_ORDER})"),
             ));

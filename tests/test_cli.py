@@ -1,0 +1,51 @@
+"""The ``skycov`` command line."""
+
+import subprocess
+import sys
+
+import pytest
+
+from skycov.cli import main
+
+
+def test_atmosphere_default_prints_summary(capsys):
+    assert main(["atmosphere"]) == 0
+    out = capsys.readouterr().out
+    for text in ("eso-median (35 layers)", "r0 @ 500 nm", "theta0", "tau0", "Z-tilt rms per axis", "8.75 mas",
+                 "parallel", "perpendicular"):
+        assert text in out
+    assert out.count("''") >= 3  # 15, 30, 60 arcsec rows
+
+
+def test_atmosphere_options(capsys, tmp_path):
+    assert main(["atmosphere", "--profile", "eso-q4", "--zenith", "30", "--L0", "inf"]) == 0
+    out = capsys.readouterr().out
+    assert "eso-q4" in out and "inf (Kolmogorov)" in out and "airmass 1.155" in out
+    p = tmp_path / "two.toml"
+    p.write_text("r0_m = 0.12\nL0_m = 30\n[layers]\nheights_m = [0, 9000]\nweights = [0.7, 0.3]\n")
+    assert main(["atmosphere", "--profile", str(p)]) == 0
+    assert "two (2 layers)" in capsys.readouterr().out
+
+
+def test_atmosphere_bad_profile_is_a_clear_error(capsys):
+    assert main(["atmosphere", "--profile", "nowhere.csv"]) == 2
+    err = capsys.readouterr().err
+    assert "profile" in err and "nowhere.csv" in err
+    assert main(["atmosphere", "--r0", "-1"]) == 2
+    assert "r0_m" in capsys.readouterr().err
+
+
+def test_console_script_help():
+    out = subprocess.run([sys.executable, "-m", "skycov.cli", "atmosphere", "--help"], capture_output=True,
+                         text=True, check=True).stdout
+    assert "--profile" in out and "Examples" in out
+
+
+@pytest.mark.parametrize("argv", [[], ["--version"]])
+def test_top_level(argv, capsys):
+    if argv == ["--version"]:
+        with pytest.raises(SystemExit):
+            main(argv)
+    else:
+        assert main(argv) == 0
+    assert "skycov" in capsys.readouterr().out
