@@ -11,7 +11,7 @@ Quick start::
 Units and conventions: docs/conventions.md.
 """
 
-from . import zernike
+from . import control, psd, zernike
 from ._core import __version__
 from .atmosphere import Atmosphere, Telescope
 from .covariance import CovarianceTable, tilt_anisoplanatism_mas, zernike_covariance
@@ -22,6 +22,8 @@ __all__ = [
     "CovarianceTable",
     "Telescope",
     "__version__",
+    "control",
+    "psd",
     "slope_matrix",
     "tilt_anisoplanatism_mas",
     "valid_subapertures",

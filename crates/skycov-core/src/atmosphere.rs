@@ -11,10 +11,13 @@ use std::f64::consts::PI;
 pub const LAMBDA_REF_M: f64 = 500e-9;
 
 /// Constant of the von Kármán phase PSD W(f) = c r0^{-5/3} (f² + 1/L0²)^{-11/6}:
-/// c = (24/5 Γ(6/5))^{5/6} Γ(11/6)² / (2 π^{11/3}) [Noll 1976, eq. 16; Conan 2000].
+/// c = (24/5 Γ(6/5))^{5/6} Γ(11/6)² / (2 π^{11/3}) [Noll 1976, eq. 16; Conan 2000], evaluated
+/// once (the test checks it against the Gamma-function expression).
+pub const VK_CONSTANT: f64 = 0.022_895_587_108_555_19;
+
+/// The von Kármán constant (see [`VK_CONSTANT`]).
 pub fn vk_constant() -> f64 {
-    use crate::special::gamma;
-    (24.0 / 5.0 * gamma(6.0 / 5.0)).powf(5.0 / 6.0) * gamma(11.0 / 6.0).powi(2) / (2.0 * PI.powf(11.0 / 3.0))
+    VK_CONSTANT
 }
 
 /// One turbulent layer (height above the telescope at zenith).
@@ -206,12 +209,17 @@ impl Atmosphere {
 
     /// Von Kármán phase PSD at 500 nm along the line of sight, rad² m² at f cycles/m.
     pub fn phase_psd(&self, f: f64) -> f64 {
+        self.phase_psd_sq(f * f)
+    }
+
+    /// [`Atmosphere::phase_psd`] as a function of f² (saves a square root in quadratures).
+    pub fn phase_psd_sq(&self, f2: f64) -> f64 {
         let inv_l0_sq = if self.l0_m.is_finite() {
             1.0 / (self.l0_m * self.l0_m)
         } else {
             0.0
         };
-        vk_constant() * self.r0_los_m().powf(-5.0 / 3.0) * (f * f + inv_l0_sq).powf(-11.0 / 6.0)
+        VK_CONSTANT * self.r0_los_m().powf(-5.0 / 3.0) * (f2 + inv_l0_sq).powf(-11.0 / 6.0)
     }
 
     /// Seeing FWHM (arcsec) at λ for Kolmogorov turbulence, 0.9759 λ/r0 [Dierickx 1992].
@@ -306,6 +314,10 @@ mod tests {
 
     #[test]
     fn vk_constant_value() {
+        use crate::special::gamma;
+        let c = (24.0 / 5.0 * gamma(6.0 / 5.0)).powf(5.0 / 6.0) * gamma(11.0 / 6.0).powi(2)
+            / (2.0 * PI.powf(11.0 / 3.0));
+        assert!((VK_CONSTANT / c - 1.0).abs() < 1e-13, "{c}");
         // DESIGN.md: c = 0.0228956 (Noll's 0.023 rounded).
         assert!((vk_constant() - 0.022_895_6).abs() < 5e-8);
     }

@@ -3,15 +3,19 @@
 //! Modules mirror the concepts of the field: [`zernike`] (Noll modes and their pupil Fourier
 //! transforms), [`atmosphere`] (Cn2 profiles, von Kármán spectrum, telescope pupil),
 //! [`covariance`] (spatio-angular Zernike covariances, exact and tabulated), [`wfs`]
-//! (Shack-Hartmann Zernike-to-slope matrices) and [`special`] (Bessel, Gamma, quadrature).
+//! (Shack-Hartmann Zernike-to-slope matrices), [`psd`] (temporal disturbance spectra),
+//! [`control`] (loops, controllers, margins, Riccati, time-domain simulation) and [`special`]
+//! (Bessel, Gamma, quadrature).
 //! Units and axes are those of docs/conventions.md: metres of OPD, radians inside, Noll indices.
 
 // Index loops over several parallel arrays read better than zipped iterators in numeric code.
 #![allow(clippy::needless_range_loop)]
 
 pub mod atmosphere;
+pub mod control;
 pub mod covariance;
 pub mod error;
+pub mod psd;
 pub mod special;
 pub mod wfs;
 pub mod zernike;

@@ -266,6 +266,7 @@ impl PyCovarianceTable {
 }
 
 type ArrayPair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
+type SeriesPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
 
 /// Zernike-to-average-slope matrix: returns (D with shape (2·n_valid, n_modes),
 /// sub-apertures with columns ix, iy, x_centre, y_centre, fill; normalised pupil units).
@@ -412,6 +413,251 @@ fn bessel_j<'py>(
         .into_pyarray(py))
 }
 
+fn controller_from(kind: &str, params: &[f64]) -> PyResult<core::control::Controller> {
+    use core::control::{ArModel, Controller};
+    let need = |n: usize| -> PyResult<()> {
+        if params.len() < n {
+            Err(PyValueError::new_err(format!(
+                "invalid params for {kind}: expected {n} values, got {}",
+                params.len()
+            )))
+        } else {
+            Ok(())
+        }
+    };
+    Ok(match kind {
+        "integrator" => {
+            need(2)?;
+            Controller::Integrator {
+                gain: params[0],
+                leak: params[1],
+            }
+        }
+        "di_lead" => {
+            need(3)?;
+            Controller::DoubleIntegratorLead {
+                gain: params[0],
+                nu0_hz: params[1],
+                a: params[2],
+            }
+        }
+        "lqg" => {
+            need(3)?;
+            Controller::Lqg {
+                noise_var: params[0],
+                model: ArModel {
+                    noise_var: params[1],
+                    coefs: params[2..].to_vec(),
+                },
+            }
+        }
+        _ => {
+            return Err(PyValueError::new_err(format!(
+                "invalid controller kind {kind:?}: integrator, di_lead, lqg"
+            )))
+        }
+    })
+}
+
+fn complex_array<'py>(py: Python<'py>, v: Vec<faer::c64>) -> Bound<'py, PyArray1<numpy::Complex64>> {
+    v.into_iter()
+        .map(|c| numpy::Complex64::new(c.re, c.im))
+        .collect::<Vec<_>>()
+        .into_pyarray(py)
+}
+
+/// A tip/tilt loop (skycov.control.Loop documents the API).
+#[pyclass(name = "Loop", module = "skycov._core", frozen)]
+struct PyLoop {
+    inner: core::control::Loop,
+}
+
+#[pymethods]
+impl PyLoop {
+    #[new]
+    #[pyo3(signature = (kind, params, frame_rate_hz, delay_frames, mirrors=None))]
+    fn new(
+        kind: &str,
+        params: Vec<f64>,
+        frame_rate_hz: f64,
+        delay_frames: f64,
+        mirrors: Option<(f64, f64, f64, f64)>,
+    ) -> PyResult<Self> {
+        let c = controller_from(kind, &params)?;
+        let m = mirrors.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
+            low_pass_hz,
+            m4_hz,
+            m4_damping,
+            m5_hz,
+        });
+        core::control::Loop::new(c, frame_rate_hz, delay_frames, m)
+            .map(|inner| PyLoop { inner })
+            .map_err(to_py)
+    }
+    fn open_loop<'py>(
+        &self,
+        py: Python<'py>,
+        f_hz: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<numpy::Complex64>>> {
+        Ok(complex_array(
+            py,
+            f_hz.as_slice()?
+                .iter()
+                .map(|&f| self.inner.open_loop(f))
+                .collect(),
+        ))
+    }
+    fn rtf<'py>(
+        &self,
+        py: Python<'py>,
+        f_hz: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<numpy::Complex64>>> {
+        Ok(complex_array(
+            py,
+            f_hz.as_slice()?.iter().map(|&f| self.inner.rtf(f)).collect(),
+        ))
+    }
+    fn ntf<'py>(
+        &self,
+        py: Python<'py>,
+        f_hz: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<Bound<'py, PyArray1<numpy::Complex64>>> {
+        Ok(complex_array(
+            py,
+            f_hz.as_slice()?.iter().map(|&f| self.inner.ntf(f)).collect(),
+        ))
+    }
+    fn noise_propagation(&self, py: Python<'_>) -> PyResult<f64> {
+        py.detach(|| self.inner.noise_propagation()).map_err(to_py)
+    }
+    fn residual_variance(
+        &self,
+        f_hz: PyReadonlyArray1<'_, f64>,
+        psd: PyReadonlyArray1<'_, f64>,
+    ) -> PyResult<f64> {
+        self.inner
+            .residual_variance(f_hz.as_slice()?, psd.as_slice()?)
+            .map_err(to_py)
+    }
+    /// (gain_db, gain_hz, phase_deg, phase_hz, modulus, modulus_hz)
+    fn margins(&self, py: Python<'_>) -> PyResult<(f64, f64, f64, f64, f64, f64)> {
+        let m = py.detach(|| self.inner.margins()).map_err(to_py)?;
+        Ok((
+            m.gain_db,
+            m.gain_hz,
+            m.phase_deg,
+            m.phase_hz,
+            m.modulus,
+            m.modulus_hz,
+        ))
+    }
+    fn closed_loop_poles<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyArray1<numpy::Complex64>>> {
+        Ok(complex_array(py, self.inner.closed_loop_poles().map_err(to_py)?))
+    }
+    fn is_stable(&self) -> PyResult<bool> {
+        self.inner.is_stable().map_err(to_py)
+    }
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        disturbance: PyReadonlyArray1<'py, f64>,
+        noise: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<SeriesPair<'py>> {
+        let (d, n) = (disturbance.as_slice()?, noise.as_slice()?);
+        let (r, u) = py.detach(|| self.inner.simulate(d, n)).map_err(to_py)?;
+        Ok((r.into_pyarray(py), u.into_pyarray(py)))
+    }
+    /// Controller realisation (A, B, C, D).
+    fn state_space<'py>(&self, py: Python<'py>) -> (Bound<'py, PyArray2<f64>>, Vec<f64>, Vec<f64>, f64) {
+        let ss = &self.inner.ss;
+        (
+            reshape2(ss.a.clone(), ss.n, ss.n).into_pyarray(py),
+            ss.b.clone(),
+            ss.c.clone(),
+            ss.d,
+        )
+    }
+    #[getter]
+    fn name(&self) -> &'static str {
+        self.inner.controller.name()
+    }
+}
+
+/// Yule–Walker AR fit of a one-sided PSD: (coefficients, innovation variance).
+#[pyfunction]
+fn ar_fit(
+    f_hz: PyReadonlyArray1<'_, f64>,
+    psd: PyReadonlyArray1<'_, f64>,
+    period_s: f64,
+    order: usize,
+) -> PyResult<(Vec<f64>, f64)> {
+    let m = core::control::ArModel::fit(f_hz.as_slice()?, psd.as_slice()?, period_s, order).map_err(to_py)?;
+    Ok((m.coefs, m.noise_var))
+}
+
+/// Discrete algebraic Riccati equation, control form (as scipy.linalg.solve_discrete_are).
+#[pyfunction]
+fn solve_dare<'py>(
+    py: Python<'py>,
+    a: numpy::PyReadonlyArray2<'py, f64>,
+    b: numpy::PyReadonlyArray2<'py, f64>,
+    q: numpy::PyReadonlyArray2<'py, f64>,
+    r: numpy::PyReadonlyArray2<'py, f64>,
+) -> PyResult<Bound<'py, PyArray2<f64>>> {
+    let n = a.as_array().shape()[0];
+    let m = b.as_array().shape()[1];
+    let flat = |x: &numpy::PyReadonlyArray2<'py, f64>| -> Vec<f64> { x.as_array().iter().copied().collect() };
+    if a.as_array().shape() != [n, n]
+        || b.as_array().shape()[0] != n
+        || q.as_array().shape() != [n, n]
+        || r.as_array().shape() != [m, m]
+    {
+        return Err(PyValueError::new_err(
+            "invalid shapes: A n×n, B n×m, Q n×n, R m×m",
+        ));
+    }
+    let x = core::control::solve_dare(&flat(&a), &flat(&b), &flat(&q), &flat(&r), n, m).map_err(to_py)?;
+    Ok(reshape2(x, n, n).into_pyarray(py))
+}
+
+/// Frozen-flow tip and tilt PSDs (mas²/Hz, one-sided) and the static-layer variance (mas²).
+#[pyfunction]
+fn turbulence_tilt<'py>(
+    py: Python<'py>,
+    atm: &PyAtmosphere,
+    tel: &PyTelescope,
+    f_hz: PyReadonlyArray1<'py, f64>,
+) -> PyResult<(SeriesPair<'py>, f64)> {
+    let f = f_hz.as_slice()?;
+    let r = py
+        .detach(|| core::psd::turbulence_tilt(&atm.inner, &tel.inner, f))
+        .map_err(to_py)?;
+    Ok((
+        (r.tip.into_pyarray(py), r.tilt.into_pyarray(py)),
+        r.static_variance_mas2,
+    ))
+}
+
+/// Damped vibration peak PSD (mas²/Hz).
+#[pyfunction]
+fn vibration<'py>(
+    py: Python<'py>,
+    f_hz: PyReadonlyArray1<'py, f64>,
+    f0_hz: f64,
+    rms_mas: f64,
+    damping: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    Ok(core::psd::vibration(f_hz.as_slice()?, f0_hz, rms_mas, damping)
+        .map_err(to_py)?
+        .into_pyarray(py))
+}
+
+/// Validate a tabulated PSD (strictly increasing finite frequencies, finite values ≥ 0).
+#[pyfunction]
+fn check_psd(name: &str, f_hz: PyReadonlyArray1<'_, f64>, psd: PyReadonlyArray1<'_, f64>) -> PyResult<()> {
+    core::psd::check_psd(name, f_hz.as_slice()?, psd.as_slice()?).map_err(to_py)
+}
+
 #[pyfunction]
 fn vk_constant() -> f64 {
     core::atmosphere::vk_constant()
@@ -431,6 +677,12 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(zernike_ft, m)?)?;
     m.add_function(wrap_pyfunction!(bessel_j, m)?)?;
     m.add_function(wrap_pyfunction!(vk_constant, m)?)?;
+    m.add_class::<PyLoop>()?;
+    m.add_function(wrap_pyfunction!(ar_fit, m)?)?;
+    m.add_function(wrap_pyfunction!(solve_dare, m)?)?;
+    m.add_function(wrap_pyfunction!(turbulence_tilt, m)?)?;
+    m.add_function(wrap_pyfunction!(vibration, m)?)?;
+    m.add_function(wrap_pyfunction!(check_psd, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -1,0 +1,1216 @@
+//! Tip/tilt loop models and controllers [seed §2.1, §3; Roddier 1999; Correia et al. 2010].
+//!
+//! Two loop models share one controller description (a discrete SISO state-space from the
+//! measured residual e_k to the command u_k, positive gains correct):
+//!
+//! * the **discrete loop**: r_k = φ_k − u_{k−d}, e_k = r_k + η_k, so h_ol(z) = z^{−d} C(z) and
+//!   NTF = h_ol/(1 + h_ol). The closed forms of DESIGN.md hold here: an integrator with d = 2
+//!   propagates noise by g(1+g)/((1−g)(2+g)) and is stable for g < 1.
+//! * the **hybrid loop** with mirror dynamics [seed eq. 1]:
+//!   h_ol(s) = h_wfs h_dac h_lag h_ctr (h_low h_M5 + (1 − h_low) h_M4), s = 2πiν,
+//!   h_wfs = h_dac = (1 − e^{−sT})/(sT), h_lag = e^{−sτ} with τ = (d − 1)T (so the total delay at low
+//!   frequency is d frames, as in the discrete loop), h_ctr = C(e^{sT}), M4 = ω²/(s² + 2ξωs + ω²)
+//!   (ξ = 0.35, 500 Hz), M5 = ω/(s + ω) (10 Hz), h_low = 1/(1 + s/ω_low) (10 Hz);
+//!   RTF = 1/(1 + h_ol), NTF = h_sys/(1 + h_ol) with h_sys = h_ol/h_wfs [seed eqs. 9–10].
+//!   Its closed-loop poles and time-domain simulation use the exact discretisation of the
+//!   mirrors with the held, delayed command and the frame-integrating sensor (matrix
+//!   exponential of the augmented system), so stability is decided by poles, not by plots.
+//!
+//! Noise propagation: 2T ∫_0^{1/2T} |NTF|² dν [seed §4.3]; residual: ∫ |RTF|² PSD dν.
+
+use crate::error::{positive, Error, Result};
+use faer::c64;
+use std::f64::consts::PI;
+
+/// Discrete SISO state-space x' = A x + B e, u = C x + D e (A row-major n×n).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StateSpace {
+    pub n: usize,
+    pub a: Vec<f64>,
+    pub b: Vec<f64>,
+    pub c: Vec<f64>,
+    pub d: f64,
+}
+
+impl StateSpace {
+    /// Realisation of H(z) = (b0 + b1 z⁻¹ + …)/(a0 + a1 z⁻¹ + …) (controllable canonical form).
+    pub fn from_tf(num: &[f64], den: &[f64]) -> Result<Self> {
+        if den.is_empty() || den[0] == 0.0 || !den[0].is_finite() {
+            return Err(Error::invalid(
+                "den",
+                format!("{den:?}"),
+                "leading denominator coefficient must be non-zero",
+            ));
+        }
+        if num.len() > den.len() {
+            return Err(Error::invalid(
+                "num",
+                format!("{num:?}"),
+                "transfer function must be proper in z⁻¹",
+            ));
+        }
+        let a0 = den[0];
+        let n = den.len() - 1;
+        let a: Vec<f64> = den.iter().map(|v| v / a0).collect();
+        let mut b = vec![0.0; n + 1];
+        for (i, v) in num.iter().enumerate() {
+            b[i] = v / a0;
+        }
+        let d = b[0];
+        let mut am = vec![0.0; n * n];
+        for j in 0..n {
+            am[j] = -a[j + 1];
+        }
+        for i in 1..n {
+            am[i * n + i - 1] = 1.0;
+        }
+        let mut bm = vec![0.0; n];
+        if n > 0 {
+            bm[0] = 1.0;
+        }
+        let cm: Vec<f64> = (1..=n).map(|i| b[i] - d * a[i]).collect();
+        Ok(StateSpace {
+            n,
+            a: am,
+            b: bm,
+            c: cm,
+            d,
+        })
+    }
+
+    /// C (zI − A)⁻¹ B + D.
+    pub fn freq(&self, z: c64) -> c64 {
+        let n = self.n;
+        if n == 0 {
+            return c64::new(self.d, 0.0);
+        }
+        let mut m = vec![c64::new(0.0, 0.0); n * n];
+        let mut x: Vec<c64> = self.b.iter().map(|&v| c64::new(v, 0.0)).collect();
+        for i in 0..n {
+            for j in 0..n {
+                m[i * n + j] = c64::new(-self.a[i * n + j], 0.0);
+            }
+            m[i * n + i] += z;
+        }
+        solve_complex(&mut m, &mut x, n);
+        let mut y = c64::new(self.d, 0.0);
+        for i in 0..n {
+            y += x[i] * self.c[i];
+        }
+        y
+    }
+
+    /// Advance one step: returns u_k and updates the state.
+    pub fn step(&self, x: &mut [f64], e: f64, tmp: &mut [f64]) -> f64 {
+        let n = self.n;
+        let mut u = self.d * e;
+        for i in 0..n {
+            u += self.c[i] * x[i];
+        }
+        for i in 0..n {
+            let mut v = self.b[i] * e;
+            for j in 0..n {
+                v += self.a[i * n + j] * x[j];
+            }
+            tmp[i] = v;
+        }
+        x[..n].copy_from_slice(&tmp[..n]);
+        u
+    }
+}
+
+/// Gaussian elimination with partial pivoting, in place (small dense systems).
+fn solve_complex(m: &mut [c64], x: &mut [c64], n: usize) {
+    for col in 0..n {
+        let mut p = col;
+        for r in col + 1..n {
+            if m[r * n + col].norm() > m[p * n + col].norm() {
+                p = r;
+            }
+        }
+        if p != col {
+            for j in 0..n {
+                m.swap(col * n + j, p * n + j);
+            }
+            x.swap(col, p);
+        }
+        let piv = m[col * n + col];
+        for r in col + 1..n {
+            let f = m[r * n + col] / piv;
+            if f == c64::new(0.0, 0.0) {
+                continue;
+            }
+            for j in col..n {
+                let v = m[col * n + j];
+                m[r * n + j] -= f * v;
+            }
+            let v = x[col];
+            x[r] -= f * v;
+        }
+    }
+    for col in (0..n).rev() {
+        let mut v = x[col];
+        for j in col + 1..n {
+            v -= m[col * n + j] * x[j];
+        }
+        x[col] = v / m[col * n + col];
+    }
+}
+
+/// Autoregressive disturbance model φ_{k+1} = Σ a_i φ_{k+1−i} + v_k, Var v = `noise_var`.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ArModel {
+    pub coefs: Vec<f64>,
+    pub noise_var: f64,
+}
+
+impl ArModel {
+    /// Yule–Walker fit of order 1 or 2 to a one-sided PSD sampled at `f_hz`, for a process
+    /// sampled every `period_s`. Autocovariances are computed as r0 − r_k =
+    /// 2 ∫ S sin²(πνkT) dν to avoid cancellation for slow disturbances (wind shake).
+    pub fn fit(f_hz: &[f64], psd: &[f64], period_s: f64, order: usize) -> Result<Self> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        positive("period_s", period_s)?;
+        let r0 = crate::psd::integrate(f_hz, psd);
+        if r0 <= 0.0 {
+            return Err(Error::invalid(
+                "psd",
+                "zero",
+                "the disturbance PSD must have some power",
+            ));
+        }
+        let half_d = |k: f64| -> f64 {
+            let w: Vec<f64> = f_hz
+                .iter()
+                .zip(psd)
+                .map(|(&f, &p)| 2.0 * p * (PI * f * k * period_s).sin().powi(2))
+                .collect();
+            crate::psd::integrate(f_hz, &w)
+        };
+        let g1 = half_d(1.0); // r0 − r1
+        let model = match order {
+            1 => {
+                let a = 1.0 - g1 / r0;
+                ArModel {
+                    coefs: vec![a],
+                    noise_var: 0.0,
+                }
+            }
+            2 => {
+                let g2 = half_d(2.0); // r0 − r2
+                let r1 = r0 - g1;
+                let det = g1 * (r0 + r1); // r0² − r1²
+                let a1 = r1 * g2 / det; // r1 (r0 − r2)/det
+                let a2 = (r0 * (2.0 * g1 - g2) - g1 * g1) / det; // (r0 r2 − r1²)/det
+                ArModel {
+                    coefs: vec![a1, a2],
+                    noise_var: 0.0,
+                }
+            }
+            _ => return Err(Error::invalid("order", order, "AR models of order 1 or 2")),
+        };
+        // Innovation variance, computed stably as ∫ S |e^{iω} − Σ a_i e^{−iω(i−1)}|² dν.
+        let w: Vec<f64> = f_hz
+            .iter()
+            .zip(psd)
+            .map(|(&f, &p)| {
+                let om = 2.0 * PI * f * period_s;
+                let mut re = om.cos();
+                let mut im = om.sin();
+                for (i, a) in model.coefs.iter().enumerate() {
+                    re -= a * (om * i as f64).cos();
+                    im += a * (om * i as f64).sin();
+                }
+                p * (re * re + im * im)
+            })
+            .collect();
+        let noise_var = crate::psd::integrate(f_hz, &w).max(1e-30 * r0);
+        Ok(ArModel { noise_var, ..model })
+    }
+}
+
+/// Controllers of the seed.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Controller {
+    /// u_k = (1 − leak) u_{k−1} + g e_k.
+    Integrator { gain: f64, leak: f64 },
+    /// Double integrator with lead filter [seed eq. 4]: C = g/(1 − z⁻¹)² · L, L the lead
+    /// (1 + a T_l s)/(1 + T_l s), T_l = 1/(2π ν0 √a) (maximum phase lead asin((a−1)/(a+1)) at ν0),
+    /// discretised by Tustin with pre-warping at ν0.
+    DoubleIntegratorLead { gain: f64, nu0_hz: f64, a: f64 },
+    /// Steady-state LQG for an AR disturbance and measurement-noise variance (both in the
+    /// units of the loop signal), for the discrete loop with `delay_frames` (integer).
+    Lqg { model: ArModel, noise_var: f64 },
+}
+
+/// Structure of a Kalman predictor: ((A, M) for the AR state, K = C A^d).
+fn ar_state(model: &ArModel) -> (usize, Vec<f64>) {
+    let m = model.coefs.len();
+    let mut a = vec![0.0; m * m];
+    a[..m].copy_from_slice(&model.coefs);
+    for i in 1..m {
+        a[i * m + i - 1] = 1.0;
+    }
+    (m, a)
+}
+
+fn matmul(a: &[f64], b: &[f64], n: usize, k: usize, m: usize) -> Vec<f64> {
+    let mut c = vec![0.0; n * m];
+    for i in 0..n {
+        for l in 0..k {
+            let v = a[i * k + l];
+            for j in 0..m {
+                c[i * m + j] += v * b[l * m + j];
+            }
+        }
+    }
+    c
+}
+
+fn transpose(a: &[f64], n: usize, m: usize) -> Vec<f64> {
+    let mut t = vec![0.0; n * m];
+    for i in 0..n {
+        for j in 0..m {
+            t[j * n + i] = a[i * m + j];
+        }
+    }
+    t
+}
+
+/// Inverse of a small dense matrix by Gauss–Jordan with partial pivoting.
+fn invert(a: &[f64], n: usize) -> Result<Vec<f64>> {
+    let mut m = a.to_vec();
+    let mut inv = vec![0.0; n * n];
+    for i in 0..n {
+        inv[i * n + i] = 1.0;
+    }
+    for col in 0..n {
+        let mut p = col;
+        for r in col + 1..n {
+            if m[r * n + col].abs() > m[p * n + col].abs() {
+                p = r;
+            }
+        }
+        if m[p * n + col].abs() < 1e-300 {
+            return Err(Error::invalid(
+                "matrix",
+                "singular",
+                "Riccati iteration met a singular matrix",
+            ));
+        }
+        for j in 0..n {
+            m.swap(col * n + j, p * n + j);
+            inv.swap(col * n + j, p * n + j);
+        }
+        let piv = m[col * n + col];
+        for j in 0..n {
+            m[col * n + j] /= piv;
+            inv[col * n + j] /= piv;
+        }
+        for r in 0..n {
+            if r != col {
+                let f = m[r * n + col];
+                if f != 0.0 {
+                    for j in 0..n {
+                        m[r * n + j] -= f * m[col * n + j];
+                        inv[r * n + j] -= f * inv[col * n + j];
+                    }
+                }
+            }
+        }
+    }
+    Ok(inv)
+}
+
+/// Stabilising solution X of the discrete algebraic Riccati equation (control form, as
+/// scipy.linalg.solve_discrete_are): X = AᵀXA − AᵀXB (R + BᵀXB)⁻¹ BᵀXA + Q, A n×n, B n×m.
+/// Structure-preserving doubling algorithm [Chu, Fan, Lin & Wang 2004, J. Phys. A 37, 4]:
+/// quadratic convergence; H_k → X.
+pub fn solve_dare(a: &[f64], b: &[f64], q: &[f64], r: &[f64], n: usize, m: usize) -> Result<Vec<f64>> {
+    for (name, v, len) in [("A", a, n * n), ("B", b, n * m), ("Q", q, n * n), ("R", r, m * m)] {
+        if v.len() != len || v.iter().any(|x| !x.is_finite()) {
+            return Err(Error::invalid(
+                name,
+                format!("{} values", v.len()),
+                format!("must be {len} finite values"),
+            ));
+        }
+    }
+    let rinv = invert(r, m)?;
+    let g0 = matmul(&matmul(b, &rinv, n, m, m), &transpose(b, n, m), n, m, n);
+    let mut ak = a.to_vec();
+    let mut gk = g0;
+    let mut hk = q.to_vec();
+    let eye: Vec<f64> = (0..n * n)
+        .map(|i| if i % (n + 1) == 0 { 1.0 } else { 0.0 })
+        .collect();
+    for _ in 0..100 {
+        let mut w = matmul(&gk, &hk, n, n, n);
+        for i in 0..n * n {
+            w[i] += eye[i];
+        }
+        let winv = invert(&w, n)?;
+        let akt = transpose(&ak, n, n);
+        let winv_a = matmul(&winv, &ak, n, n, n);
+        let a_next = matmul(&ak, &winv_a, n, n, n);
+        let g_next: Vec<f64> = {
+            let t = matmul(&matmul(&ak, &matmul(&winv, &gk, n, n, n), n, n, n), &akt, n, n, n);
+            gk.iter().zip(&t).map(|(x, y)| x + y).collect()
+        };
+        let h_next: Vec<f64> = {
+            let t = matmul(&matmul(&akt, &hk, n, n, n), &winv_a, n, n, n);
+            hk.iter().zip(&t).map(|(x, y)| x + y).collect()
+        };
+        let change: f64 = h_next
+            .iter()
+            .zip(&hk)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max);
+        let scale: f64 = h_next.iter().map(|x| x.abs()).fold(0.0, f64::max).max(1e-300);
+        ak = a_next;
+        gk = g_next;
+        hk = h_next;
+        if change <= 1e-15 * scale {
+            // symmetrise
+            let mut x = hk.clone();
+            for i in 0..n {
+                for j in 0..n {
+                    x[i * n + j] = 0.5 * (hk[i * n + j] + hk[j * n + i]);
+                }
+            }
+            return Ok(x);
+        }
+    }
+    Err(Error::invalid(
+        "A",
+        "(Riccati)",
+        "the doubling iteration did not converge: is (A, B) stabilisable?",
+    ))
+}
+
+impl Controller {
+    /// Discrete state-space realisation at `frame_rate_hz` for a loop delay of `delay_frames`.
+    pub fn state_space(&self, frame_rate_hz: f64, delay_frames: f64) -> Result<StateSpace> {
+        positive("frame_rate_hz", frame_rate_hz)?;
+        let t = 1.0 / frame_rate_hz;
+        match *self {
+            Controller::Integrator { gain, leak } => {
+                check_finite("gain", gain)?;
+                if !(leak.is_finite() && (0.0..1.0).contains(&leak)) {
+                    return Err(Error::invalid("leak", leak, "must be in [0, 1)"));
+                }
+                StateSpace::from_tf(&[gain], &[1.0, -(1.0 - leak)])
+            }
+            Controller::DoubleIntegratorLead { gain, nu0_hz, a } => {
+                check_finite("gain", gain)?;
+                positive("nu0_hz", nu0_hz)?;
+                if nu0_hz >= 0.5 * frame_rate_hz {
+                    return Err(Error::invalid(
+                        "nu0_hz",
+                        nu0_hz,
+                        format!("must be below Nyquist ({} Hz)", 0.5 * frame_rate_hz),
+                    ));
+                }
+                if !(a.is_finite() && a >= 1.0) {
+                    return Err(Error::invalid("a", a, "lead ratio must be ≥ 1 (1: no lead)"));
+                }
+                let w0 = 2.0 * PI * nu0_hz;
+                let tl = 1.0 / (w0 * a.sqrt());
+                let k = w0 / (0.5 * w0 * t).tan();
+                let al = tl * k;
+                // L(z) = ((1 + a α) + (1 − a α) z⁻¹) / ((1 + α) + (1 − α) z⁻¹)
+                let (n0, n1, d0, d1) = (1.0 + a * al, 1.0 - a * al, 1.0 + al, 1.0 - al);
+                // (1 − z⁻¹)² (d0 + d1 z⁻¹) = d0 + (d1 − 2d0) z⁻¹ + (d0 − 2d1) z⁻² + d1 z⁻³
+                let den = [d0, d1 - 2.0 * d0, d0 - 2.0 * d1, d1];
+                StateSpace::from_tf(&[gain * n0, gain * n1], &den)
+            }
+            Controller::Lqg { ref model, noise_var } => {
+                let d = integer_delay(delay_frames)?;
+                lqg_state_space(model, noise_var, d)
+            }
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Controller::Integrator { .. } => "integrator",
+            Controller::DoubleIntegratorLead { .. } => "double integrator + lead",
+            Controller::Lqg { model, .. } => {
+                if model.coefs.len() == 1 {
+                    "LQG + AR1"
+                } else {
+                    "LQG + AR2"
+                }
+            }
+        }
+    }
+}
+
+fn check_finite(name: &str, v: f64) -> Result<f64> {
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(Error::invalid(name, v, "must be finite"))
+    }
+}
+
+fn integer_delay(delay_frames: f64) -> Result<usize> {
+    let d = delay_frames.round();
+    if !(delay_frames.is_finite() && delay_frames >= 1.0 && (delay_frames - d).abs() < 1e-9) {
+        return Err(Error::invalid(
+            "delay_frames",
+            delay_frames,
+            "this controller needs a whole number of frames ≥ 1",
+        ));
+    }
+    Ok(d as usize)
+}
+
+/// LQG controller from e_k (measured residual) to u_k for the discrete loop with delay d.
+/// Kalman filter on the AR state with the pseudo open-loop measurement z_k = e_k + u_{k−d};
+/// u_k = C A^d x̂_{k|k} (the minimum-variance prediction of φ_{k+d}) [Kulcsár et al. 2006,
+/// Opt. Express 14, 7464; Correia et al. 2010]. Steady-state gain from the filter DARE.
+fn lqg_state_space(model: &ArModel, noise_var: f64, d: usize) -> Result<StateSpace> {
+    if !(noise_var.is_finite() && noise_var > 0.0) {
+        return Err(Error::invalid(
+            "noise_var",
+            noise_var,
+            "measurement-noise variance must be finite and > 0",
+        ));
+    }
+    if model.coefs.iter().any(|c| !c.is_finite()) || !(model.noise_var.is_finite() && model.noise_var > 0.0) {
+        return Err(Error::invalid(
+            "model",
+            format!("{model:?}"),
+            "AR coefficients finite, innovation variance > 0",
+        ));
+    }
+    let (m, a) = ar_state(model);
+    // Filter DARE: P = A P Aᵀ − A P Cᵀ (C P Cᵀ + R)⁻¹ C P Aᵀ + Q, as the control DARE of (Aᵀ, Cᵀ).
+    let mut q = vec![0.0; m * m];
+    q[0] = model.noise_var;
+    let cvec: Vec<f64> = (0..m).map(|i| if i == 0 { 1.0 } else { 0.0 }).collect();
+    let p = solve_dare(&transpose(&a, m, m), &cvec, &q, &[noise_var], m, 1)?;
+    // M = P Cᵀ / (C P Cᵀ + R)
+    let s = p[0] + noise_var;
+    let mgain: Vec<f64> = (0..m).map(|i| p[i * m] / s).collect();
+    // K = C A^d
+    let mut ad = (0..m * m)
+        .map(|i| if i % (m + 1) == 0 { 1.0 } else { 0.0 })
+        .collect::<Vec<f64>>();
+    for _ in 0..d {
+        ad = matmul(&ad, &a, m, m, m);
+    }
+    let kvec: Vec<f64> = (0..m).map(|j| ad[j]).collect();
+    // I − M C
+    let mut imc = vec![0.0; m * m];
+    for i in 0..m {
+        for j in 0..m {
+            imc[i * m + j] = if i == j { 1.0 } else { 0.0 } - mgain[i] * cvec[j];
+        }
+    }
+    let k_imc = matmul(&kvec, &imc, 1, m, m);
+    let km: f64 = (0..m).map(|i| kvec[i] * mgain[i]).sum();
+    let a_imc = matmul(&a, &imc, m, m, m);
+    let am = matmul(&a, &mgain, m, m, 1);
+    // State [x̂ (m), u_{k−1}, …, u_{k−d}] (m + d).
+    let n = m + d;
+    let mut ac = vec![0.0; n * n];
+    let mut bc = vec![0.0; n];
+    let mut cc = vec![0.0; n];
+    for i in 0..m {
+        for j in 0..m {
+            ac[i * n + j] = a_imc[i * m + j];
+        }
+        ac[i * n + (n - 1)] = am[i];
+        bc[i] = am[i];
+    }
+    cc[..m].copy_from_slice(&k_imc);
+    cc[n - 1] = km;
+    let dc = km;
+    // u_k goes to slot m (u_{k−1} at the next step)
+    for j in 0..n {
+        ac[m * n + j] = cc[j];
+    }
+    bc[m] = dc;
+    for i in m + 1..n {
+        ac[i * n + i - 1] = 1.0;
+    }
+    Ok(StateSpace {
+        n,
+        a: ac,
+        b: bc,
+        c: cc,
+        d: dc,
+    })
+}
+
+/// ELT mirror dynamics and the M5/M4 split [seed eqs. 2–3].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mirrors {
+    pub low_pass_hz: f64,
+    pub m4_hz: f64,
+    pub m4_damping: f64,
+    pub m5_hz: f64,
+}
+
+impl Mirrors {
+    pub fn elt(low_pass_hz: f64) -> Self {
+        Mirrors {
+            low_pass_hz,
+            m4_hz: 500.0,
+            m4_damping: 0.35,
+            m5_hz: 10.0,
+        }
+    }
+    fn check(&self) -> Result<()> {
+        positive("low_pass_hz", self.low_pass_hz)?;
+        positive("m4_hz", self.m4_hz)?;
+        positive("m5_hz", self.m5_hz)?;
+        positive("m4_damping", self.m4_damping)?;
+        Ok(())
+    }
+    /// G(s) = h_low h_M5 + (1 − h_low) h_M4.
+    fn response(&self, s: c64) -> c64 {
+        let one = c64::new(1.0, 0.0);
+        let wl = 2.0 * PI * self.low_pass_hz;
+        let w5 = 2.0 * PI * self.m5_hz;
+        let w4 = 2.0 * PI * self.m4_hz;
+        let hl = one / (one + s / wl);
+        let h5 = c64::new(w5, 0.0) / (s + w5);
+        let h4 = c64::new(w4 * w4, 0.0) / (s * s + s * (2.0 * self.m4_damping * w4) + w4 * w4);
+        hl * h5 + (one - hl) * h4
+    }
+    /// Continuous state-space (A 4×4, B, C) of G: states [low-pass, M5, M4, M4 rate].
+    fn continuous(&self) -> ([f64; 16], [f64; 4], [f64; 4]) {
+        let wl = 2.0 * PI * self.low_pass_hz;
+        let w5 = 2.0 * PI * self.m5_hz;
+        let w4 = 2.0 * PI * self.m4_hz;
+        let xi = self.m4_damping;
+        let a = [
+            -wl,
+            0.0,
+            0.0,
+            0.0, //
+            w5,
+            -w5,
+            0.0,
+            0.0, //
+            0.0,
+            0.0,
+            0.0,
+            1.0, //
+            -w4 * w4,
+            0.0,
+            -w4 * w4,
+            -2.0 * xi * w4,
+        ];
+        (a, [wl, 0.0, 0.0, w4 * w4], [0.0, 1.0, 1.0, 0.0])
+    }
+}
+
+/// Stability margins of an open-loop response, the seed's Table 1 quantities.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Margins {
+    /// Gain margin (dB) and the phase-crossover frequency (Hz); +∞ when the phase never
+    /// crosses −180° below Nyquist.
+    pub gain_db: f64,
+    pub gain_hz: f64,
+    /// Phase margin (degrees) and the gain-crossover frequency (Hz); +∞ if |h_ol| never crosses 1.
+    pub phase_deg: f64,
+    pub phase_hz: f64,
+    /// Modulus margin min |1 + h_ol| and where it occurs.
+    pub modulus: f64,
+    pub modulus_hz: f64,
+}
+
+/// A closed tip/tilt loop: controller, frame rate, total delay, optional mirror dynamics.
+#[derive(Clone, Debug)]
+pub struct Loop {
+    pub controller: Controller,
+    pub ss: StateSpace,
+    pub frame_rate_hz: f64,
+    pub delay_frames: f64,
+    pub mirrors: Option<Mirrors>,
+}
+
+impl Loop {
+    pub fn new(
+        controller: Controller,
+        frame_rate_hz: f64,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Result<Self> {
+        positive("frame_rate_hz", frame_rate_hz)?;
+        if !(delay_frames.is_finite() && delay_frames >= 0.0) {
+            return Err(Error::invalid(
+                "delay_frames",
+                delay_frames,
+                "must be finite and ≥ 0",
+            ));
+        }
+        match mirrors {
+            None => {
+                integer_delay(delay_frames).map_err(|_| {
+                    Error::invalid(
+                        "delay_frames",
+                        delay_frames,
+                        "the discrete loop needs a whole number of frames ≥ 1",
+                    )
+                })?;
+            }
+            Some(m) => {
+                m.check()?;
+                if delay_frames < 1.0 {
+                    return Err(Error::invalid(
+                        "delay_frames",
+                        delay_frames,
+                        "the hybrid loop needs ≥ 1 frame (WFS integration + DAC hold make 1 frame)",
+                    ));
+                }
+            }
+        }
+        let ss = controller.state_space(frame_rate_hz, delay_frames)?;
+        Ok(Loop {
+            controller,
+            ss,
+            frame_rate_hz,
+            delay_frames,
+            mirrors,
+        })
+    }
+
+    fn period(&self) -> f64 {
+        1.0 / self.frame_rate_hz
+    }
+
+    /// (h_ol, h_wfs) at frequency f (Hz).
+    fn responses(&self, f: f64) -> (c64, c64) {
+        let t = self.period();
+        let w = 2.0 * PI * f;
+        let z = c64::new(0.0, w * t).exp();
+        let c = self.ss.freq(z);
+        match self.mirrors {
+            None => (
+                c * c64::new(0.0, -w * t * self.delay_frames).exp(),
+                c64::new(1.0, 0.0),
+            ),
+            Some(m) => {
+                let s = c64::new(0.0, w);
+                let zoh = if f == 0.0 {
+                    c64::new(1.0, 0.0)
+                } else {
+                    (c64::new(1.0, 0.0) - (-s * t).exp()) / (s * t)
+                };
+                let lag = (-s * ((self.delay_frames - 1.0) * t)).exp();
+                (zoh * zoh * lag * c * m.response(s), zoh)
+            }
+        }
+    }
+
+    pub fn open_loop(&self, f: f64) -> c64 {
+        self.responses(f).0
+    }
+    /// Rejection transfer function 1/(1 + h_ol) (complex).
+    pub fn rtf(&self, f: f64) -> c64 {
+        c64::new(1.0, 0.0) / (c64::new(1.0, 0.0) + self.open_loop(f))
+    }
+    /// Noise transfer function (h_ol/h_wfs)/(1 + h_ol) (complex).
+    pub fn ntf(&self, f: f64) -> c64 {
+        let (h, wfs) = self.responses(f);
+        (h / wfs) / (c64::new(1.0, 0.0) + h)
+    }
+
+    /// 2T ∫_0^{1/2T} |NTF|² dν by 32-point Gauss–Legendre on 256 panels (the integrand is
+    /// smooth for stable loops; accuracy ~1e-12 against the closed forms).
+    pub fn noise_propagation(&self) -> Result<f64> {
+        self.require_stable()?;
+        let fs = self.frame_rate_hz;
+        let (gx, gw) = crate::special::gauss_legendre(32);
+        let panels = 256;
+        let h = 0.5 * fs / panels as f64;
+        let mut acc = 0.0;
+        for p in 0..panels {
+            let a = p as f64 * h;
+            for (u, w) in gx.iter().zip(&gw) {
+                let f = a + 0.5 * h * (u + 1.0);
+                acc += 0.5 * h * w * self.ntf(f).norm_sqr();
+            }
+        }
+        Ok(2.0 / fs * acc)
+    }
+
+    /// ∫ |RTF|² PSD dν over the PSD's grid (trapezoid).
+    pub fn residual_variance(&self, f_hz: &[f64], psd: &[f64]) -> Result<f64> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        self.require_stable()?;
+        let w: Vec<f64> = f_hz
+            .iter()
+            .zip(psd)
+            .map(|(&f, &p)| p * self.rtf(f).norm_sqr())
+            .collect();
+        Ok(crate::psd::integrate(f_hz, &w))
+    }
+
+    fn require_stable(&self) -> Result<()> {
+        if self.is_stable()? {
+            Ok(())
+        } else {
+            let worst = self
+                .closed_loop_poles()?
+                .iter()
+                .map(|p| p.norm())
+                .fold(0.0, f64::max);
+            Err(Error::invalid(
+                "loop",
+                format!(
+                    "{} at {} Hz, delay {} frames",
+                    self.controller.name(),
+                    self.frame_rate_hz,
+                    self.delay_frames
+                ),
+                format!("the closed loop is unstable (largest pole modulus {worst:.6}); no residual exists"),
+            ))
+        }
+    }
+
+    pub fn is_stable(&self) -> Result<bool> {
+        Ok(self.closed_loop_poles()?.iter().all(|p| p.norm() < 1.0 - 1e-12))
+    }
+
+    /// Closed-loop poles (z-plane) of the sampled loop.
+    pub fn closed_loop_poles(&self) -> Result<Vec<c64>> {
+        let sys = self.closed_loop_matrix()?;
+        let n = sys.n;
+        let m = faer::Mat::<f64>::from_fn(n, n, |i, j| sys.a[i * n + j]);
+        m.eigenvalues().map_err(|e| {
+            Error::invalid(
+                "loop",
+                "closed-loop matrix",
+                format!("eigenvalue computation failed: {e:?}"),
+            )
+        })
+    }
+
+    /// Closed-loop discrete system driven by (φ̄_k, η_k): state S, S' = A S + B_φ φ̄ + B_η η,
+    /// residual r_k = φ̄_k − (correction averaged over frame k) = c_r·S + φ̄_k, u_k = c_u·S + d_u e_k.
+    fn closed_loop_matrix(&self) -> Result<ClosedLoop> {
+        let ss = &self.ss;
+        let nc = ss.n;
+        match self.mirrors {
+            None => {
+                let d = self.delay_frames.round() as usize;
+                // State [xc (nc), u_{k−1} … u_{k−d} (d)]; e_k = φ_k + η_k − u_{k−d}.
+                let n = nc + d;
+                let mut a = vec![0.0; n * n];
+                let mut b = vec![0.0; n];
+                let last = n - 1;
+                for i in 0..nc {
+                    for j in 0..nc {
+                        a[i * n + j] = ss.a[i * nc + j];
+                    }
+                    a[i * n + last] -= ss.b[i];
+                    b[i] = ss.b[i];
+                }
+                // slot nc holds u_k = Cc xc + Dc e_k
+                for j in 0..nc {
+                    a[nc * n + j] = ss.c[j];
+                }
+                a[nc * n + last] -= ss.d;
+                b[nc] = ss.d;
+                for i in nc + 1..n {
+                    a[i * n + i - 1] = 1.0;
+                }
+                let mut corr = vec![0.0; n];
+                corr[last] = 1.0; // correction applied at k is u_{k−d}
+                Ok(ClosedLoop { n, a, b, corr })
+            }
+            Some(mirrors) => self.hybrid_closed_loop(&mirrors),
+        }
+    }
+
+    fn hybrid_closed_loop(&self, mirrors: &Mirrors) -> Result<ClosedLoop> {
+        let ss = &self.ss;
+        let nc = ss.n;
+        let t = self.period();
+        let tau = (self.delay_frames - 1.0) * t;
+        let nd = (tau / t + 1e-12).floor() as usize;
+        let tf = (tau - nd as f64 * t).max(0.0);
+        let (ac, bc, cc) = mirrors.continuous();
+        let np = 4;
+        // Sub-interval maps (Φ, Γ, Ψ, Λ) for durations tf (old input) and T − tf (new input).
+        let seg = |h: f64| -> ([f64; 16], [f64; 4], [f64; 4], f64) {
+            // augmented [[A, B, 0], [0, 0, 0], [C, 0, 0]] of size 6
+            let mut mm = [0.0; 36];
+            for i in 0..4 {
+                for j in 0..4 {
+                    mm[i * 6 + j] = ac[i * 4 + j] * h;
+                }
+                mm[i * 6 + 4] = bc[i] * h;
+                mm[5 * 6 + i] = cc[i] * h;
+            }
+            let e = expm6(&mm);
+            let mut phi = [0.0; 16];
+            let mut gam = [0.0; 4];
+            let mut psi = [0.0; 4];
+            for i in 0..4 {
+                for j in 0..4 {
+                    phi[i * 4 + j] = e[i * 6 + j];
+                }
+                gam[i] = e[i * 6 + 4];
+                psi[i] = e[5 * 6 + i];
+            }
+            (phi, gam, psi, e[5 * 6 + 4])
+        };
+        let (pa, ga, sa, la) = seg(tf);
+        let (pb, gb, sb, lb) = seg(t - tf);
+        let mut phi = [0.0; 16];
+        let mut g1 = [0.0; 4];
+        let mut psi = [0.0; 4];
+        let mut l1 = la;
+        for i in 0..4 {
+            for j in 0..4 {
+                let mut v = 0.0;
+                for k in 0..4 {
+                    v += pb[i * 4 + k] * pa[k * 4 + j];
+                }
+                phi[i * 4 + j] = v;
+            }
+            let mut v = 0.0;
+            for k in 0..4 {
+                v += pb[i * 4 + k] * ga[k];
+            }
+            g1[i] = v;
+            let mut w = sa[i];
+            for k in 0..4 {
+                w += sb[k] * pa[k * 4 + i];
+            }
+            psi[i] = w;
+            l1 += sb[i] * ga[i];
+        }
+        let g2 = gb;
+        let l2 = lb;
+        // State S = [X (4), z (1) = ∫ correction over the last frame, xc (nc), H (nd + 1)] with
+        // H = [u_{k−1}, …, u_{k−nd−1}]. Step: e = φ̄ + η − z/T; u = Cc xc + Dc e;
+        // new input (held from kT + tf) = u_{k−nd} (= u_k when nd = 0), old = u_{k−nd−1}.
+        let nh = nd + 1;
+        let n = np + 1 + nc + nh;
+        let (iz, ic, ih) = (np, np + 1, np + 1 + nc);
+        let mut a = vec![0.0; n * n];
+        let mut b = vec![0.0; n];
+        // u_k as a row over S plus coefficient on the exogenous e-input (φ̄ + η)
+        let mut urow = vec![0.0; n];
+        urow[ic..ic + nc].copy_from_slice(&ss.c);
+        urow[iz] = -ss.d / t;
+        let ud = ss.d;
+        // rows expressing the "new" and "old" inputs
+        let (new_row, new_d): (Vec<f64>, f64) = if nd == 0 {
+            (urow.clone(), ud)
+        } else {
+            let mut r = vec![0.0; n];
+            r[ih + nd - 1] = 1.0;
+            (r, 0.0)
+        };
+        let mut old_row = vec![0.0; n];
+        old_row[ih + nd] = 1.0;
+        // X' = Φ X + Γ1 old + Γ2 new ; z' = Ψ X + Λ1 old + Λ2 new
+        for i in 0..4 {
+            for j in 0..4 {
+                a[i * n + j] = phi[i * 4 + j];
+            }
+            for j in 0..n {
+                a[i * n + j] += g1[i] * old_row[j] + g2[i] * new_row[j];
+            }
+            b[i] = g2[i] * new_d;
+        }
+        for j in 0..4 {
+            a[iz * n + j] = psi[j];
+        }
+        for j in 0..n {
+            a[iz * n + j] += l1 * old_row[j] + l2 * new_row[j];
+        }
+        b[iz] = l2 * new_d;
+        // controller: xc' = Ac xc + Bc e, e = φ̄ + η − z/T
+        for i in 0..nc {
+            for j in 0..nc {
+                a[(ic + i) * n + ic + j] = ss.a[i * nc + j];
+            }
+            a[(ic + i) * n + iz] = -ss.b[i] / t;
+            b[ic + i] = ss.b[i];
+        }
+        // history: H'[0] = u_k, H'[i] = H[i−1]
+        for j in 0..n {
+            a[ih * n + j] = urow[j];
+        }
+        b[ih] = ud;
+        for i in 1..nh {
+            a[(ih + i) * n + ih + i - 1] = 1.0;
+        }
+        let mut corr = vec![0.0; n];
+        corr[iz] = 1.0 / t;
+        Ok(ClosedLoop { n, a, b, corr })
+    }
+
+    /// Time-domain simulation: `disturbance` are frame-averaged values φ̄_k, `noise` the
+    /// measurement noise η_k (same length). Returns (residual r_k = φ̄_k − correction_k,
+    /// command u_k). The loop starts at rest.
+    pub fn simulate(&self, disturbance: &[f64], noise: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        if disturbance.len() != noise.len() {
+            return Err(Error::invalid(
+                "noise",
+                format!("{} samples", noise.len()),
+                format!("must match the disturbance ({} samples)", disturbance.len()),
+            ));
+        }
+        for (name, v) in [("disturbance", disturbance), ("noise", noise)] {
+            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::invalid(
+                    format!("{name}[{i}]"),
+                    v[i],
+                    "samples must be finite",
+                ));
+            }
+        }
+        let cl = self.closed_loop_matrix()?;
+        let n = cl.n;
+        let mut s = vec![0.0; n];
+        let mut next = vec![0.0; n];
+        let mut res = Vec::with_capacity(disturbance.len());
+        let mut cmd = Vec::with_capacity(disturbance.len());
+        let uslot = match self.mirrors {
+            None => self.ss.n,
+            Some(_) => 4 + 1 + self.ss.n,
+        };
+        for (&phi, &eta) in disturbance.iter().zip(noise) {
+            let corr: f64 = cl.corr.iter().zip(&s).map(|(c, x)| c * x).sum();
+            res.push(phi - corr);
+            let e = phi + eta;
+            for i in 0..n {
+                let mut v = cl.b[i] * e;
+                let row = &cl.a[i * n..(i + 1) * n];
+                for j in 0..n {
+                    v += row[j] * s[j];
+                }
+                next[i] = v;
+            }
+            std::mem::swap(&mut s, &mut next);
+            cmd.push(s[uslot]);
+        }
+        Ok((res, cmd))
+    }
+
+    /// Gain, phase and modulus margins from the open-loop response on (0, f_s/2], located on a
+    /// dense logarithmic grid and refined by bisection.
+    pub fn margins(&self) -> Result<Margins> {
+        let fs = self.frame_rate_hz;
+        let fmax = 0.5 * fs;
+        let n = 20000;
+        let fmin = fmax * 1e-6;
+        let grid: Vec<f64> = (0..=n)
+            .map(|i| fmin * (fmax / fmin).powf(i as f64 / n as f64))
+            .collect();
+        let h: Vec<c64> = grid.iter().map(|&f| self.open_loop(f)).collect();
+        // unwrap phase
+        let mut ph = vec![0.0; h.len()];
+        ph[0] = h[0].arg();
+        for i in 1..h.len() {
+            let mut p = h[i].arg();
+            while p - ph[i - 1] > PI {
+                p -= 2.0 * PI;
+            }
+            while p - ph[i - 1] < -PI {
+                p += 2.0 * PI;
+            }
+            ph[i] = p;
+        }
+        let mut gm = (f64::INFINITY, f64::NAN);
+        let mut pm = (f64::INFINITY, f64::NAN);
+        for i in 0..h.len() - 1 {
+            // phase crossings of −180° (mod 360°)
+            let k0 = ((ph[i] + PI) / (2.0 * PI)).floor();
+            let k1 = ((ph[i + 1] + PI) / (2.0 * PI)).floor();
+            if k0 != k1 {
+                let target = -PI + 2.0 * PI * k0.max(k1);
+                let f = bisect(grid[i], grid[i + 1], |f| {
+                    self.unwrapped_phase_near(f, ph[i]) - target
+                });
+                let g = -20.0 * self.open_loop(f).norm().log10();
+                if g.abs() < gm.0.abs() || gm.0.is_infinite() {
+                    gm = (g, f);
+                }
+            }
+            let (m0, m1) = (h[i].norm() - 1.0, h[i + 1].norm() - 1.0);
+            if m0 == 0.0 || m0 * m1 < 0.0 {
+                let f = bisect(grid[i], grid[i + 1], |f| self.open_loop(f).norm() - 1.0);
+                let p = self.unwrapped_phase_near(f, ph[i]);
+                // margin = distance of the phase to the nearest −180° (mod 360°)
+                let mut marg = (p + PI).rem_euclid(2.0 * PI);
+                if marg > PI {
+                    marg -= 2.0 * PI;
+                }
+                let deg = marg.to_degrees();
+                if deg.abs() < pm.0.abs() || pm.0.is_infinite() {
+                    pm = (deg, f);
+                }
+            }
+        }
+        let (mut mm, mut mf) = (f64::INFINITY, f64::NAN);
+        for (i, hv) in h.iter().enumerate() {
+            let d = (c64::new(1.0, 0.0) + hv).norm();
+            if d < mm {
+                mm = d;
+                mf = grid[i];
+            }
+        }
+        Ok(Margins {
+            gain_db: gm.0,
+            gain_hz: gm.1,
+            phase_deg: pm.0,
+            phase_hz: pm.1,
+            modulus: mm,
+            modulus_hz: mf,
+        })
+    }
+
+    fn unwrapped_phase_near(&self, f: f64, reference: f64) -> f64 {
+        let mut p = self.open_loop(f).arg();
+        while p - reference > PI {
+            p -= 2.0 * PI;
+        }
+        while p - reference < -PI {
+            p += 2.0 * PI;
+        }
+        p
+    }
+}
+
+struct ClosedLoop {
+    n: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    /// correction averaged over the current frame = corr·S
+    corr: Vec<f64>,
+}
+
+fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
+    let fa0 = f(a);
+    let mut fa = fa0;
+    for _ in 0..80 {
+        let m = 0.5 * (a + b);
+        let fm = f(m);
+        if fm == 0.0 {
+            return m;
+        }
+        if (fm < 0.0) == (fa < 0.0) {
+            a = m;
+            fa = fm;
+        } else {
+            b = m;
+        }
+    }
+    0.5 * (a + b)
+}
+
+/// Matrix exponential of a 6×6 matrix: scaling and squaring with a degree-18 Taylor series
+/// (the scaled norm is ≤ 0.5, so the truncation error is below 1e-17) [Moler & Van Loan 2003].
+fn expm6(m: &[f64; 36]) -> [f64; 36] {
+    let norm = (0..6)
+        .map(|i| (0..6).map(|j| m[i * 6 + j].abs()).sum::<f64>())
+        .fold(0.0, f64::max);
+    let mut s = 0;
+    let mut scale = 1.0;
+    while norm * scale > 0.5 {
+        scale *= 0.5;
+        s += 1;
+    }
+    let a: Vec<f64> = m.iter().map(|v| v * scale).collect();
+    let mut result = [0.0; 36];
+    let mut term = [0.0; 36];
+    for i in 0..6 {
+        result[i * 7] = 1.0;
+        term[i * 7] = 1.0;
+    }
+    for k in 1..=18 {
+        let mut next = [0.0; 36];
+        for i in 0..6 {
+            for l in 0..6 {
+                let v = term[i * 6 + l];
+                if v != 0.0 {
+                    for j in 0..6 {
+                        next[i * 6 + j] += v * a[l * 6 + j];
+                    }
+                }
+            }
+        }
+        for v in next.iter_mut() {
+            *v /= k as f64;
+        }
+        for i in 0..36 {
+            result[i] += next[i];
+        }
+        term = next;
+    }
+    for _ in 0..s {
+        let mut sq = [0.0; 36];
+        for i in 0..6 {
+            for l in 0..6 {
+                let v = result[i * 6 + l];
+                for j in 0..6 {
+                    sq[i * 6 + j] += v * result[l * 6 + j];
+                }
+            }
+        }
+        result = sq;
+    }
+    result
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn integrator(g: f64, d: f64) -> Loop {
+        Loop::new(Controller::Integrator { gain: g, leak: 0.0 }, 500.0, d, None).unwrap()
+    }
+
+    #[test]
+    fn integrator_noise_propagation_closed_forms() {
+        for g in [0.1, 0.3, 0.5, 0.8] {
+            let npc = integrator(g, 2.0).noise_propagation().unwrap();
+            let expect = g * (1.0 + g) / ((1.0 - g) * (2.0 + g));
+            assert!((npc / expect - 1.0).abs() < 1e-9, "g={g}: {npc} vs {expect}");
+        }
+        for g in [0.2, 0.9, 1.5] {
+            let npc = integrator(g, 1.0).noise_propagation().unwrap();
+            assert!((npc / (g / (2.0 - g)) - 1.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn integrator_stability_limits() {
+        assert!(integrator(0.99, 2.0).is_stable().unwrap());
+        assert!(!integrator(1.01, 2.0).is_stable().unwrap());
+        assert!(integrator(1.99, 1.0).is_stable().unwrap());
+        assert!(!integrator(2.01, 1.0).is_stable().unwrap());
+        assert!(integrator(1.5, 2.0).noise_propagation().is_err());
+    }
+
+    #[test]
+    fn integrator_gain_margin_is_one_over_g() {
+        for g in [0.2, 0.5] {
+            let m = integrator(g, 2.0).margins().unwrap();
+            assert!((m.gain_db - 20.0 * (1.0 / g).log10()).abs() < 1e-6, "{m:?}");
+        }
+    }
+
+    #[test]
+    fn expm_matches_closed_form_rotation() {
+        // exp([[0, w],[−w, 0]]) = [[cos w, sin w], [−sin w, cos w]]
+        let mut m = [0.0; 36];
+        m[1] = 3.0;
+        m[6] = -3.0;
+        let e = expm6(&m);
+        assert!((e[0] - 3f64.cos()).abs() < 1e-13 && (e[1] - 3f64.sin()).abs() < 1e-13);
+        assert!((e[14] - 1.0).abs() < 1e-15);
+    }
+}

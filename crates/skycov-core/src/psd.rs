@@ -1,0 +1,249 @@
+//! Temporal power spectral densities of tip/tilt disturbances.
+//!
+//! All PSDs here are one-sided, in Hz, for the tilt angle per axis in mas² / Hz (a Zernike tilt
+//! coefficient a in metres of OPD is the angle 4a/D radians, docs/conventions.md).
+//!
+//! Turbulence (frozen flow, Conan, Rousset & Madec 1995, JOSA A 12, 1559): layer l moves with
+//! speed v_l towards ê_l, so a_j(t) has the two-sided PSD
+//!   S_j(ν) = Σ_l (w_l / v_l) ∫ df_⊥ W(f) |M_j(f)|²,  f = (ν/v_l) ê_l + f_⊥ ê_⊥,
+//! which integrates over ν to ⟨a_j²⟩ (Parseval; tested against the covariance core). Layers
+//! without wind (v = 0) contribute a static tilt, which has no temporal PSD and is reported
+//! apart ([`TurbulenceTilt::static_variance_mas2`]).
+//!
+//! Vibrations: a damped resonance driven by white noise, PSD ∝ 1/((ν0² − ν²)² + (2ξν0ν)²),
+//! normalised to the requested rms [Correia, Véran & Herriot 2012, JOSA A 29, 185].
+
+use crate::atmosphere::{Atmosphere, Telescope, LAMBDA_REF_M, RAD_TO_MAS};
+use crate::error::{positive, Error, Result};
+use crate::special::{bessel_j_all, gauss_legendre, BESSEL_MAX_ORDER};
+use rayon::prelude::*;
+use std::f64::consts::PI;
+
+/// Tip (x) and tilt (y) temporal PSDs of the turbulence on axis.
+#[derive(Clone, Debug)]
+pub struct TurbulenceTilt {
+    pub tip: Vec<f64>,
+    pub tilt: Vec<f64>,
+    /// Variance (mas², per axis) of layers with zero wind speed: frozen, no temporal content.
+    pub static_variance_mas2: f64,
+}
+
+/// One-sided tip/tilt PSDs (mas²/Hz) of the frozen-flow turbulence at frequencies `f_hz` > 0.
+pub fn turbulence_tilt(atm: &Atmosphere, tel: &Telescope, f_hz: &[f64]) -> Result<TurbulenceTilt> {
+    for (i, &f) in f_hz.iter().enumerate() {
+        if !(f.is_finite() && f > 0.0) {
+            return Err(Error::invalid(
+                format!("f_hz[{i}]"),
+                f,
+                "temporal frequencies must be finite and > 0 Hz",
+            ));
+        }
+    }
+    let d = tel.diameter_m;
+    let k_opd = LAMBDA_REF_M / (2.0 * PI);
+    let to_mas2 = (4.0 / d * RAD_TO_MAS).powi(2) * k_opd * k_opd;
+    let inv_l0_sq = if atm.l0_m().is_finite() {
+        1.0 / atm.l0_m().powi(2)
+    } else {
+        0.0
+    };
+    let psd = |f2: f64| atm.phase_psd_sq(f2);
+    let moving: Vec<(f64, f64, f64)> = atm
+        .layers()
+        .iter()
+        .filter(|l| l.weight > 0.0 && l.wind_speed_mps > 0.0)
+        .map(|l| (l.weight, l.wind_speed_mps, l.wind_dir_rad))
+        .collect();
+    let (gx, gw) = gauss_legendre(16);
+    let out: Vec<(f64, f64)> = f_hz
+        .par_iter()
+        .map(|&nu| {
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for &(w, v, dir) in &moving {
+                let fpar = nu / v;
+                let (c, s) = (dir.cos(), dir.sin());
+                // ∫ over f_⊥ ∈ (−∞, ∞) as ∫_0^∞ of the sum at ±f_⊥.
+                let scale = (fpar * fpar + inv_l0_sq).sqrt();
+                let (ix, iy) = perpendicular_integral(fpar, scale, d, c, s, &psd, &gx, &gw);
+                // two-sided → one-sided: × 2
+                sx += 2.0 * w / v * ix;
+                sy += 2.0 * w / v * iy;
+            }
+            (sx * to_mas2, sy * to_mas2)
+        })
+        .collect();
+    let static_w: f64 = atm
+        .layers()
+        .iter()
+        .filter(|l| l.weight > 0.0 && l.wind_speed_mps == 0.0)
+        .map(|l| l.weight)
+        .sum();
+    let static_variance_mas2 = if static_w > 0.0 {
+        let model = crate::covariance::CovarianceModel::new(atm, tel, &[2], f64::INFINITY, f64::INFINITY)?;
+        let mut v = [0.0];
+        model.block_exact(0.0, 0.0, &mut v)?;
+        v[0] * (4.0 / d * RAD_TO_MAS).powi(2) * static_w
+    } else {
+        0.0
+    };
+    Ok(TurbulenceTilt {
+        tip: out.iter().map(|o| o.0).collect(),
+        tilt: out.iter().map(|o| o.1).collect(),
+        static_variance_mas2,
+    })
+}
+
+/// ∫_{−∞}^{∞} df_⊥ W(f) |M_2|², |M_3|² (rad² m² units of W) for f = f_par ê + f_⊥ ê_⊥, where ê
+/// has direction (c, s). |M_2|² = 4 (f_x/|f|)² B_1(π|f|D)², B_1(x) = 2J_2(x)/x.
+#[allow(clippy::too_many_arguments)]
+fn perpendicular_integral(
+    fpar: f64,
+    scale: f64,
+    d: f64,
+    c: f64,
+    s: f64,
+    psd: &dyn Fn(f64) -> f64,
+    gx: &[f64],
+    gw: &[f64],
+) -> (f64, f64) {
+    let mut jb = [0.0; BESSEL_MAX_ORDER + 1];
+    // Past x = πfD = X_MEAN the squared Bessel function is replaced by its mean 1/(πx) (DLMF
+    // 10.17.3: J_2(x)² = (1 + sin 2x)/(πx) + O(x⁻²)): its oscillation averages out over the
+    // smooth envelope, and high temporal frequencies (|f| ≥ ν/v) would otherwise need
+    // thousands of panels. The PSD there is ~1e-6 of its peak.
+    const X_MEAN: f64 = 80.0;
+    let mut eval = |fp: f64| -> (f64, f64) {
+        let f2 = fpar * fpar + fp * fp;
+        let f = f2.sqrt();
+        let x = PI * f * d;
+        let b2 = if x > X_MEAN {
+            4.0 / (PI * x * x * x)
+        } else {
+            bessel_j_all(x, 2, &mut jb);
+            let b = 2.0 * jb[2] / x;
+            b * b
+        };
+        let common = psd(f2) * 4.0 * b2 / f2;
+        let mut sx = 0.0;
+        let mut sy = 0.0;
+        for sign in [1.0, -1.0] {
+            let fperp = sign * fp;
+            // f = fpar (c, s) + fperp (−s, c)
+            let fx = fpar * c - fperp * s;
+            let fy = fpar * s + fperp * c;
+            sx += common * fx * fx;
+            sy += common * fy * fy;
+        }
+        (sx, sy)
+    };
+    // Panels in f_⊥: doubling from scale/64 (resolves the peak of width ~scale at f_⊥ = 0),
+    // limited to steps of 1/D (half a period of J2²) while x < X_MEAN, up to 40 × the larger of
+    // f_par and 10/(πD), beyond which the |f|^{-20/3} tail is below 1e-9.
+    let f_osc = X_MEAN / (PI * d);
+    let f_a = if fpar < f_osc {
+        (f_osc * f_osc - fpar * fpar).sqrt()
+    } else {
+        0.0
+    };
+    let f_end = 40.0 * fpar.max(10.0 / (PI * d));
+    let step = 1.0 / d;
+    let mut cuts = vec![0.0];
+    let mut cur: f64 = 0.0;
+    while cur < f_end {
+        let grow = cur.max(scale / 64.0);
+        let mut next = cur + grow;
+        if cur < f_a {
+            next = next.min(cur + step).min(f_a.max(cur + 1e-300));
+        }
+        cur = next.min(f_end);
+        cuts.push(cur);
+    }
+    let (mut ix, mut iy) = (0.0, 0.0);
+    for w in cuts.windows(2) {
+        let (a, bb) = (w[0], w[1]);
+        let h = 0.5 * (bb - a);
+        for (u, wu) in gx.iter().zip(gw) {
+            let (vx, vy) = eval(a + h * (u + 1.0));
+            ix += h * wu * vx;
+            iy += h * wu * vy;
+        }
+    }
+    (ix, iy)
+}
+
+/// One-sided PSD (mas²/Hz) of a damped vibration of rms `rms_mas` at `f0_hz` with damping
+/// ratio `damping`, normalised numerically so that ∫_0^∞ PSD = rms² exactly:
+/// for a second-order resonance driven by white noise ∫_0^∞ dν/((ν0²−ν²)² + (2ξν0ν)²) = π/(4ξν0³)
+/// (closed form of the response variance of a damped oscillator).
+pub fn vibration(f_hz: &[f64], f0_hz: f64, rms_mas: f64, damping: f64) -> Result<Vec<f64>> {
+    positive("f0_hz", f0_hz)?;
+    if !(rms_mas.is_finite() && rms_mas >= 0.0) {
+        return Err(Error::invalid("rms_mas", rms_mas, "must be finite and ≥ 0"));
+    }
+    if !(damping.is_finite() && damping > 0.0 && damping < 1.0) {
+        return Err(Error::invalid(
+            "damping",
+            damping,
+            "damping ratio must be in (0, 1)",
+        ));
+    }
+    let norm = 4.0 * damping * f0_hz.powi(3) / PI;
+    Ok(f_hz
+        .iter()
+        .map(|&f| {
+            let a = f0_hz * f0_hz - f * f;
+            let b = 2.0 * damping * f0_hz * f;
+            rms_mas * rms_mas * norm / (a * a + b * b)
+        })
+        .collect())
+}
+
+/// Validate a tabulated PSD: strictly increasing finite frequencies > 0, finite values ≥ 0.
+pub fn check_psd(name: &str, f_hz: &[f64], psd: &[f64]) -> Result<()> {
+    if f_hz.len() != psd.len() {
+        return Err(Error::invalid(
+            name,
+            format!("{} values", psd.len()),
+            format!("must match the {} frequencies", f_hz.len()),
+        ));
+    }
+    if f_hz.len() < 2 {
+        return Err(Error::invalid(
+            "f_hz",
+            format!("{} values", f_hz.len()),
+            "a PSD needs at least 2 frequencies",
+        ));
+    }
+    for i in 0..f_hz.len() {
+        if !(f_hz[i].is_finite() && f_hz[i] >= 0.0) {
+            return Err(Error::invalid(
+                format!("f_hz[{i}]"),
+                f_hz[i],
+                "frequencies must be finite and ≥ 0 Hz",
+            ));
+        }
+        if i > 0 && f_hz[i] <= f_hz[i - 1] {
+            return Err(Error::invalid(
+                format!("f_hz[{i}]"),
+                f_hz[i],
+                format!("frequencies must increase strictly (previous {})", f_hz[i - 1]),
+            ));
+        }
+        if !(psd[i].is_finite() && psd[i] >= 0.0) {
+            return Err(Error::invalid(
+                format!("{name}[{i}]"),
+                psd[i],
+                "PSD values must be finite and ≥ 0",
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Trapezoid integral of a tabulated PSD.
+pub fn integrate(f_hz: &[f64], psd: &[f64]) -> f64 {
+    f_hz.windows(2)
+        .zip(psd.windows(2))
+        .map(|(f, p)| 0.5 * (f[1] - f[0]) * (p[0] + p[1]))
+        .sum()
+}

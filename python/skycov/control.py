@@ -1,0 +1,202 @@
+"""Tip/tilt loops and controllers (seed §2.1, §3; formulas and sources in
+crates/skycov-core/src/control.rs and docs/controllers.md).
+
+A :class:`Loop` joins a controller, a frame rate and a total loop delay (frames), and either
+the plain **discrete** loop (h_ol = z^-d C(z); the textbook closed forms hold) or the
+**hybrid** loop with ELT mirror dynamics (``mirrors=EltM4M5()``; WFS integration, DAC hold,
+latency (d − 1) frames, M4, M5 and the M5/M4 low-pass split of seed eq. 1).
+
+    from skycov import control
+    loop = control.Loop(control.Integrator(gain=0.4), frame_rate_hz=500.0, delay_frames=2)
+    loop.noise_propagation(), loop.margins().gain_db
+
+Signals are in any consistent unit (mas for tilt); PSDs one-sided in units²/Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _core
+
+
+def _f(f_hz) -> np.ndarray:
+    f = np.ascontiguousarray(np.ravel(f_hz), dtype=float)
+    if not np.all(np.isfinite(f)) or np.any(f < 0):
+        raise ValueError("invalid f_hz: frequencies must be finite and ≥ 0 Hz")
+    return f
+
+
+@dataclass(frozen=True)
+class Integrator:
+    """u_k = (1 − leak) u_{k−1} + gain·e_k."""
+
+    gain: float
+    leak: float = 0.0
+
+    def _spec(self):
+        return "integrator", [float(self.gain), float(self.leak)]
+
+
+@dataclass(frozen=True)
+class DoubleIntegratorLead:
+    """g/(1 − z⁻¹)² × lead (1 + a T s)/(1 + T s), T = 1/(2π ν0 √a), Tustin pre-warped at ν0
+    (seed eq. 4; maximum phase lead asin((a − 1)/(a + 1)) at ν0)."""
+
+    gain: float
+    nu0_hz: float
+    a: float
+
+    def _spec(self):
+        return "di_lead", [float(self.gain), float(self.nu0_hz), float(self.a)]
+
+
+@dataclass(frozen=True)
+class LQG:
+    """Steady-state LQG for an AR disturbance φ_{k+1} = Σ a_i φ_{k+1−i} + v (Var v =
+    ``innovation_var``) and white measurement noise of variance ``noise_var``; Kalman gain from
+    the discrete algebraic Riccati equation (seed eqs. 5–6). Build it from a PSD with
+    :meth:`ar1` / :meth:`ar2`."""
+
+    ar_coefs: tuple[float, ...]
+    innovation_var: float
+    noise_var: float
+    identified_from: str = field(default="given", compare=False)
+
+    @classmethod
+    def fit(cls, order: int, f_hz, psd, frame_rate_hz: float, noise_var: float) -> LQG:
+        f = _f(f_hz)
+        p = np.ascontiguousarray(np.ravel(psd), dtype=float)
+        if not (math.isfinite(frame_rate_hz) and frame_rate_hz > 0):
+            raise ValueError(f"invalid frame_rate_hz = {frame_rate_hz}: must be > 0")
+        coefs, var = _core.ar_fit(f, p, 1.0 / frame_rate_hz, int(order))
+        origin = f"AR{order} Yule-Walker at {frame_rate_hz:g} Hz"
+        return cls(tuple(coefs), var, float(noise_var), identified_from=origin)
+
+    @classmethod
+    def ar1(cls, f_hz, psd, frame_rate_hz: float, noise_var: float) -> LQG:
+        """LQG with an AR1 model identified (Yule–Walker) from the disturbance PSD."""
+        return cls.fit(1, f_hz, psd, frame_rate_hz, noise_var)
+
+    @classmethod
+    def ar2(cls, f_hz, psd, frame_rate_hz: float, noise_var: float) -> LQG:
+        """LQG with an AR2 model identified (Yule–Walker) from the disturbance PSD."""
+        return cls.fit(2, f_hz, psd, frame_rate_hz, noise_var)
+
+    def _spec(self):
+        return "lqg", [float(self.noise_var), float(self.innovation_var), *map(float, self.ar_coefs)]
+
+
+@dataclass(frozen=True)
+class EltM4M5:
+    """ELT tip/tilt actuators (seed eqs. 2–3): M4 second order (500 Hz, ξ = 0.35), M5 first
+    order (10 Hz); an order-1 low-pass at ``low_pass_hz`` sends the low frequencies to M5 and
+    its complement to M4."""
+
+    low_pass_hz: float = 10.0
+    m4_hz: float = 500.0
+    m4_damping: float = 0.35
+    m5_hz: float = 10.0
+
+    def _spec(self):
+        return (float(self.low_pass_hz), float(self.m4_hz), float(self.m4_damping), float(self.m5_hz))
+
+
+@dataclass(frozen=True)
+class Margins:
+    gain_db: float
+    gain_hz: float
+    phase_deg: float
+    phase_hz: float
+    modulus: float
+    modulus_hz: float
+
+    def __str__(self) -> str:
+        return (f"GM {self.gain_db:.1f} dB @ {self.gain_hz:.1f} Hz, PM {self.phase_deg:.1f} deg @ "
+                f"{self.phase_hz:.1f} Hz, modulus margin {self.modulus:.2f}")
+
+
+class Loop:
+    """A closed tip/tilt loop.
+
+    Parameters
+    ----------
+    controller : Integrator, DoubleIntegratorLead or LQG.
+    frame_rate_hz : sampling rate of the sensor and controller.
+    delay_frames : total loop delay in frames (WFS integration + read-out/compute + hold);
+        an integer ≥ 1 for the discrete loop and for LQG, any value ≥ 1 for the hybrid loop
+        (latency = delay_frames − 1 frames, the WFS and DAC holds giving the other frame).
+    mirrors : None for the plain discrete loop, or :class:`EltM4M5`.
+    """
+
+    def __init__(self, controller, frame_rate_hz: float = 500.0, delay_frames: float = 2.0, mirrors=None):
+        kind, params = controller._spec()
+        self.controller = controller
+        self.mirrors = mirrors
+        self._core = _core.Loop(kind, params, float(frame_rate_hz), float(delay_frames),
+                                None if mirrors is None else mirrors._spec())
+        self.frame_rate_hz = float(frame_rate_hz)
+        self.delay_frames = float(delay_frames)
+
+    @property
+    def name(self) -> str:
+        return self._core.name
+
+    def open_loop(self, f_hz) -> np.ndarray:
+        """h_ol at f (complex)."""
+        return self._core.open_loop(_f(f_hz))
+
+    def rtf(self, f_hz) -> np.ndarray:
+        """Rejection transfer function 1/(1 + h_ol) (complex); |rtf|² multiplies PSDs."""
+        return self._core.rtf(_f(f_hz))
+
+    def ntf(self, f_hz) -> np.ndarray:
+        """Noise transfer function h_sys/(1 + h_ol), h_sys = h_ol/h_wfs (complex)."""
+        return self._core.ntf(_f(f_hz))
+
+    def noise_propagation(self) -> float:
+        """2T ∫_0^{1/2T} |NTF|² dν: propagated noise variance per unit measurement-noise
+        variance. Raises ValueError for an unstable loop."""
+        return self._core.noise_propagation()
+
+    def residual_variance(self, f_hz, psd) -> float:
+        """∫ |RTF|² PSD dν on the PSD's grid (trapezoid). Raises ValueError if unstable."""
+        return self._core.residual_variance(_f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float))
+
+    def margins(self) -> Margins:
+        """Gain margin (dB @ Hz), phase margin (deg @ Hz) and modulus margin min |1 + h_ol|."""
+        return Margins(*self._core.margins())
+
+    def closed_loop_poles(self) -> np.ndarray:
+        """Poles of the sampled closed loop (z-plane); for the hybrid loop from the exact
+        discretisation of the mirrors with the held, delayed command."""
+        return self._core.closed_loop_poles()
+
+    def is_stable(self) -> bool:
+        return self._core.is_stable()
+
+    def simulate(self, disturbance, noise=None) -> tuple[np.ndarray, np.ndarray]:
+        """Run the loop on frame-averaged disturbance samples (and measurement noise, default
+        zero): returns (residual, command) series of the same length, starting at rest."""
+        d = np.ascontiguousarray(np.ravel(disturbance), dtype=float)
+        n = np.zeros_like(d) if noise is None else np.ascontiguousarray(np.ravel(noise), dtype=float)
+        return self._core.simulate(d, n)
+
+    def state_space(self):
+        """Controller realisation (A, B, C, D) from measured residual to command."""
+        a, b, c, d = self._core.state_space()
+        return a, np.array(b), np.array(c), d
+
+    def __repr__(self) -> str:
+        m = "discrete" if self.mirrors is None else "ELT M4/M5"
+        return f"Loop({self.controller!r}, {self.frame_rate_hz:g} Hz, delay {self.delay_frames:g} frames, {m})"
+
+
+def solve_dare(a, b, q, r) -> np.ndarray:
+    """Stabilising solution of X = AᵀXA − AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q (Rust, doubling algorithm);
+    same convention as scipy.linalg.solve_discrete_are."""
+    arrs = [np.ascontiguousarray(np.atleast_2d(x), dtype=float) for x in (a, b, q, r)]
+    return _core.solve_dare(*arrs)

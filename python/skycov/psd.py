@@ -1,0 +1,141 @@
+"""Temporal disturbance PSDs for the tip/tilt loop (one-sided, Hz, tilt angle per axis in mas²/Hz).
+
+- :func:`turbulence_tilt` — frozen-flow tip (x) and tilt (y) of a profile, each layer with its
+  own wind speed and direction (Conan, Rousset & Madec 1995); Parseval gives the Z-tilt variance.
+- :func:`windshake_elt` — the ELT telescope wind-shake PSD (M2 wind 8 m/s, TIPTOP/MORFEO 2022
+  file, provenance in ``data/``), optionally scaled to a requested rms.
+- :func:`load_psd` — a user PSD file (CSV: frequency, x, y; units in the header).
+- :func:`vibration` — damped resonance peaks.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from . import _core
+from ._data import data_path, read_table
+from .atmosphere import Atmosphere, Telescope
+
+RAD_TO_MAS = 180.0 / math.pi * 3600e3
+_WINDSHAKE_FILE = "elt_windshake_psd_morfeo_8ms_2022.csv"
+#: Diameter used to convert the wind-shake file's Zernike nm to angle (its header: D = 38.5 m).
+WINDSHAKE_FILE_DIAMETER_M = 38.5
+
+
+def _freqs(f_hz) -> np.ndarray:
+    f = np.ascontiguousarray(np.ravel(f_hz), dtype=float)
+    if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
+        raise ValueError("invalid f_hz: frequencies must be finite and > 0 Hz")
+    return f
+
+
+def turbulence_tilt(atm: Atmosphere, tel: Telescope, f_hz) -> tuple[np.ndarray, np.ndarray]:
+    """Tip (x) and tilt (y) PSDs of the turbulence on axis, mas²/Hz one-sided at ``f_hz``.
+
+    The axes differ when the winds are not isotropic. Layers without wind add a static tilt
+    that has no temporal spectrum (:func:`turbulence_static_variance`)."""
+    (tip, tilt), _ = _core.turbulence_tilt(atm._core, tel._core, _freqs(f_hz))
+    return tip, tilt
+
+
+def turbulence_static_variance(atm: Atmosphere, tel: Telescope) -> float:
+    """Per-axis tilt variance (mas²) of the layers with zero wind speed."""
+    return _core.turbulence_tilt(atm._core, tel._core, np.array([1.0]))[1]
+
+
+def _interp_loglog(f, f0, p0):
+    """Log-log interpolation of a tabulated PSD; 0 outside the table's frequency range."""
+    out = np.zeros_like(f)
+    inside = (f >= f0[0]) & (f <= f0[-1])
+    pos = p0 > 0
+    lp = np.log(np.where(pos, p0, 1e-300))
+    out[inside] = np.exp(np.interp(np.log(f[inside]), np.log(f0), lp))
+    return out
+
+
+def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tuple[np.ndarray, np.ndarray]:
+    """ELT wind-shake tip (x) and tilt (y) PSDs in mas²/Hz at ``f_hz``.
+
+    The bundled table (0.25–250 Hz, 1000 bins) is zero outside that
+    range (it holds 173 mas rms on tilt, 7.3 mas on tip); it is interpolated linearly, which
+    preserves the table's trapezoid integrals. ``rms_mas`` rescales both axes by one
+    factor so that the rms of ``axis`` ("x", "y", "max": the larger axis, or "total":
+    √(σx² + σy²)) over the bundled band equals it — e.g. 270 mas to match the seed's figure.
+    """
+    f = _freqs(f_hz)
+    rows = read_table(data_path(_WINDSHAKE_FILE))
+    f0 = np.array([float(r["freq_Hz"]) for r in rows])
+    k = (4.0 / WINDSHAKE_FILE_DIAMETER_M * 1e-9 * RAD_TO_MAS) ** 2  # nm² of Zernike → mas²
+    px = np.array([float(r["psd_tip_nm2_per_Hz"]) for r in rows]) * k
+    py = np.array([float(r["psd_tilt_nm2_per_Hz"]) for r in rows]) * k
+    # Linear interpolation keeps the table's own trapezoid integrals (the header's rms values).
+    inside = (f >= f0[0]) & (f <= f0[-1])
+    x = np.where(inside, np.interp(f, f0, px), 0.0)
+    y = np.where(inside, np.interp(f, f0, py), 0.0)
+    if rms_mas is not None:
+        scale = _rms_scale(f0, px, py, float(rms_mas), axis)
+        x, y = x * scale, y * scale
+    return x, y
+
+
+def _rms_scale(f0, px, py, rms_mas: float, axis: str) -> float:
+    if not (math.isfinite(rms_mas) and rms_mas >= 0):
+        raise ValueError(f"invalid rms_mas = {rms_mas}: a finite rms ≥ 0 mas")
+    vx, vy = np.trapezoid(px, f0), np.trapezoid(py, f0)
+    ref = {"x": vx, "y": vy, "max": max(vx, vy), "total": vx + vy}.get(axis)
+    if ref is None:
+        raise ValueError(f"invalid axis = {axis!r}: 'x', 'y', 'max' or 'total'")
+    return rms_mas**2 / ref
+
+
+def load_psd(path: str | Path, f_hz=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A user tip/tilt PSD from CSV with header ``freq_Hz,<x>,<y>`` where the x/y column names
+    end in their unit: ``_mas2_per_Hz`` or ``_nm2_per_Hz`` (Zernike nm; then a comment line
+    ``# diameter_m = 39`` must give the D used for the angle). Returns (f, x, y) in Hz and
+    mas²/Hz, or interpolated at ``f_hz`` when given."""
+    path = Path(path)
+    diameter = None
+    with open(path, encoding="utf-8") as fh:
+        for line in fh:
+            s = line.strip()
+            if s.startswith("#") and "diameter_m" in s and "=" in s:
+                diameter = float(s.split("=", 1)[1])
+    rows = read_table(path)
+    if not rows:
+        raise ValueError(f"invalid PSD file {path}: no rows")
+    cols = list(rows[0].keys())
+    if len(cols) < 3 or not cols[0].lower().startswith("freq"):
+        raise ValueError(f"invalid PSD file {path}: needs columns frequency, x, y; has {cols}")
+    scale = []
+    for c in cols[1:3]:
+        if c.endswith("_mas2_per_Hz"):
+            scale.append(1.0)
+        elif c.endswith("_nm2_per_Hz"):
+            if diameter is None:
+                raise ValueError(f"invalid PSD file {path}: column {c} is in Zernike nm²/Hz; add '# diameter_m = …'")
+            scale.append((4.0 / diameter * 1e-9 * RAD_TO_MAS) ** 2)
+        else:
+            raise ValueError(f"invalid PSD file {path}: column {c!r} must end in _mas2_per_Hz or _nm2_per_Hz")
+    f = np.array([float(r[cols[0]]) for r in rows])
+    x = np.array([float(r[cols[1]]) for r in rows]) * scale[0]
+    y = np.array([float(r[cols[2]]) for r in rows]) * scale[1]
+    for name, v in (("x", x), ("y", y)):
+        _core.check_psd(f"{path.name}:{name}", f, v)
+    if f_hz is None:
+        return f, x, y
+    fq = _freqs(f_hz)
+    return fq, _interp_loglog(fq, f, x), _interp_loglog(fq, f, y)
+
+
+def vibration(f_hz, f0_hz: float, rms_mas: float, damping: float = 0.05) -> np.ndarray:
+    """PSD (mas²/Hz) of a damped vibration: ∝ 1/((f0² − f²)² + (2ξf0f)²), ∫_0^∞ = rms²."""
+    return _core.vibration(_freqs(f_hz), float(f0_hz), float(rms_mas), float(damping))
+
+
+def rms(f_hz, psd) -> float:
+    """√∫ PSD df (trapezoid) over the given grid."""
+    f = np.asarray(f_hz, dtype=float)
+    return float(np.sqrt(np.trapezoid(np.asarray(psd, dtype=float), f)))

@@ -1,0 +1,172 @@
+"""Loops and controllers against closed forms, python-control, scipy and time-domain runs."""
+
+import control as ct
+import numpy as np
+import pytest
+from scipy.linalg import solve_discrete_are
+
+from skycov import control
+
+FS = 500.0
+
+
+def ar2_psd(a1, a2, var, fs=FS, n=200_001):
+    """One-sided PSD of the discrete AR2 process x_{k+1} = a1 x_k + a2 x_{k-1} + v (exact:
+    2 σ² T / |e^{iω} − a1 − a2 e^{−iω}|², ω = 2πfT) on a fine grid of (0, fs/2]."""
+    f = np.linspace(0, fs / 2, n)[1:]
+    w = 2 * np.pi * f / fs
+    return f, 2 * var / fs / np.abs(np.exp(1j * w) - a1 - a2 * np.exp(-1j * w)) ** 2
+
+
+def ar2_series(a1, a2, var, n, rng):
+    x = np.zeros(n)
+    v = rng.standard_normal(n) * np.sqrt(var)
+    for k in range(2, n):
+        x[k] = a1 * x[k - 1] + a2 * x[k - 2] + v[k]
+    return x
+
+
+@pytest.mark.parametrize("g", [0.1, 0.4, 0.7, 0.95])
+def test_integrator_two_frame_delay_closed_forms(g):
+    """Discrete loop, d = 2: noise propagation g(1+g)/((1−g)(2+g)) (H2 norm of g/(z²−z+g)),
+    gain margin 1/g: to 1e-9 and 1e-6 dB."""
+    loop = control.Loop(control.Integrator(g), FS, 2)
+    assert loop.noise_propagation() == pytest.approx(g * (1 + g) / ((1 - g) * (2 + g)), rel=1e-9)
+    assert loop.margins().gain_db == pytest.approx(20 * np.log10(1 / g), abs=1e-6)
+    assert loop.is_stable()
+
+
+@pytest.mark.parametrize("g", [0.3, 1.0, 1.8])
+def test_integrator_one_frame_delay_closed_form(g):
+    """d = 1: noise propagation g/(2 − g), stable for g < 2."""
+    assert control.Loop(control.Integrator(g), FS, 1).noise_propagation() == pytest.approx(g / (2 - g), rel=1e-9)
+
+
+def test_stability_boundaries():
+    """Closed-loop poles: stable for g < 1 (d = 2) and g < 2 (d = 1); unstable loops refuse
+    to give a residual or a noise propagation."""
+    assert control.Loop(control.Integrator(0.999), FS, 2).is_stable()
+    assert not control.Loop(control.Integrator(1.001), FS, 2).is_stable()
+    assert control.Loop(control.Integrator(1.999), FS, 1).is_stable()
+    assert not control.Loop(control.Integrator(2.001), FS, 1).is_stable()
+    bad = control.Loop(control.Integrator(1.2), FS, 2)
+    with pytest.raises(ValueError, match="unstable"):
+        bad.noise_propagation()
+    f, s = ar2_psd(1.9, -0.905, 1.0)
+    with pytest.raises(ValueError, match="unstable"):
+        bad.residual_variance(f, s)
+
+
+def _python_control_loop(loop):
+    """The same open loop built in python-control from the controller's state-space and z^-d."""
+    a, b, c, d = loop.state_space()
+    dt = 1 / loop.frame_rate_hz
+    ctrl = ct.ss(a, b.reshape(-1, 1), c.reshape(1, -1), [[d]], dt) if a.size else ct.tf([d], [1], dt)
+    delay = ct.tf([1], [1] + [0] * int(loop.delay_frames), dt)
+    return ct.series(ctrl, delay)
+
+
+@pytest.mark.parametrize("ctrl", [control.Integrator(0.3), control.Integrator(0.6, leak=0.01),
+                                  control.DoubleIntegratorLead(0.05, 40.0, 8.0),
+                                  control.LQG((1.95, -0.96), 1.0, 5.0)])
+def test_margins_equal_python_control(ctrl):
+    """Gain margin (dB, Hz) and phase margin (deg, Hz) equal python-control's
+    stability_margins on the same open loop: 1e-3 dB / 1e-3 deg, 1e-3 relative in frequency."""
+    loop = control.Loop(ctrl, FS, 2)
+    assert loop.is_stable()
+    gm, pm, _sm, wpc, wgc, _wms = ct.stability_margins(_python_control_loop(loop))
+    m = loop.margins()
+    assert m.gain_db == pytest.approx(20 * np.log10(gm), abs=1e-3)
+    assert m.gain_hz == pytest.approx(wpc / (2 * np.pi), rel=1e-3)
+    assert m.phase_deg == pytest.approx(pm, abs=1e-3)
+    assert m.phase_hz == pytest.approx(wgc / (2 * np.pi), rel=1e-3)
+
+
+def test_dare_equals_scipy():
+    """Doubling solution of the discrete Riccati equation equals scipy's, for a random stable
+    case and the LQG filter equation of a near-integrator AR2 model (1e-9 relative)."""
+    rng = np.random.default_rng(3)
+    a = rng.standard_normal((4, 4)) * 0.4
+    b = rng.standard_normal((4, 2))
+    q = np.eye(4) * 0.5
+    r = np.eye(2) * 2.0
+    np.testing.assert_allclose(control.solve_dare(a, b, q, r), solve_discrete_are(a, b, q, r), rtol=1e-9, atol=1e-12)
+    a_ar = np.array([[1.999, -0.9991], [1.0, 0.0]])
+    args = (a_ar.T, np.array([[1.0], [0.0]]), np.diag([1.0, 0.0]), np.array([[3.0]]))
+    np.testing.assert_allclose(control.solve_dare(*args), solve_discrete_are(*args), rtol=1e-9)
+
+
+def test_ar_fit_recovers_an_exact_ar2():
+    """Yule–Walker on the exact AR2 PSD returns its coefficients and innovation variance."""
+    f, s = ar2_psd(1.9, -0.905, 2.5)
+    lqg = control.LQG.ar2(f, s, FS, noise_var=1.0)
+    np.testing.assert_allclose(lqg.ar_coefs, (1.9, -0.905), rtol=1e-5)
+    assert lqg.innovation_var == pytest.approx(2.5, rel=1e-4)
+
+
+def test_lqg_beats_the_best_integrator_on_an_ar2_disturbance():
+    """For an AR2 disturbance plus white noise the LQG (exact model) total error is below the
+    best integrator's (gain scanned finely): the LQG is the minimum-variance linear controller."""
+    f, s = ar2_psd(1.95, -0.955, 1.0)
+    noise = 20.0
+    best = min(
+        control.Loop(control.Integrator(g), FS, 2).residual_variance(f, s)
+        + noise * control.Loop(control.Integrator(g), FS, 2).noise_propagation()
+        for g in np.linspace(0.02, 0.95, 94)
+    )
+    lqg = control.Loop(control.LQG.ar2(f, s, FS, noise), FS, 2)
+    total = lqg.residual_variance(f, s) + noise * lqg.noise_propagation()
+    assert total < best
+    assert control.Loop(control.LQG.ar1(f, s, FS, noise), FS, 2).is_stable()
+
+
+@pytest.mark.parametrize("mirrors, tol", [(None, 0.03), (control.EltM4M5(), 0.05)])
+def test_time_domain_reproduces_frequency_domain(mirrors, tol):
+    """Long stationary runs (2¹⁷ frames): residual variance of an AR2 disturbance matches
+    ∫|RTF|²PSD and the noise-only run matches NPC·σ². Discrete loop: 3 % (statistical error of
+    the variance estimate ~1 %). Hybrid loop: 5 %, which also covers the 3 % by which the seed's
+    continuous NTF formula differs from the sampled loop's noise gain (docs/controllers.md)."""
+    rng = np.random.default_rng(11)
+    n = 2**17
+    loop = control.Loop(control.Integrator(0.4), FS, 2, mirrors=mirrors)
+    x = ar2_series(1.9, -0.905, 1.0, n, rng)
+    f, s = ar2_psd(1.9, -0.905, 1.0)
+    r, u = loop.simulate(x)
+    assert np.var(r[2000:]) == pytest.approx(loop.residual_variance(f, s), rel=tol)
+    r, _ = loop.simulate(np.zeros(n), rng.standard_normal(n))
+    assert np.var(r[2000:]) == pytest.approx(loop.noise_propagation(), rel=tol)
+    assert len(u) == n
+
+
+def test_hybrid_loop_with_ideal_mirrors_contains_the_discrete_loop():
+    """With an ideal M4 (50 kHz) taking everything (low-pass and M5 at 1 mHz), a command held
+    for a frame after one frame of latency and averaged by the sensor is exactly z^-2: every
+    pole of the discrete loop (|p| = 1/√2 for g = 0.5) is a pole of the sampled hybrid loop, to
+    5e-3 (the M4's residual lag 2ξ/ω ≈ 4.5 µs moves them by ~1e-3); the other hybrid poles belong
+    to the slow M5 path and to M4."""
+    fast = control.EltM4M5(low_pass_hz=1e-3, m4_hz=5e4, m4_damping=0.7, m5_hz=1e-3)
+    hyb = control.Loop(control.Integrator(0.5), FS, 2, mirrors=fast).closed_loop_poles()
+    disc = control.Loop(control.Integrator(0.5), FS, 2).closed_loop_poles()
+    for p in disc:
+        if abs(p) > 1e-9:
+            assert np.min(np.abs(hyb - p)) < 5e-3, (p, hyb)
+
+
+def test_bad_loop_input():
+    with pytest.raises(ValueError, match="frame_rate_hz"):
+        control.Loop(control.Integrator(0.4), 0.0, 2)
+    with pytest.raises(ValueError, match="delay_frames"):
+        control.Loop(control.Integrator(0.4), FS, -1)
+    with pytest.raises(ValueError, match="delay_frames"):
+        control.Loop(control.Integrator(0.4), FS, 1.5)  # discrete loop needs whole frames
+    with pytest.raises(ValueError, match="nu0_hz"):
+        control.Loop(control.DoubleIntegratorLead(0.1, 300.0, 4.0), FS, 2)
+    with pytest.raises(ValueError, match="noise_var"):
+        control.Loop(control.LQG((0.9,), 1.0, -1.0), FS, 2)
+    loop = control.Loop(control.Integrator(0.4), FS, 2)
+    with pytest.raises(ValueError, match="f_hz"):
+        loop.residual_variance([1.0, 1.0, 2.0], [1.0, 1.0, 1.0])
+    with pytest.raises(ValueError, match="psd"):
+        loop.residual_variance([1.0, 2.0], [1.0, float("nan")])
+    with pytest.raises(ValueError, match="noise"):
+        loop.simulate([0.0, 1.0], [0.0])
