@@ -170,3 +170,66 @@ def test_bad_loop_input():
         loop.residual_variance([1.0, 2.0], [1.0, float("nan")])
     with pytest.raises(ValueError, match="noise"):
         loop.simulate([0.0, 1.0], [0.0])
+
+
+def test_tuned_integrator_matches_a_fine_gain_scan():
+    """control.tune on an AR2 disturbance + noise is at least as good as the best of a 0.002-step
+    gain scan done here through the public API and within 5e-3 of it (the optimum sits on the
+    GM = 6 dB boundary, where one scan step changes the total by ~3e-3), and meets its margins."""
+    f, s = ar2_psd(1.95, -0.955, 1.0)
+    noise = 20.0
+    best = np.inf
+    for g in np.arange(0.002, 0.999, 0.002):
+        lp = control.Loop(control.Integrator(g), FS, 2)
+        m = lp.margins()
+        if m.gain_db < 6 or m.phase_deg < 30:
+            continue
+        best = min(best, lp.residual_variance(f, s) + noise * lp.noise_propagation())
+    t = control.tune(control.Integrator(0.1), f, s, noise, FS, 2)
+    assert t.total_var <= best * (1 + 1e-4)
+    assert t.total_var == pytest.approx(best, rel=5e-3)
+    m = t.loop.margins()
+    assert m.gain_db >= 6 - 1e-2 and m.phase_deg >= 30 - 1e-2
+
+
+@pytest.mark.parametrize("template", [control.DoubleIntegratorLead(0.05, 25.0, 5.0), "lqg2"])
+def test_tuned_controllers_respect_margins_and_beat_the_integrator(template):
+    """HARMONI-like tilt disturbance (wind shake + ESO turbulence) on the hybrid ELT loop: the
+    tuned DI+lead and LQG-AR2 meet GM ≥ 6 dB, PM ≥ 30° and do better than the tuned integrator
+    (seed Table 1 ordering)."""
+    import skycov
+    from skycov import psd
+
+    atm, tel = skycov.Atmosphere.eso_median(L0_m=50.0), skycov.Telescope.elt()
+    f = np.geomspace(1e-3, FS / 2, 1500)
+    s = psd.turbulence_tilt(atm, tel, f)[1] + psd.windshake_elt(f)[1]
+    mir = control.EltM4M5()
+    if template == "lqg2":
+        template = control.LQG.ar2(f, s, FS, 1.0)
+    integ = control.tune(control.Integrator(0.3), f, s, 1.0, FS, 2, mirrors=mir)
+    t = control.tune(template, f, s, 1.0, FS, 2, mirrors=mir)
+    m = t.loop.margins()
+    assert t.loop.is_stable() and m.gain_db >= 6 - 1e-2 and m.phase_deg >= 30 - 1e-2
+    assert t.total_var < integ.total_var
+
+
+def test_infeasible_margins_are_a_clear_error():
+    f, s = ar2_psd(1.9, -0.905, 1.0)
+    with pytest.raises(ValueError, match="GM ≥ 80"):
+        control.tune(control.Integrator(0.1), f, s, 1.0, FS, 2, min_gain_margin_db=80)
+
+
+def test_offload_transient_shape():
+    """Documented shape: raised-cosine ramp to the amplitude over rise_s from start_s, back to 0
+    one period later."""
+    from skycov import psd
+
+    x = psd.offload_transient(duration_s=8.0, frame_rate_hz=100.0, amplitude_mas=400.0, rise_s=0.5,
+                              period_s=4.0, start_s=1.0)
+    assert x[:100].max() == 0.0
+    assert x[125] == pytest.approx(200.0)          # half-way up the ramp
+    assert x[200] == pytest.approx(400.0)
+    assert x[525] == pytest.approx(200.0)          # coming back down one period later
+    assert x[-1] == pytest.approx(0.0)
+    with pytest.raises(ValueError, match="rise_s"):
+        psd.offload_transient(1.0, 100.0, rise_s=10.0, period_s=5.0)

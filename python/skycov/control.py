@@ -195,6 +195,41 @@ class Loop:
         return f"Loop({self.controller!r}, {self.frame_rate_hz:g} Hz, delay {self.delay_frames:g} frames, {m})"
 
 
+def _controller_from_spec(kind: str, params, template):
+    if kind == "integrator":
+        return Integrator(params[0], params[1])
+    if kind == "di_lead":
+        return DoubleIntegratorLead(params[0], params[1], params[2])
+    return LQG(tuple(params[2:]), params[1], params[0], identified_from=getattr(template, "identified_from", "given"))
+
+
+@dataclass(frozen=True)
+class Tuned:
+    """A tuned controller with the budget it achieves (variances in signal units²)."""
+
+    controller: object
+    loop: Loop
+    residual_var: float
+    noise_propagation: float
+    total_var: float
+    margins: Margins
+
+
+def tune(controller, f_hz, psd, noise_var: float, frame_rate_hz: float = 500.0, delay_frames: float = 2.0,
+         mirrors=None, min_gain_margin_db: float = 6.0, min_phase_margin_deg: float = 30.0) -> Tuned:
+    """Tune ``controller``'s free parameters (its values are the starting kind/model) to
+    minimise ∫|RTF|²·PSD + noise_var·NPC subject to stability, GM ≥ ``min_gain_margin_db`` and
+    PM ≥ ``min_phase_margin_deg``: integrator gain; double integrator + lead (g, ν0, a); LQG
+    measurement-noise scale. Raises ValueError when no setting is feasible."""
+    kind, params = controller._spec()
+    m = None if mirrors is None else mirrors._spec()
+    (k2, p2), (res, npc, tot), marg = _core.tune(
+        kind, params, _f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float), float(noise_var),
+        float(frame_rate_hz), float(delay_frames), m, float(min_gain_margin_db), float(min_phase_margin_deg))
+    c = _controller_from_spec(k2, p2, controller)
+    return Tuned(c, Loop(c, frame_rate_hz, delay_frames, mirrors), res, npc, tot, Margins(*marg))
+
+
 def solve_dare(a, b, q, r) -> np.ndarray:
     """Stabilising solution of X = AᵀXA − AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q (Rust, doubling algorithm);
     same convention as scipy.linalg.solve_discrete_are."""

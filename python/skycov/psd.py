@@ -139,3 +139,16 @@ def rms(f_hz, psd) -> float:
     """√∫ PSD df (trapezoid) over the given grid."""
     f = np.asarray(f_hz, dtype=float)
     return float(np.sqrt(np.trapezoid(np.asarray(psd, dtype=float), f)))
+
+
+def offload_transient(duration_s: float, frame_rate_hz: float, amplitude_mas: float = 400.0, rise_s: float = 0.5,
+                      period_s: float = 300.0, start_s: float = 1.0) -> np.ndarray:
+    """The M1-3 off-load transient seen by M4 (seed §3.1: ≈ 400 mas every ≈ 5 min; the seed gives
+    no shape). Adopted shape: a step of ``amplitude_mas`` reached through a raised-cosine ramp
+    of ``rise_s``, starting at ``start_s`` and repeated every ``period_s`` with alternating sign.
+    Returns frame samples (mas) over ``duration_s``."""
+    if not (math.isfinite(duration_s) and duration_s > 0):
+        raise ValueError(f"invalid duration_s = {duration_s}: must be > 0")
+    n = int(round(duration_s * frame_rate_hz))
+    return _core.offload_transient(n, float(frame_rate_hz), float(amplitude_mas), float(rise_s), float(period_s),
+                                   float(start_s))

@@ -1002,9 +1002,14 @@ impl Loop {
     /// Gain, phase and modulus margins from the open-loop response on (0, f_s/2], located on a
     /// dense logarithmic grid and refined by bisection.
     pub fn margins(&self) -> Result<Margins> {
+        self.margins_on(20000)
+    }
+
+    /// [`Loop::margins`] with `n` grid points (crossings are refined by bisection either way;
+    /// a coarse grid can only miss crossings closer together than its spacing).
+    pub fn margins_on(&self, n: usize) -> Result<Margins> {
         let fs = self.frame_rate_hz;
         let fmax = 0.5 * fs;
-        let n = 20000;
         let fmin = fmax * 1e-6;
         let grid: Vec<f64> = (0..=n)
             .map(|i| fmin * (fmax / fmin).powf(i as f64 / n as f64))
@@ -1082,6 +1087,303 @@ impl Loop {
         }
         p
     }
+}
+
+/// Constraints and problem of a controller tuning.
+#[derive(Clone, Debug)]
+pub struct TuneProblem<'a> {
+    /// One-sided disturbance PSD (signal units²/Hz) on a strictly increasing grid.
+    pub f_hz: &'a [f64],
+    pub psd: &'a [f64],
+    /// Measurement-noise variance per frame (signal units²).
+    pub noise_var: f64,
+    pub frame_rate_hz: f64,
+    pub delay_frames: f64,
+    pub mirrors: Option<Mirrors>,
+    pub min_gain_margin_db: f64,
+    pub min_phase_margin_deg: f64,
+}
+
+/// Result of a tuning: the controller, its loop, and the budget it achieves.
+#[derive(Clone, Debug)]
+pub struct Tuned {
+    pub controller: Controller,
+    pub residual_var: f64,
+    pub noise_propagation: f64,
+    pub total_var: f64,
+    pub margins: Margins,
+}
+
+impl TuneProblem<'_> {
+    fn check(&self) -> Result<()> {
+        crate::psd::check_psd("psd", self.f_hz, self.psd)?;
+        if !(self.noise_var.is_finite() && self.noise_var >= 0.0) {
+            return Err(Error::invalid(
+                "noise_var",
+                self.noise_var,
+                "must be finite and ≥ 0",
+            ));
+        }
+        for (name, v) in [
+            ("min_gain_margin_db", self.min_gain_margin_db),
+            ("min_phase_margin_deg", self.min_phase_margin_deg),
+        ] {
+            if !v.is_finite() {
+                return Err(Error::invalid(name, v, "must be finite"));
+            }
+        }
+        Ok(())
+    }
+
+    /// Total variance (residual + propagated noise) of a candidate, or None when it is
+    /// unstable or violates a margin.
+    pub fn evaluate(&self, c: &Controller) -> Option<Tuned> {
+        let lp = Loop::new(c.clone(), self.frame_rate_hz, self.delay_frames, self.mirrors).ok()?;
+        if !lp.is_stable().ok()? {
+            return None;
+        }
+        let m = lp.margins_on(4000).ok()?;
+        if m.gain_db < self.min_gain_margin_db || m.phase_deg < self.min_phase_margin_deg {
+            return None;
+        }
+        let res = lp.residual_variance(self.f_hz, self.psd).ok()?;
+        let npc = lp.noise_propagation().ok()?;
+        let total = res + self.noise_var * npc;
+        total.is_finite().then_some(Tuned {
+            controller: c.clone(),
+            residual_var: res,
+            noise_propagation: npc,
+            total_var: total,
+            margins: m,
+        })
+    }
+}
+
+/// Minimise residual + propagated noise over the free parameters of `template`'s kind, subject
+/// to stability and the margins: integrator gain (log scan, then golden section); double
+/// integrator + lead (g, ν0, a) by Nelder–Mead in log-parameters from the best of a coarse
+/// scan; LQG by the scale κ of its measurement-noise variance (log scan then golden section;
+/// κ = 1 is the unconstrained optimum when the AR model is exact, larger κ buys margin).
+pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
+    problem.check()?;
+    let infeasible = || {
+        Error::invalid(
+            "controller",
+            template.name(),
+            format!(
+                "no stable setting meets GM ≥ {} dB and PM ≥ {}° at {} Hz with {} frames of delay",
+                problem.min_gain_margin_db,
+                problem.min_phase_margin_deg,
+                problem.frame_rate_hz,
+                problem.delay_frames
+            ),
+        )
+    };
+    let best = match template {
+        Controller::Integrator { leak, .. } => {
+            let leak = *leak;
+            let f = |lg: f64| problem.evaluate(&Controller::Integrator { gain: lg.exp(), leak });
+            scan_then_golden(f, (1e-3f64).ln(), (2.0f64).ln(), 60)
+        }
+        Controller::Lqg { model, noise_var } => {
+            let base = noise_var.max(1e-30);
+            let f = |lk: f64| {
+                problem.evaluate(&Controller::Lqg {
+                    model: model.clone(),
+                    noise_var: base * lk.exp(),
+                })
+            };
+            scan_then_golden(f, (1e-3f64).ln(), (1e4f64).ln(), 50)
+        }
+        Controller::DoubleIntegratorLead { .. } => {
+            let fs = problem.frame_rate_hz;
+            let make = |p: &[f64]| Controller::DoubleIntegratorLead {
+                gain: p[0].exp(),
+                nu0_hz: p[1].exp().min(0.45 * fs),
+                a: 1.0 + p[2].exp(),
+            };
+            let cost = |p: &[f64]| {
+                problem
+                    .evaluate(&make(p))
+                    .map(|t| t.total_var)
+                    .unwrap_or(f64::INFINITY)
+            };
+            // coarse scan for a feasible start
+            let mut start: Option<(f64, [f64; 3])> = None;
+            for &g in &[1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3] {
+                for &nu in &[0.02 * fs, 0.05 * fs, 0.1 * fs] {
+                    for &a in &[2.0, 5.0, 12.0] {
+                        let p = [f64::ln(g), f64::ln(nu), f64::ln(a - 1.0)];
+                        let c = cost(&p);
+                        if c.is_finite() && start.is_none_or(|s| c < s.0) {
+                            start = Some((c, p));
+                        }
+                    }
+                }
+            }
+            start.and_then(|(_, p0)| {
+                let p = nelder_mead(&cost, &p0, 0.3, 300);
+                problem.evaluate(&make(&p))
+            })
+        }
+    };
+    best.ok_or_else(infeasible)
+}
+
+/// Log-spaced scan of a 1-D parameter, then golden-section refinement around the best feasible
+/// point (feasibility may be an interval; the refinement stays inside the neighbouring nodes).
+fn scan_then_golden(f: impl Fn(f64) -> Option<Tuned>, lo: f64, hi: f64, n: usize) -> Option<Tuned> {
+    let xs: Vec<f64> = (0..n)
+        .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+        .collect();
+    let vals: Vec<Option<Tuned>> = xs.iter().map(|&x| f(x)).collect();
+    let (ibest, _) = vals
+        .iter()
+        .enumerate()
+        .filter_map(|(i, v)| v.as_ref().map(|t| (i, t.total_var)))
+        .min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal))?;
+    let mut a = xs[ibest.saturating_sub(1)];
+    let mut b = xs[(ibest + 1).min(n - 1)];
+    let cost = |x: f64| f(x).map(|t| t.total_var).unwrap_or(f64::INFINITY);
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let mut c = b - r * (b - a);
+    let mut d = a + r * (b - a);
+    let (mut fc, mut fd) = (cost(c), cost(d));
+    for _ in 0..40 {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - r * (b - a);
+            fc = cost(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + r * (b - a);
+            fd = cost(d);
+        }
+    }
+    let xbest = if fc < fd { c } else { d };
+    let refined = f(xbest);
+    match (refined, vals[ibest].clone()) {
+        (Some(r), Some(s)) => Some(if r.total_var <= s.total_var { r } else { s }),
+        (None, s) => s,
+        (r, None) => r,
+    }
+}
+
+/// Nelder–Mead simplex minimisation (standard coefficients 1, 2, ½, ½) [Nelder & Mead 1965].
+fn nelder_mead(f: &dyn Fn(&[f64]) -> f64, x0: &[f64], step: f64, iters: usize) -> Vec<f64> {
+    let n = x0.len();
+    let mut pts: Vec<Vec<f64>> = vec![x0.to_vec()];
+    for i in 0..n {
+        let mut p = x0.to_vec();
+        p[i] += step;
+        pts.push(p);
+    }
+    let mut vals: Vec<f64> = pts.iter().map(|p| f(p)).collect();
+    for _ in 0..iters {
+        let mut idx: Vec<usize> = (0..=n).collect();
+        idx.sort_by(|&a, &b| vals[a].partial_cmp(&vals[b]).unwrap_or(std::cmp::Ordering::Equal));
+        pts = idx.iter().map(|&i| pts[i].clone()).collect();
+        vals = idx.iter().map(|&i| vals[i]).collect();
+        if (vals[n] - vals[0]).abs() <= 1e-10 * vals[0].abs() {
+            break;
+        }
+        let centroid: Vec<f64> = (0..n)
+            .map(|j| pts[..n].iter().map(|p| p[j]).sum::<f64>() / n as f64)
+            .collect();
+        let along = |t: f64| -> Vec<f64> {
+            (0..n)
+                .map(|j| centroid[j] + t * (pts[n][j] - centroid[j]))
+                .collect()
+        };
+        let xr = along(-1.0);
+        let fr = f(&xr);
+        if fr < vals[0] {
+            let xe = along(-2.0);
+            let fe = f(&xe);
+            if fe < fr {
+                pts[n] = xe;
+                vals[n] = fe;
+            } else {
+                pts[n] = xr;
+                vals[n] = fr;
+            }
+        } else if fr < vals[n - 1] {
+            pts[n] = xr;
+            vals[n] = fr;
+        } else {
+            let xc = along(0.5);
+            let fcv = f(&xc);
+            if fcv < vals[n] {
+                pts[n] = xc;
+                vals[n] = fcv;
+            } else {
+                for i in 1..=n {
+                    let p: Vec<f64> = (0..n)
+                        .map(|j| pts[0][j] + 0.5 * (pts[i][j] - pts[0][j]))
+                        .collect();
+                    vals[i] = f(&p);
+                    pts[i] = p;
+                }
+            }
+        }
+    }
+    let (i, _) = vals
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.partial_cmp(b.1).unwrap_or(std::cmp::Ordering::Equal))
+        .expect("simplex");
+    pts[i].clone()
+}
+
+/// The M1-3 off-load transient [seed §3.1, Fig. 4]: the seed gives only its amplitude
+/// (≈ 400 mas) and period (≈ 5 min). Shape adopted here (documented in docs/controllers.md):
+/// a step of `amplitude` reached through a raised-cosine ramp of `rise_s`, repeated every
+/// `period_s` with alternating sign (off-loads correct accumulated errors in both directions).
+pub fn offload_transient(
+    n: usize,
+    frame_rate_hz: f64,
+    amplitude: f64,
+    rise_s: f64,
+    period_s: f64,
+    start_s: f64,
+) -> Result<Vec<f64>> {
+    positive("frame_rate_hz", frame_rate_hz)?;
+    positive("rise_s", rise_s)?;
+    positive("period_s", period_s)?;
+    check_finite("amplitude", amplitude)?;
+    if !(start_s.is_finite() && start_s >= 0.0) {
+        return Err(Error::invalid("start_s", start_s, "must be finite and ≥ 0"));
+    }
+    if rise_s > period_s {
+        return Err(Error::invalid(
+            "rise_s",
+            rise_s,
+            format!("must not exceed period_s ({period_s})"),
+        ));
+    }
+    let t_of = |k: usize| k as f64 / frame_rate_hz;
+    Ok((0..n)
+        .map(|k| {
+            let t = t_of(k) - start_s;
+            if t < 0.0 {
+                return 0.0;
+            }
+            let cycle = (t / period_s).floor();
+            let tc = t - cycle * period_s;
+            // level before this cycle's off-load: alternating 0, A, 0, A, …
+            let (from, to) = if (cycle as i64) % 2 == 0 {
+                (0.0, amplitude)
+            } else {
+                (amplitude, 0.0)
+            };
+            let x = (tc / rise_s).min(1.0);
+            from + (to - from) * 0.5 * (1.0 - (PI * x).cos())
+        })
+        .collect())
 }
 
 struct ClosedLoop {

@@ -658,6 +658,97 @@ fn check_psd(name: &str, f_hz: PyReadonlyArray1<'_, f64>, psd: PyReadonlyArray1<
     core::psd::check_psd(name, f_hz.as_slice()?, psd.as_slice()?).map_err(to_py)
 }
 
+fn controller_spec(c: &core::control::Controller) -> (&'static str, Vec<f64>) {
+    use core::control::Controller;
+    match c {
+        Controller::Integrator { gain, leak } => ("integrator", vec![*gain, *leak]),
+        Controller::DoubleIntegratorLead { gain, nu0_hz, a } => ("di_lead", vec![*gain, *nu0_hz, *a]),
+        Controller::Lqg { model, noise_var } => {
+            let mut v = vec![*noise_var, model.noise_var];
+            v.extend(&model.coefs);
+            ("lqg", v)
+        }
+    }
+}
+
+type TuneOut = (
+    (&'static str, Vec<f64>),
+    (f64, f64, f64),
+    (f64, f64, f64, f64, f64, f64),
+);
+
+/// Tune a controller kind for a disturbance PSD and noise variance under margin constraints:
+/// returns ((kind, params), (residual_var, noise_propagation, total_var), margins).
+#[pyfunction]
+#[pyo3(signature = (kind, params, f_hz, psd, noise_var, frame_rate_hz, delay_frames, mirrors, min_gain_margin_db, min_phase_margin_deg))]
+#[allow(clippy::too_many_arguments)]
+fn tune(
+    py: Python<'_>,
+    kind: &str,
+    params: Vec<f64>,
+    f_hz: PyReadonlyArray1<'_, f64>,
+    psd: PyReadonlyArray1<'_, f64>,
+    noise_var: f64,
+    frame_rate_hz: f64,
+    delay_frames: f64,
+    mirrors: Option<(f64, f64, f64, f64)>,
+    min_gain_margin_db: f64,
+    min_phase_margin_deg: f64,
+) -> PyResult<TuneOut> {
+    let template = controller_from(kind, &params)?;
+    let (f, p) = (f_hz.as_slice()?, psd.as_slice()?);
+    let mirrors = mirrors.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
+        low_pass_hz,
+        m4_hz,
+        m4_damping,
+        m5_hz,
+    });
+    let problem = core::control::TuneProblem {
+        f_hz: f,
+        psd: p,
+        noise_var,
+        frame_rate_hz,
+        delay_frames,
+        mirrors,
+        min_gain_margin_db,
+        min_phase_margin_deg,
+    };
+    let t = py
+        .detach(|| core::control::tune(&template, &problem))
+        .map_err(to_py)?;
+    let m = t.margins;
+    Ok((
+        controller_spec(&t.controller),
+        (t.residual_var, t.noise_propagation, t.total_var),
+        (
+            m.gain_db,
+            m.gain_hz,
+            m.phase_deg,
+            m.phase_hz,
+            m.modulus,
+            m.modulus_hz,
+        ),
+    ))
+}
+
+/// M1-3 off-load transient series (see skycov.psd.offload_transient).
+#[pyfunction]
+fn offload_transient<'py>(
+    py: Python<'py>,
+    n: usize,
+    frame_rate_hz: f64,
+    amplitude: f64,
+    rise_s: f64,
+    period_s: f64,
+    start_s: f64,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    Ok(
+        core::control::offload_transient(n, frame_rate_hz, amplitude, rise_s, period_s, start_s)
+            .map_err(to_py)?
+            .into_pyarray(py),
+    )
+}
+
 #[pyfunction]
 fn vk_constant() -> f64 {
     core::atmosphere::vk_constant()
@@ -683,6 +774,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(turbulence_tilt, m)?)?;
     m.add_function(wrap_pyfunction!(vibration, m)?)?;
     m.add_function(wrap_pyfunction!(check_psd, m)?)?;
+    m.add_function(wrap_pyfunction!(tune, m)?)?;
+    m.add_function(wrap_pyfunction!(offload_transient, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
