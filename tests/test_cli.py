@@ -49,3 +49,21 @@ def test_top_level(argv, capsys):
     else:
         assert main(argv) == 0
     assert "skycov" in capsys.readouterr().out
+
+
+def test_controllers_table_and_plots(capsys, tmp_path):
+    """`skycov controllers` prints the Table-1 rows, the transient peaks and writes both PNGs."""
+    assert main(["controllers", "--plot", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    for name in ("integrator", "double integrator + lead", "LQG + AR1", "LQG + AR2"):
+        assert name in out
+    assert out.count("dB@") == 4 and out.count("peak residual") == 4
+    for png in ("rtf_ntf.png", "transient.png"):
+        p = tmp_path / png
+        assert p.is_file() and p.stat().st_size > 10_000
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_controllers_rejects_unknown_system(capsys):
+    assert main(["controllers", "--system", "mavis"]) == 2
+    assert "system" in capsys.readouterr().err
