@@ -87,3 +87,26 @@ def test_vibration_peak_integrates_to_its_rms(f0, rms, xi):
     p = psd.vibration(f, f0, rms, xi)
     assert math.sqrt(np.trapezoid(p, f)) == pytest.approx(rms, rel=1e-3)
     assert f[np.argmax(p)] == pytest.approx(f0 * math.sqrt(1 - 2 * xi**2), rel=1e-3)
+
+
+def test_timeseries_reproduces_its_psd():
+    """Spectral synthesis: variance = ∫_0^{fs/2} PSD (2 % for 2^17 samples of a smooth
+    spectrum); a Welch periodogram (63 averages, ~13 % scatter per bin) follows the PSD: its
+    ratio to the PSD averages to 1 within 3 % over 5–100 Hz and within 10 % in blocks of 32 bins;
+    the same seed gives the same series."""
+    from scipy.signal import welch
+
+    fs = 500.0
+    f = np.linspace(0.0, fs / 2, 5001)
+    p = psd.vibration(np.maximum(f, 1e-6), 20.0, 3.0, 0.1) + 0.01
+    x = psd.timeseries(f, p, fs, 2**17, seed=5, frame_average=False)
+    assert np.var(x) == pytest.approx(np.trapezoid(p, f), rel=0.02)
+    fw, pw = welch(x, fs=fs, nperseg=4096)
+    band = (fw > 5) & (fw < 100)
+    ratio = pw[band] / np.interp(fw[band], f, p)
+    assert ratio.mean() == pytest.approx(1.0, abs=0.03)
+    blocks = ratio[: ratio.size // 32 * 32].reshape(-1, 32).mean(axis=1)
+    np.testing.assert_allclose(blocks, 1.0, atol=0.1)
+    np.testing.assert_array_equal(x, psd.timeseries(f, p, fs, 2**17, seed=5, frame_average=False))
+    with pytest.raises(ValueError, match="power of two"):
+        psd.timeseries(f, p, fs, 1000)

@@ -120,3 +120,21 @@ def turbulence_tilt(
 ) -> tuple[tuple[FloatArray, FloatArray], float]: ...
 def vibration(f_hz: FloatArray, f0_hz: float, rms_mas: float, damping: float) -> FloatArray: ...
 def check_psd(name: str, f_hz: FloatArray, psd: FloatArray) -> None: ...
+def tune(
+    kind: str,
+    params: list[float],
+    f_hz: FloatArray,
+    psd: FloatArray,
+    noise_var: float,
+    frame_rate_hz: float,
+    delay_frames: float,
+    mirrors: tuple[float, float, float, float] | None,
+    min_gain_margin_db: float,
+    min_phase_margin_deg: float,
+) -> tuple[tuple[str, list[float]], tuple[float, float, float], tuple[float, float, float, float, float, float]]: ...
+def offload_transient(
+    n: int, frame_rate_hz: float, amplitude: float, rise_s: float, period_s: float, start_s: float
+) -> FloatArray: ...
+def psd_timeseries(
+    f_hz: FloatArray, psd: FloatArray, frame_rate_hz: float, n: int, seed: int, frame_average: bool
+) -> FloatArray: ...

@@ -152,3 +152,15 @@ def offload_transient(duration_s: float, frame_rate_hz: float, amplitude_mas: fl
     n = int(round(duration_s * frame_rate_hz))
     return _core.offload_transient(n, float(frame_rate_hz), float(amplitude_mas), float(rise_s), float(period_s),
                                    float(start_s))
+
+
+def timeseries(f_hz, psd, frame_rate_hz: float, n: int, seed: int = 0, frame_average: bool = True) -> np.ndarray:
+    """n samples (n a power of two) of a Gaussian process with the one-sided PSD at
+    ``frame_rate_hz`` by spectral synthesis (deterministic in ``seed``); variance ≈ ∫_0^{fs/2} PSD.
+    With ``frame_average`` (default) the samples are frame averages, as a WFS integrating over
+    each frame sees them (PSD × sinc²(πf/fs)); feed them to :meth:`skycov.control.Loop.simulate`."""
+    f = np.ascontiguousarray(np.ravel(f_hz), dtype=float)
+    p = np.ascontiguousarray(np.ravel(psd), dtype=float)
+    if int(seed) < 0:
+        raise ValueError(f"invalid seed = {seed}: must be ≥ 0")
+    return _core.psd_timeseries(f, p, float(frame_rate_hz), int(n), int(seed), bool(frame_average))

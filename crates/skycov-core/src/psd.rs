@@ -247,3 +247,152 @@ pub fn integrate(f_hz: &[f64], psd: &[f64]) -> f64 {
         .map(|(f, p)| 0.5 * (f[1] - f[0]) * (p[0] + p[1]))
         .sum()
 }
+
+/// Gaussian time series with a given one-sided PSD (spectral synthesis): the spectrum is
+/// sampled at ν_k = k f_s/n, each bin gets a complex Gaussian amplitude of variance
+/// S(ν_k) Δν, and an inverse FFT returns n samples at `frame_rate_hz` whose variance is
+/// Σ S Δν ≈ ∫_0^{f_s/2} S. With `frame_average` the PSD is first multiplied by
+/// sinc²(πνT), giving the samples a frame-integrating sensor sees. The PSD is interpolated
+/// linearly and is 0 outside its grid. `n` must be a power of two. Deterministic in `seed`.
+pub fn timeseries(
+    f_hz: &[f64],
+    psd: &[f64],
+    frame_rate_hz: f64,
+    n: usize,
+    seed: u64,
+    frame_average: bool,
+) -> Result<Vec<f64>> {
+    check_psd("psd", f_hz, psd)?;
+    positive("frame_rate_hz", frame_rate_hz)?;
+    if n < 2 || !n.is_power_of_two() {
+        return Err(Error::invalid(
+            "n",
+            n,
+            "the number of samples must be a power of two ≥ 2",
+        ));
+    }
+    let df = frame_rate_hz / n as f64;
+    let mut rng = SplitMix64(seed);
+    let mut spec = vec![(0.0, 0.0); n];
+    for k in 1..=n / 2 {
+        let nu = k as f64 * df;
+        let mut s = interp_linear(f_hz, psd, nu);
+        if frame_average {
+            let x = PI * nu / frame_rate_hz;
+            s *= (x.sin() / x).powi(2);
+        }
+        // one-sided variance S df split over bins +k and −k (Hermitian), except at Nyquist
+        let var = s * df;
+        if k == n / 2 {
+            spec[k] = (var.sqrt() * rng.normal(), 0.0);
+        } else {
+            // x_m gets 2 Re(X_k e^{iθ}): Var = 4 a² = S Δν
+            let a = (0.25 * var).sqrt();
+            let (re, im) = (a * rng.normal(), a * rng.normal());
+            spec[k] = (re, im);
+            spec[n - k] = (re, -im);
+        }
+    }
+    fft_in_place(&mut spec, true);
+    Ok(spec.into_iter().map(|c| c.0).collect())
+}
+
+fn interp_linear(x: &[f64], y: &[f64], v: f64) -> f64 {
+    if v < x[0] || v > x[x.len() - 1] {
+        return 0.0;
+    }
+    let i = x.partition_point(|&a| a <= v).clamp(1, x.len() - 1);
+    let t = (v - x[i - 1]) / (x[i] - x[i - 1]);
+    y[i - 1] + t * (y[i] - y[i - 1])
+}
+
+/// SplitMix64 generator (Steele, Lea & Flood 2014) with Box–Muller normals.
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    fn uniform(&mut self) -> f64 {
+        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+    }
+    fn normal(&mut self) -> f64 {
+        let (u1, u2) = (self.uniform(), self.uniform());
+        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
+    }
+}
+
+/// Iterative radix-2 FFT (Cooley–Tukey); `inverse` uses e^{+2πi kn/N} without 1/N scaling.
+fn fft_in_place(a: &mut [(f64, f64)], inverse: bool) {
+    let n = a.len();
+    let mut j = 0;
+    for i in 1..n {
+        let mut bit = n >> 1;
+        while j & bit != 0 {
+            j ^= bit;
+            bit >>= 1;
+        }
+        j |= bit;
+        if i < j {
+            a.swap(i, j);
+        }
+    }
+    let sign = if inverse { 1.0 } else { -1.0 };
+    let mut len = 2;
+    while len <= n {
+        let ang = sign * 2.0 * PI / len as f64;
+        let (wr, wi) = (ang.cos(), ang.sin());
+        for start in (0..n).step_by(len) {
+            let (mut cr, mut ci) = (1.0, 0.0);
+            for k in 0..len / 2 {
+                let (ur, ui) = a[start + k];
+                let (xr, xi) = a[start + k + len / 2];
+                let (vr, vi) = (xr * cr - xi * ci, xr * ci + xi * cr);
+                a[start + k] = (ur + vr, ui + vi);
+                a[start + k + len / 2] = (ur - vr, ui - vi);
+                let t = cr * wr - ci * wi;
+                ci = cr * wi + ci * wr;
+                cr = t;
+            }
+        }
+        len <<= 1;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fft_matches_direct_dft() {
+        let n = 16;
+        let x: Vec<(f64, f64)> = (0..n)
+            .map(|k| ((k as f64 * 0.7).sin(), (k as f64 * 0.3).cos()))
+            .collect();
+        let mut y = x.clone();
+        fft_in_place(&mut y, false);
+        for (k, yk) in y.iter().enumerate() {
+            let (mut re, mut im) = (0.0, 0.0);
+            for (m, xm) in x.iter().enumerate() {
+                let a = -2.0 * PI * (k * m) as f64 / n as f64;
+                re += xm.0 * a.cos() - xm.1 * a.sin();
+                im += xm.0 * a.sin() + xm.1 * a.cos();
+            }
+            assert!((yk.0 - re).abs() < 1e-12 && (yk.1 - im).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn timeseries_variance_is_the_psd_integral() {
+        // flat PSD of 2 units²/Hz up to 250 Hz → variance 500
+        let f = [0.0, 250.0];
+        let p = [2.0, 2.0];
+        let x = timeseries(&f, &p, 500.0, 1 << 16, 7, false).unwrap();
+        let var = x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64;
+        assert!((var / 500.0 - 1.0).abs() < 0.02, "{var}");
+    }
+}

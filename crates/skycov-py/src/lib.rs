@@ -749,6 +749,24 @@ fn offload_transient<'py>(
     )
 }
 
+/// Gaussian time series with a one-sided PSD (see skycov.psd.timeseries).
+#[pyfunction]
+fn psd_timeseries<'py>(
+    py: Python<'py>,
+    f_hz: PyReadonlyArray1<'py, f64>,
+    psd: PyReadonlyArray1<'py, f64>,
+    frame_rate_hz: f64,
+    n: usize,
+    seed: u64,
+    frame_average: bool,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let (f, p) = (f_hz.as_slice()?, psd.as_slice()?);
+    let x = py
+        .detach(|| core::psd::timeseries(f, p, frame_rate_hz, n, seed, frame_average))
+        .map_err(to_py)?;
+    Ok(x.into_pyarray(py))
+}
+
 #[pyfunction]
 fn vk_constant() -> f64 {
     core::atmosphere::vk_constant()
@@ -776,6 +794,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(check_psd, m)?)?;
     m.add_function(wrap_pyfunction!(tune, m)?)?;
     m.add_function(wrap_pyfunction!(offload_transient, m)?)?;
+    m.add_function(wrap_pyfunction!(psd_timeseries, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
