@@ -55,9 +55,10 @@ def test_controllers_table_and_plots(capsys, tmp_path):
     """`skycov controllers` prints the Table-1 rows, the transient peaks and writes both PNGs."""
     assert main(["controllers", "--plot", str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    for name in ("integrator", "double integrator + lead", "LQG + AR1", "LQG + AR2"):
+    for name in ("integrator", "double stage (ESO-like)", "double stage (tuned)", "double integrator + lead",
+                 "LQG + AR1", "LQG + AR2"):
         assert name in out
-    assert out.count("dB@") == 4 and out.count("peak residual") == 4
+    assert out.count("dB@") == 6 and out.count("peak residual") == 6
     for png in ("rtf_ntf.png", "transient.png"):
         p = tmp_path / png
         assert p.is_file() and p.stat().st_size > 10_000

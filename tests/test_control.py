@@ -233,3 +233,61 @@ def test_offload_transient_shape():
     assert x[-1] == pytest.approx(0.0)
     with pytest.raises(ValueError, match="rise_s"):
         psd.offload_transient(1.0, 100.0, rise_s=10.0, period_s=5.0)
+
+
+def test_double_stage_without_offload_is_an_integrator_on_m4():
+    """Independent paths through the two-input sampled plant and the one-input one: with
+    g5 → 0 the double stage is an integrator on M4 alone, i.e. the split loop with its low-pass
+    at ~0 Hz (everything to M4): same open loop (1e-9) and same closed-loop poles (1e-6)."""
+    mir = control.EltM4M5()
+    ds = control.Loop(control.DoubleStage(0.4, 1e-12), FS, 2, mirrors=mir)
+    m4 = control.Loop(control.Integrator(0.4), FS, 2, mirrors=control.EltM4M5(low_pass_hz=1e-12))
+    f = np.array([0.3, 3.0, 30.0, 200.0])
+    np.testing.assert_allclose(ds.open_loop(f), m4.open_loop(f), rtol=1e-9)
+    pd = np.sort_complex(ds.closed_loop_poles()[np.abs(ds.closed_loop_poles()) > 1e-9])
+    pm = np.sort_complex(m4.closed_loop_poles()[np.abs(m4.closed_loop_poles()) > 1e-9])
+    for p in pm:
+        assert np.min(np.abs(pd - p)) < 1e-6
+
+
+def test_double_stage_time_domain_and_frequency_domain_agree():
+    """Double stage on the ELT mirrors: AR2 disturbance residual (2¹⁷ frames) within 10 % of
+    ∫|RTF|²PSD and noise within 5 % of the seed-formula NPC. The looser residual bound is
+    physics, not statistics: the off-load samples M4's position once per frame, which aliases
+    M4's ringing (resonance at 500 Hz = the frame rate); the exact sampled loop's rejection near
+    its 8 Hz resonance is 5 % above the continuous formula's (docs/controllers.md)."""
+    rng = np.random.default_rng(2)
+    n = 2**17
+    loop = control.Loop(control.DoubleStage.eso_like(), FS, 2, mirrors=control.EltM4M5())
+    x = ar2_series(1.9, -0.905, 1.0, n, rng)
+    f, s = ar2_psd(1.9, -0.905, 1.0)
+    assert np.var(loop.simulate(x)[0][2000:]) == pytest.approx(loop.residual_variance(f, s), rel=0.10)
+    r, _ = loop.simulate(np.zeros(n), rng.standard_normal(n))
+    assert np.var(r[2000:]) == pytest.approx(loop.noise_propagation(), rel=0.05)
+
+
+def test_double_stage_needs_mirrors_and_eso_like_margins():
+    with pytest.raises(ValueError, match="mirrors"):
+        control.Loop(control.DoubleStage(0.3, 0.05), FS, 2)
+    m = control.Loop(control.DoubleStage.eso_like(), FS, 2, mirrors=control.EltM4M5()).margins()
+    # seed Table 1: 16 dB @ 73 Hz, 44.5° @ 13.1 Hz (the preset is fitted to these)
+    assert m.gain_db == pytest.approx(16, abs=1.0) and m.phase_deg == pytest.approx(44.5, abs=1.5)
+
+
+def test_transient_double_stage_peaks_above_the_fast_controllers():
+    """Seed §3.4.2: on the M1-3 off-load the ESO double stage, limited in bandwidth, peaks
+    higher than the double integrator + lead and the LQG + AR2 (ordering, not digits: ours is
+    2–2.4× with the documented transient shape)."""
+    import skycov
+    from skycov import psd
+
+    atm, tel = skycov.Atmosphere.eso_median(L0_m=50.0), skycov.Telescope.elt()
+    f = np.geomspace(1e-3, FS / 2, 1500)
+    s = psd.turbulence_tilt(atm, tel, f)[1] + psd.windshake_elt(f)[1]
+    mir = control.EltM4M5()
+    x = psd.offload_transient(3.0, FS, 400.0, rise_s=0.5, start_s=0.5)
+    peak = lambda lp: np.max(np.abs(lp.simulate(x)[0]))  # noqa: E731
+    ds = peak(control.Loop(control.DoubleStage.eso_like(), FS, 2, mirrors=mir))
+    lead = peak(control.tune(control.DoubleIntegratorLead(0.05, 25.0, 5.0), f, s, 1.0, FS, 2, mirrors=mir).loop)
+    lqg = peak(control.tune(control.LQG.ar2(f, s, FS, 1.0), f, s, 1.0, FS, 2, mirrors=mir).loop)
+    assert ds > 1.5 * lead and ds > 1.5 * lqg

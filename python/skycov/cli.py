@@ -74,6 +74,13 @@ def _harmoni_tilt_disturbance(args, f):
     return atm, turb, ws
 
 
+def _untuned(loop, f, dist, noise_var):
+    from .control import Tuned
+
+    res, npc = loop.residual_variance(f, dist), loop.noise_propagation()
+    return Tuned(loop.controller, loop, res, npc, res + noise_var * npc, loop.margins())
+
+
 def cmd_controllers(args) -> int:
     import numpy as np
 
@@ -89,6 +96,8 @@ def cmd_controllers(args) -> int:
     mir = control.EltM4M5(low_pass_hz=args.low_pass)
     templates = [
         ("integrator", control.Integrator(0.3)),
+        ("double stage (ESO-like)", None),
+        ("double stage (tuned)", control.DoubleStage(0.4, 0.01)),
         ("double integrator + lead", control.DoubleIntegratorLead(0.05, 25.0, 5.0)),
         ("LQG + AR1", control.LQG.ar1(f, dist, fs, noise_var)),
         ("LQG + AR2", control.LQG.ar2(f, dist, fs, noise_var)),
@@ -105,6 +114,14 @@ def cmd_controllers(args) -> int:
     print(f"  {'':<26} {'mas rms':>9} {'coefficient':>11} {'mas rms':>8}")
     tuned = {}
     for name, tpl in templates:
+        if tpl is None:  # fixed design gains, not tuned (the seed's ESO double stage)
+            t = _untuned(control.Loop(control.DoubleStage.eso_like(), fs, delay, mirrors=mir), f, dist, noise_var)
+            tuned[name] = t
+            m = t.margins
+            print(f"  {name:<26} {np.sqrt(t.residual_var):>9.2f} {t.noise_propagation:>11.2f} "
+                  f"{np.sqrt(t.total_var):>8.2f} {m.gain_db:>7.1f} dB@{m.gain_hz:>5.1f}Hz "
+                  f"{m.phase_deg:>7.1f} deg@{m.phase_hz:>5.1f}Hz")
+            continue
         try:
             t = control.tune(tpl, f, dist, noise_var, fs, delay, mirrors=mir, min_gain_margin_db=args.min_gm,
                              min_phase_margin_deg=args.min_pm)
@@ -170,7 +187,8 @@ def build_parser() -> argparse.ArgumentParser:
     c = sub.add_parser(
         "controllers",
         help="tune the tilt controllers and print the seed's Table 1 (residual, noise propagation, margins)",
-        description="Tune the integrator, double integrator + lead, LQG + AR1 and LQG + AR2 tilt controllers on "
+        description="Tune the integrator, ESO double stage, double integrator + lead, LQG + AR1 and LQG + AR2 "
+        "tilt controllers on "
         "the HARMONI default disturbance (ESO median turbulence + public ELT wind shake, tilt axis) through the "
         "hybrid ELT loop (WFS, DAC, latency, M4/M5 with low-pass split), minimising residual + propagated noise "
         "under gain/phase-margin constraints; print residual, noise propagation coefficient and margins, the "

@@ -91,6 +91,26 @@ class LQG:
 
 
 @dataclass(frozen=True)
+class DoubleStage:
+    """ESO double stage (seed Fig. 5): integrator g4/(1 − z⁻¹) drives M4 from the WFS;
+    integrator g5/(1 − z⁻¹) drives M5 from M4's position sensor (off-load). Needs
+    ``mirrors=EltM4M5()`` (its low-pass split is not used: the off-load loop replaces it)."""
+
+    g4: float = 0.4
+    g5: float = 0.01
+
+    @classmethod
+    def eso_like(cls) -> DoubleStage:
+        """Gains (g4 = 0.175, g5 = 0.093 at 500 Hz, 2 frames, ELT M4/M5) chosen here to
+        reproduce the seed's Table 1 margins of ESO's design (16 dB @ 73 Hz, 44.5° @ 13.1 Hz;
+        we get 15.2 dB @ 78 Hz, 45.3° @ 9.3 Hz): ESO's own gains are not public."""
+        return cls(0.175, 0.093)
+
+    def _spec(self):
+        return "double_stage", [float(self.g4), float(self.g5)]
+
+
+@dataclass(frozen=True)
 class EltM4M5:
     """ELT tip/tilt actuators (seed eqs. 2–3): M4 second order (500 Hz, ξ = 0.35), M5 first
     order (10 Hz); an order-1 low-pass at ``low_pass_hz`` sends the low frequencies to M5 and
@@ -124,7 +144,7 @@ class Loop:
 
     Parameters
     ----------
-    controller : Integrator, DoubleIntegratorLead or LQG.
+    controller : Integrator, DoubleIntegratorLead, LQG or DoubleStage.
     frame_rate_hz : sampling rate of the sensor and controller.
     delay_frames : total loop delay in frames (WFS integration + read-out/compute + hold);
         an integer ≥ 1 for the discrete loop and for LQG, any value ≥ 1 for the hybrid loop
@@ -200,6 +220,8 @@ def _controller_from_spec(kind: str, params, template):
         return Integrator(params[0], params[1])
     if kind == "di_lead":
         return DoubleIntegratorLead(params[0], params[1], params[2])
+    if kind == "double_stage":
+        return DoubleStage(params[0], params[1])
     return LQG(tuple(params[2:]), params[1], params[0], identified_from=getattr(template, "identified_from", "given"))
 
 

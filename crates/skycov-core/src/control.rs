@@ -241,6 +241,10 @@ pub enum Controller {
     /// Steady-state LQG for an AR disturbance and measurement-noise variance (both in the
     /// units of the loop signal), for the discrete loop with `delay_frames` (integer).
     Lqg { model: ArModel, noise_var: f64 },
+    /// ESO double stage [seed §3.3, Fig. 5; Sedghi et al. 2016]: integrator CRT1 = g4/(1 − z⁻¹)
+    /// drives M4 from the WFS; integrator CRT2 = g5/(1 − z⁻¹) drives M5 from M4's position
+    /// sensor (off-load), so M5 takes over M4's low-frequency stroke. Needs mirror dynamics.
+    DoubleStage { g4: f64, g5: f64 },
 }
 
 /// Structure of a Kalman predictor: ((A, M) for the AR state, K = C A^d).
@@ -428,6 +432,21 @@ impl Controller {
                 let d = integer_delay(delay_frames)?;
                 lqg_state_space(model, noise_var, d)
             }
+            Controller::DoubleStage { g4, .. } => {
+                check_finite("g4", g4)?;
+                StateSpace::from_tf(&[g4], &[1.0, -1.0])
+            }
+        }
+    }
+
+    /// The off-load path (M4 position → M5 command) of the double stage, if any.
+    pub fn offload_state_space(&self) -> Result<Option<StateSpace>> {
+        match *self {
+            Controller::DoubleStage { g5, .. } => {
+                check_finite("g5", g5)?;
+                Ok(Some(StateSpace::from_tf(&[g5], &[1.0, -1.0])?))
+            }
+            _ => Ok(None),
         }
     }
 
@@ -442,6 +461,7 @@ impl Controller {
                     "LQG + AR2"
                 }
             }
+            Controller::DoubleStage { .. } => "double stage",
         }
     }
 }
@@ -581,6 +601,51 @@ impl Mirrors {
         let h4 = c64::new(w4 * w4, 0.0) / (s * s + s * (2.0 * self.m4_damping * w4) + w4 * w4);
         hl * h5 + (one - hl) * h4
     }
+    fn m4(&self, s: c64) -> c64 {
+        let w4 = 2.0 * PI * self.m4_hz;
+        c64::new(w4 * w4, 0.0) / (s * s + s * (2.0 * self.m4_damping * w4) + w4 * w4)
+    }
+    fn m5(&self, s: c64) -> c64 {
+        let w5 = 2.0 * PI * self.m5_hz;
+        c64::new(w5, 0.0) / (s + w5)
+    }
+    /// Plant of the low-pass split: one command, states [low-pass, M5, M4, M4 rate].
+    fn split_plant(&self) -> Plant {
+        let (a, b, c) = self.continuous();
+        Plant {
+            np: 4,
+            ni: 1,
+            a: a.to_vec(),
+            b: b.to_vec(),
+            corr: c.to_vec(),
+        }
+    }
+    /// Plant of the double stage: commands (u4, u5), states [M4, M4 rate, M5]; the off-load
+    /// sensor reads the M4 position (state 0).
+    fn double_stage_plant(&self) -> Plant {
+        let w5 = 2.0 * PI * self.m5_hz;
+        let w4 = 2.0 * PI * self.m4_hz;
+        let xi = self.m4_damping;
+        #[rustfmt::skip]
+        let a = vec![
+            0.0, 1.0, 0.0,
+            -w4 * w4, -2.0 * xi * w4, 0.0,
+            0.0, 0.0, -w5,
+        ];
+        #[rustfmt::skip]
+        let b = vec![
+            0.0, 0.0,
+            w4 * w4, 0.0,
+            0.0, w5,
+        ];
+        Plant {
+            np: 3,
+            ni: 2,
+            a,
+            b,
+            corr: vec![1.0, 0.0, 1.0],
+        }
+    }
     /// Continuous state-space (A 4×4, B, C) of G: states [low-pass, M5, M4, M4 rate].
     fn continuous(&self) -> ([f64; 16], [f64; 4], [f64; 4]) {
         let wl = 2.0 * PI * self.low_pass_hz;
@@ -628,7 +693,10 @@ pub struct Margins {
 #[derive(Clone, Debug)]
 pub struct Loop {
     pub controller: Controller,
+    /// Main path: WFS measurement → command (M4 for the double stage).
     pub ss: StateSpace,
+    /// Double stage only: M4 position → M5 command.
+    pub offload: Option<StateSpace>,
     pub frame_rate_hz: f64,
     pub delay_frames: f64,
     pub mirrors: Option<Mirrors>,
@@ -671,9 +739,18 @@ impl Loop {
             }
         }
         let ss = controller.state_space(frame_rate_hz, delay_frames)?;
+        let offload = controller.offload_state_space()?;
+        if offload.is_some() && mirrors.is_none() {
+            return Err(Error::invalid(
+                "mirrors",
+                "None",
+                "the double stage off-loads M4 to M5: give mirror dynamics (EltM4M5)",
+            ));
+        }
         Ok(Loop {
             controller,
             ss,
+            offload,
             frame_rate_hz,
             delay_frames,
             mirrors,
@@ -703,7 +780,15 @@ impl Loop {
                     (c64::new(1.0, 0.0) - (-s * t).exp()) / (s * t)
                 };
                 let lag = (-s * ((self.delay_frames - 1.0) * t)).exp();
-                (zoh * zoh * lag * c * m.response(s), zoh)
+                match &self.offload {
+                    None => (zoh * zoh * lag * c * m.response(s), zoh),
+                    // WFS · [hold·lag·C4·M4] · [1 + hold·lag·C5·M5]: M5 follows M4's position.
+                    Some(c5) => {
+                        let m4_path = zoh * lag * c * m.m4(s);
+                        let off = c64::new(1.0, 0.0) + zoh * lag * c5.freq(z) * m.m5(s);
+                        (zoh * m4_path * off, zoh)
+                    }
+                }
             }
         }
     }
@@ -823,132 +908,34 @@ impl Loop {
                 }
                 let mut corr = vec![0.0; n];
                 corr[last] = 1.0; // correction applied at k is u_{k−d}
-                Ok(ClosedLoop { n, a, b, corr })
+                Ok(ClosedLoop {
+                    n,
+                    a,
+                    b,
+                    corr,
+                    u_slot: nc,
+                })
             }
             Some(mirrors) => self.hybrid_closed_loop(&mirrors),
         }
     }
 
     fn hybrid_closed_loop(&self, mirrors: &Mirrors) -> Result<ClosedLoop> {
-        let ss = &self.ss;
-        let nc = ss.n;
         let t = self.period();
         let tau = (self.delay_frames - 1.0) * t;
-        let nd = (tau / t + 1e-12).floor() as usize;
-        let tf = (tau - nd as f64 * t).max(0.0);
-        let (ac, bc, cc) = mirrors.continuous();
-        let np = 4;
-        // Sub-interval maps (Φ, Γ, Ψ, Λ) for durations tf (old input) and T − tf (new input).
-        let seg = |h: f64| -> ([f64; 16], [f64; 4], [f64; 4], f64) {
-            // augmented [[A, B, 0], [0, 0, 0], [C, 0, 0]] of size 6
-            let mut mm = [0.0; 36];
-            for i in 0..4 {
-                for j in 0..4 {
-                    mm[i * 6 + j] = ac[i * 4 + j] * h;
-                }
-                mm[i * 6 + 4] = bc[i] * h;
-                mm[5 * 6 + i] = cc[i] * h;
+        match &self.offload {
+            None => sampled_closed_loop(&mirrors.split_plant(), &[(&self.ss, Source::Wfs)], t, tau),
+            Some(c5) => {
+                let plant = mirrors.double_stage_plant();
+                let pos4 = vec![1.0, 0.0, 0.0];
+                sampled_closed_loop(
+                    &plant,
+                    &[(&self.ss, Source::Wfs), (c5, Source::PlantState(pos4))],
+                    t,
+                    tau,
+                )
             }
-            let e = expm6(&mm);
-            let mut phi = [0.0; 16];
-            let mut gam = [0.0; 4];
-            let mut psi = [0.0; 4];
-            for i in 0..4 {
-                for j in 0..4 {
-                    phi[i * 4 + j] = e[i * 6 + j];
-                }
-                gam[i] = e[i * 6 + 4];
-                psi[i] = e[5 * 6 + i];
-            }
-            (phi, gam, psi, e[5 * 6 + 4])
-        };
-        let (pa, ga, sa, la) = seg(tf);
-        let (pb, gb, sb, lb) = seg(t - tf);
-        let mut phi = [0.0; 16];
-        let mut g1 = [0.0; 4];
-        let mut psi = [0.0; 4];
-        let mut l1 = la;
-        for i in 0..4 {
-            for j in 0..4 {
-                let mut v = 0.0;
-                for k in 0..4 {
-                    v += pb[i * 4 + k] * pa[k * 4 + j];
-                }
-                phi[i * 4 + j] = v;
-            }
-            let mut v = 0.0;
-            for k in 0..4 {
-                v += pb[i * 4 + k] * ga[k];
-            }
-            g1[i] = v;
-            let mut w = sa[i];
-            for k in 0..4 {
-                w += sb[k] * pa[k * 4 + i];
-            }
-            psi[i] = w;
-            l1 += sb[i] * ga[i];
         }
-        let g2 = gb;
-        let l2 = lb;
-        // State S = [X (4), z (1) = ∫ correction over the last frame, xc (nc), H (nd + 1)] with
-        // H = [u_{k−1}, …, u_{k−nd−1}]. Step: e = φ̄ + η − z/T; u = Cc xc + Dc e;
-        // new input (held from kT + tf) = u_{k−nd} (= u_k when nd = 0), old = u_{k−nd−1}.
-        let nh = nd + 1;
-        let n = np + 1 + nc + nh;
-        let (iz, ic, ih) = (np, np + 1, np + 1 + nc);
-        let mut a = vec![0.0; n * n];
-        let mut b = vec![0.0; n];
-        // u_k as a row over S plus coefficient on the exogenous e-input (φ̄ + η)
-        let mut urow = vec![0.0; n];
-        urow[ic..ic + nc].copy_from_slice(&ss.c);
-        urow[iz] = -ss.d / t;
-        let ud = ss.d;
-        // rows expressing the "new" and "old" inputs
-        let (new_row, new_d): (Vec<f64>, f64) = if nd == 0 {
-            (urow.clone(), ud)
-        } else {
-            let mut r = vec![0.0; n];
-            r[ih + nd - 1] = 1.0;
-            (r, 0.0)
-        };
-        let mut old_row = vec![0.0; n];
-        old_row[ih + nd] = 1.0;
-        // X' = Φ X + Γ1 old + Γ2 new ; z' = Ψ X + Λ1 old + Λ2 new
-        for i in 0..4 {
-            for j in 0..4 {
-                a[i * n + j] = phi[i * 4 + j];
-            }
-            for j in 0..n {
-                a[i * n + j] += g1[i] * old_row[j] + g2[i] * new_row[j];
-            }
-            b[i] = g2[i] * new_d;
-        }
-        for j in 0..4 {
-            a[iz * n + j] = psi[j];
-        }
-        for j in 0..n {
-            a[iz * n + j] += l1 * old_row[j] + l2 * new_row[j];
-        }
-        b[iz] = l2 * new_d;
-        // controller: xc' = Ac xc + Bc e, e = φ̄ + η − z/T
-        for i in 0..nc {
-            for j in 0..nc {
-                a[(ic + i) * n + ic + j] = ss.a[i * nc + j];
-            }
-            a[(ic + i) * n + iz] = -ss.b[i] / t;
-            b[ic + i] = ss.b[i];
-        }
-        // history: H'[0] = u_k, H'[i] = H[i−1]
-        for j in 0..n {
-            a[ih * n + j] = urow[j];
-        }
-        b[ih] = ud;
-        for i in 1..nh {
-            a[(ih + i) * n + ih + i - 1] = 1.0;
-        }
-        let mut corr = vec![0.0; n];
-        corr[iz] = 1.0 / t;
-        Ok(ClosedLoop { n, a, b, corr })
     }
 
     /// Time-domain simulation: `disturbance` are frame-averaged values φ̄_k, `noise` the
@@ -977,10 +964,7 @@ impl Loop {
         let mut next = vec![0.0; n];
         let mut res = Vec::with_capacity(disturbance.len());
         let mut cmd = Vec::with_capacity(disturbance.len());
-        let uslot = match self.mirrors {
-            None => self.ss.n,
-            Some(_) => 4 + 1 + self.ss.n,
-        };
+        let uslot = cl.u_slot;
         for (&phi, &eta) in disturbance.iter().zip(noise) {
             let corr: f64 = cl.corr.iter().zip(&s).map(|(c, x)| c * x).sum();
             res.push(phi - corr);
@@ -1160,7 +1144,8 @@ impl TuneProblem<'_> {
 }
 
 /// Minimise residual + propagated noise over the free parameters of `template`'s kind, subject
-/// to stability and the margins: integrator gain (log scan, then golden section); double
+/// to stability and the margins: integrator gain (log scan, then golden section); double stage
+/// (g4, g5) by Nelder–Mead from the best of a coarse scan; double
 /// integrator + lead (g, ν0, a) by Nelder–Mead in log-parameters from the best of a coarse
 /// scan; LQG by the scale κ of its measurement-noise variance (log scan then golden section;
 /// κ = 1 is the unconstrained optimum when the AR model is exact, larger κ buys margin).
@@ -1194,6 +1179,29 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
                 })
             };
             scan_then_golden(f, (1e-3f64).ln(), (1e4f64).ln(), 50)
+        }
+        Controller::DoubleStage { .. } => {
+            let make = |p: &[f64]| Controller::DoubleStage {
+                g4: p[0].exp(),
+                g5: p[1].exp(),
+            };
+            let cost = |p: &[f64]| {
+                problem
+                    .evaluate(&make(p))
+                    .map(|t| t.total_var)
+                    .unwrap_or(f64::INFINITY)
+            };
+            let mut start: Option<(f64, [f64; 2])> = None;
+            for &g4 in &[0.05, 0.1, 0.2, 0.3, 0.5, 0.7] {
+                for &g5 in &[1e-3, 3e-3, 1e-2, 3e-2, 0.1] {
+                    let p = [f64::ln(g4), f64::ln(g5)];
+                    let c = cost(&p);
+                    if c.is_finite() && start.is_none_or(|s| c < s.0) {
+                        start = Some((c, p));
+                    }
+                }
+            }
+            start.and_then(|(_, p0)| problem.evaluate(&make(&nelder_mead(&cost, &p0, 0.3, 200))))
         }
         Controller::DoubleIntegratorLead { .. } => {
             let fs = problem.frame_rate_hz;
@@ -1392,6 +1400,179 @@ struct ClosedLoop {
     b: Vec<f64>,
     /// correction averaged over the current frame = corr·S
     corr: Vec<f64>,
+    /// index in S of the main path's latest command u_k (after a step)
+    u_slot: usize,
+}
+
+/// Continuous actuator plant: x' = A x + B u (u: `ni` held commands), correction = corr·x.
+struct Plant {
+    np: usize,
+    ni: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    corr: Vec<f64>,
+}
+
+/// What a controller path reads: the WFS measurement, or a plant state sampled at frame times.
+enum Source {
+    Wfs,
+    PlantState(Vec<f64>),
+}
+
+/// Exact sampled closed loop of a continuous plant driven by discrete controllers through a
+/// zero-order hold delayed by τ, seen by a sensor integrating the correction over each frame.
+/// With τ = n_d T + τ_f, the command of frame k is held from kT + τ: over [kT, kT + τ_f) the plant
+/// sees u_{k−n_d−1}, then u_{k−n_d}. Sub-interval maps come from the exponential of the
+/// augmented matrix [[A, B, 0], [0, 0, 0], [corr, 0, 0]] [Van Loan 1978]. State
+/// S = [x (np), z (∫ correction over the last frame), per path: controller state, command
+/// history u_{k−1} … u_{k−n_d−1}]; exogenous input w = φ̄ + η enters through e = w − z/T.
+fn sampled_closed_loop(
+    plant: &Plant,
+    paths: &[(&StateSpace, Source)],
+    t: f64,
+    tau: f64,
+) -> Result<ClosedLoop> {
+    let (np, ni) = (plant.np, plant.ni);
+    debug_assert_eq!(paths.len(), ni);
+    let nd = (tau / t + 1e-12).floor() as usize;
+    let tf = (tau - nd as f64 * t).max(0.0);
+    let na = np + ni + 1;
+    let seg = |h: f64| -> Vec<f64> {
+        let mut m = vec![0.0; na * na];
+        for i in 0..np {
+            for j in 0..np {
+                m[i * na + j] = plant.a[i * np + j] * h;
+            }
+            for j in 0..ni {
+                m[i * na + np + j] = plant.b[i * ni + j] * h;
+            }
+            m[(na - 1) * na + i] = plant.corr[i] * h;
+        }
+        expm(&m, na)
+    };
+    let (ea, eb) = (seg(tf), seg(t - tf));
+    // blocks of an augmented exponential: Φ = E[0..np, 0..np], Γ = E[0..np, np..np+ni],
+    // Ψ = E[last, 0..np], Λ = E[last, np..np+ni]
+    let phi_of = |e: &[f64], i: usize, j: usize| e[i * na + j];
+    let gam_of = |e: &[f64], i: usize, j: usize| e[i * na + np + j];
+    let psi_of = |e: &[f64], j: usize| e[(na - 1) * na + j];
+    let lam_of = |e: &[f64], j: usize| e[(na - 1) * na + np + j];
+    // frame map: Φ = Φb Φa, Γ_old = Φb Γa, Γ_new = Γb, Ψ = Ψa + Ψb Φa, Λ_old = Λa + Ψb Γa, Λ_new = Λb
+    let mut phi = vec![0.0; np * np];
+    let mut g_old = vec![0.0; np * ni];
+    let mut psi = vec![0.0; np];
+    let mut l_old = vec![0.0; ni];
+    for i in 0..np {
+        for j in 0..np {
+            phi[i * np + j] = (0..np).map(|k| phi_of(&eb, i, k) * phi_of(&ea, k, j)).sum();
+        }
+        for j in 0..ni {
+            g_old[i * ni + j] = (0..np).map(|k| phi_of(&eb, i, k) * gam_of(&ea, k, j)).sum();
+        }
+        psi[i] = psi_of(&ea, i) + (0..np).map(|k| psi_of(&eb, k) * phi_of(&ea, k, i)).sum::<f64>();
+    }
+    for j in 0..ni {
+        l_old[j] = lam_of(&ea, j) + (0..np).map(|k| psi_of(&eb, k) * gam_of(&ea, k, j)).sum::<f64>();
+    }
+    let nh = nd + 1;
+    let iz = np;
+    let mut offsets = Vec::with_capacity(ni);
+    let mut n = np + 1;
+    for (ss, _) in paths {
+        offsets.push((n, n + ss.n)); // (controller state, history)
+        n += ss.n + nh;
+    }
+    let mut a = vec![0.0; n * n];
+    let mut b = vec![0.0; n];
+    // rows of each path's input s_j and command u_j over S, with their w-coefficients
+    let mut new_rows = Vec::with_capacity(ni);
+    let mut old_rows = Vec::with_capacity(ni);
+    let mut u_rows = Vec::with_capacity(ni);
+    for (j, (ss, src)) in paths.iter().enumerate() {
+        let (ic, ih) = offsets[j];
+        let mut srow = vec![0.0; n];
+        let sd = match src {
+            Source::Wfs => {
+                srow[iz] = -1.0 / t;
+                1.0
+            }
+            Source::PlantState(row) => {
+                srow[..np].copy_from_slice(row);
+                0.0
+            }
+        };
+        let mut urow: Vec<f64> = srow.iter().map(|v| ss.d * v).collect();
+        for k in 0..ss.n {
+            urow[ic + k] += ss.c[k];
+        }
+        let ud = ss.d * sd;
+        // controller state update
+        for r in 0..ss.n {
+            for k in 0..ss.n {
+                a[(ic + r) * n + ic + k] += ss.a[r * ss.n + k];
+            }
+            for k in 0..n {
+                a[(ic + r) * n + k] += ss.b[r] * srow[k];
+            }
+            b[ic + r] += ss.b[r] * sd;
+        }
+        // history shift: H'[0] = u_k, H'[i] = H[i−1]
+        for k in 0..n {
+            a[ih * n + k] += urow[k];
+        }
+        b[ih] += ud;
+        for i in 1..nh {
+            a[(ih + i) * n + ih + i - 1] = 1.0;
+        }
+        let (new_row, new_d) = if nd == 0 {
+            (urow.clone(), ud)
+        } else {
+            let mut r = vec![0.0; n];
+            r[ih + nd - 1] = 1.0;
+            (r, 0.0)
+        };
+        let mut old_row = vec![0.0; n];
+        old_row[ih + nd] = 1.0;
+        new_rows.push((new_row, new_d));
+        old_rows.push(old_row);
+        u_rows.push(urow);
+    }
+    // plant and integrated correction
+    for i in 0..np {
+        for k in 0..np {
+            a[i * n + k] += phi[i * np + k];
+        }
+        for j in 0..ni {
+            let gn = plant_gamma_new(&eb, na, np, i, j);
+            for k in 0..n {
+                a[i * n + k] += g_old[i * ni + j] * old_rows[j][k] + gn * new_rows[j].0[k];
+            }
+            b[i] += gn * new_rows[j].1;
+        }
+    }
+    for k in 0..np {
+        a[iz * n + k] += psi[k];
+    }
+    for j in 0..ni {
+        let ln = lam_of(&eb, j);
+        for k in 0..n {
+            a[iz * n + k] += l_old[j] * old_rows[j][k] + ln * new_rows[j].0[k];
+        }
+        b[iz] += ln * new_rows[j].1;
+    }
+    let mut corr = vec![0.0; n];
+    corr[iz] = 1.0 / t;
+    Ok(ClosedLoop {
+        n,
+        a,
+        b,
+        corr,
+        u_slot: offsets[0].1,
+    })
+}
+
+fn plant_gamma_new(eb: &[f64], na: usize, np: usize, i: usize, j: usize) -> f64 {
+    eb[i * na + np + j]
 }
 
 fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
@@ -1413,11 +1594,12 @@ fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
     0.5 * (a + b)
 }
 
-/// Matrix exponential of a 6×6 matrix: scaling and squaring with a degree-18 Taylor series
-/// (the scaled norm is ≤ 0.5, so the truncation error is below 1e-17) [Moler & Van Loan 2003].
-fn expm6(m: &[f64; 36]) -> [f64; 36] {
-    let norm = (0..6)
-        .map(|i| (0..6).map(|j| m[i * 6 + j].abs()).sum::<f64>())
+/// Matrix exponential of a small dense n×n matrix: scaling and squaring with a degree-18
+/// Taylor series (the scaled norm is ≤ 0.5, so the truncation error is below 1e-17)
+/// [Moler & Van Loan 2003].
+fn expm(m: &[f64], n: usize) -> Vec<f64> {
+    let norm = (0..n)
+        .map(|i| (0..n).map(|j| m[i * n + j].abs()).sum::<f64>())
         .fold(0.0, f64::max);
     let mut s = 0;
     let mut scale = 1.0;
@@ -1426,43 +1608,24 @@ fn expm6(m: &[f64; 36]) -> [f64; 36] {
         s += 1;
     }
     let a: Vec<f64> = m.iter().map(|v| v * scale).collect();
-    let mut result = [0.0; 36];
-    let mut term = [0.0; 36];
-    for i in 0..6 {
-        result[i * 7] = 1.0;
-        term[i * 7] = 1.0;
+    let mut result = vec![0.0; n * n];
+    let mut term = vec![0.0; n * n];
+    for i in 0..n {
+        result[i * (n + 1)] = 1.0;
+        term[i * (n + 1)] = 1.0;
     }
     for k in 1..=18 {
-        let mut next = [0.0; 36];
-        for i in 0..6 {
-            for l in 0..6 {
-                let v = term[i * 6 + l];
-                if v != 0.0 {
-                    for j in 0..6 {
-                        next[i * 6 + j] += v * a[l * 6 + j];
-                    }
-                }
-            }
-        }
+        let mut next = matmul(&term, &a, n, n, n);
         for v in next.iter_mut() {
             *v /= k as f64;
         }
-        for i in 0..36 {
+        for i in 0..n * n {
             result[i] += next[i];
         }
         term = next;
     }
     for _ in 0..s {
-        let mut sq = [0.0; 36];
-        for i in 0..6 {
-            for l in 0..6 {
-                let v = result[i * 6 + l];
-                for j in 0..6 {
-                    sq[i * 6 + j] += v * result[l * 6 + j];
-                }
-            }
-        }
-        result = sq;
+        result = matmul(&result, &result, n, n, n);
     }
     result
 }
@@ -1511,7 +1674,7 @@ mod tests {
         let mut m = [0.0; 36];
         m[1] = 3.0;
         m[6] = -3.0;
-        let e = expm6(&m);
+        let e = expm(&m, 6);
         assert!((e[0] - 3f64.cos()).abs() < 1e-13 && (e[1] - 3f64.sin()).abs() < 1e-13);
         assert!((e[14] - 1.0).abs() < 1e-15);
     }

@@ -451,9 +451,16 @@ fn controller_from(kind: &str, params: &[f64]) -> PyResult<core::control::Contro
                 },
             }
         }
+        "double_stage" => {
+            need(2)?;
+            Controller::DoubleStage {
+                g4: params[0],
+                g5: params[1],
+            }
+        }
         _ => {
             return Err(PyValueError::new_err(format!(
-                "invalid controller kind {kind:?}: integrator, di_lead, lqg"
+                "invalid controller kind {kind:?}: integrator, di_lead, lqg, double_stage"
             )))
         }
     })
@@ -668,6 +675,7 @@ fn controller_spec(c: &core::control::Controller) -> (&'static str, Vec<f64>) {
             v.extend(&model.coefs);
             ("lqg", v)
         }
+        Controller::DoubleStage { g4, g5 } => ("double_stage", vec![*g4, *g5]),
     }
 }
 
