@@ -50,5 +50,42 @@ def main():
         print(f"tune {name}: {t * 1e3:.0f} ms")
 
 
+def tables():
+    """Prepared tables: 8 frame rates × 64 noise levels; build time, look-up cost and the
+    difference to direct tuning between the nodes."""
+    atm, tel = skycov.Atmosphere.eso_median(L0_m=50.0), skycov.Telescope.elt()
+    rates = [100, 150, 200, 300, 400, 500, 700, 1000]
+    f = np.geomspace(1e-3, 500.0, 3000)
+    dist = psd.turbulence_tilt(atm, tel, f)[1] + psd.windshake_elt(f)[1]
+    mir = control.EltM4M5()
+    rng = np.random.default_rng(0)
+    ri = rng.integers(0, 8, 10**6)
+    nv = 10 ** rng.uniform(-3, 3, 10**6)
+    for name, tpl in [("integrator", control.Integrator(0.3)), ("LQG + AR2", control.LQG.ar2(f, dist, 500.0, 1.0))]:
+        tab = None
+
+        def build(tpl=tpl):
+            nonlocal tab
+            tab = control.ControllerTable(tpl, f, dist, rates, noise_var_range=(1e-3, 1e3), n_noise=64, mirrors=mir)
+
+        tb = best(build, 3)
+        tl = best(lambda tab=tab: tab.lookup_many(ri, nv), 3) / len(ri)
+        errs = []
+        nodes = tab.noise_nodes
+        for r in (0, 5, 7):
+            for k in range(0, 63, 7):
+                s2 = float(np.sqrt(nodes[k] * nodes[k + 1]))
+                t = tpl if name == "integrator" else control.LQG.ar2(f, dist, rates[r], s2)
+                try:
+                    d = control.tune(t, f, dist, s2, rates[r], 2, mirrors=mir)
+                except ValueError:
+                    continue
+                errs.append(tab.lookup(r, s2)[0] / d.total_var - 1)
+        print(f"table {name}, 8 rates x 64 noise levels: build {tb * 1e3:.0f} ms, look-up {tl * 1e9:.1f} ns "
+              f"(batched from Python), vs direct tuning between nodes: {min(errs):+.1e} .. {max(errs):+.1e} "
+              f"({len(errs)} points)")
+
+
 if __name__ == "__main__":
     main()
+    tables()

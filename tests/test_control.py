@@ -1,5 +1,7 @@
 """Loops and controllers against closed forms, python-control, scipy and time-domain runs."""
 
+import math
+
 import control as ct
 import numpy as np
 import pytest
@@ -291,3 +293,52 @@ def test_transient_double_stage_peaks_above_the_fast_controllers():
     lead = peak(control.tune(control.DoubleIntegratorLead(0.05, 25.0, 5.0), f, s, 1.0, FS, 2, mirrors=mir).loop)
     lqg = peak(control.tune(control.LQG.ar2(f, s, FS, 1.0), f, s, 1.0, FS, 2, mirrors=mir).loop)
     assert ds > 1.5 * lead and ds > 1.5 * lqg
+
+
+@pytest.fixture(scope="module")
+def harmoni_tilt():
+    import skycov
+    from skycov import psd
+
+    atm, tel = skycov.Atmosphere.eso_median(L0_m=50.0), skycov.Telescope.elt()
+    f = np.geomspace(1e-3, 500.0, 2000)
+    return f, psd.turbulence_tilt(atm, tel, f)[1] + psd.windshake_elt(f)[1]
+
+
+@pytest.mark.parametrize("kind", ["integrator", "lqg2"])
+def test_controller_table_matches_direct_tuning(kind, harmoni_tilt):
+    """Prepared tables (8 frame rates × 64 noise levels) against control.tune at noise values
+    between the nodes: within 1 % of the direct optimum (measured ≤ 0.5 %, docs/performance.md);
+    the look-up's (total, residual, npc) are consistent and its controller meets the margins."""
+    f, s = harmoni_tilt
+    rates = [100, 150, 200, 300, 400, 500, 700, 1000]
+    mir = control.EltM4M5()
+    tpl = control.Integrator(0.3) if kind == "integrator" else control.LQG.ar2(f, s, 500.0, 1.0)
+    tab = control.ControllerTable(tpl, f, s, rates, noise_var_range=(1e-2, 1e2), n_noise=64, mirrors=mir)
+    nodes = tab.noise_nodes
+    assert nodes[0] == pytest.approx(1e-2) and nodes[-1] == pytest.approx(1e2) and len(nodes) == 64
+    for ri in (2, 5, 7):
+        fr = rates[ri]
+        for k in (3, 30, 60):
+            s2 = math.sqrt(nodes[k] * nodes[k + 1])
+            tot, res, npc = tab.lookup(ri, s2)
+            assert tot == pytest.approx(res + s2 * npc, rel=1e-12)
+            t = tpl if kind == "integrator" else control.LQG.ar2(f, s, fr, s2)
+            direct = control.tune(t, f, s, s2, fr, 2, mirrors=mir)
+            assert tot == pytest.approx(direct.total_var, rel=1e-2)
+            c = tab.controller(ri, s2)
+            m = control.Loop(c, fr, 2, mirrors=mir).margins()
+            assert m.gain_db >= 6 - 0.05 and m.phase_deg >= 30 - 0.05
+    tot, res, npc = tab.lookup_many(np.array([0, 7]), np.array([0.5, 5.0]))
+    assert np.all(np.isfinite(tot))
+
+
+def test_controller_table_rejects_bad_input(harmoni_tilt):
+    f, s = harmoni_tilt
+    with pytest.raises(ValueError, match="tune"):
+        control.ControllerTable(control.DoubleIntegratorLead(0.05, 25, 5), f, s, [500.0])
+    tab = control.ControllerTable(control.Integrator(0.3), f, s, [500.0], n_noise=8)
+    with pytest.raises(ValueError, match="rate index"):
+        tab.lookup(3, 1.0)
+    with pytest.raises(ValueError, match="noise_max"):
+        control.ControllerTable(control.Integrator(0.3), f, s, [500.0], noise_var_range=(1.0, 0.5))

@@ -138,3 +138,29 @@ def offload_transient(
 def psd_timeseries(
     f_hz: FloatArray, psd: FloatArray, frame_rate_hz: float, n: int, seed: int, frame_average: bool
 ) -> FloatArray: ...
+
+class ControllerTable:
+    def __init__(
+        self,
+        kind: str,
+        params: list[float],
+        f_hz: FloatArray,
+        psd: FloatArray,
+        frame_rates_hz: list[float],
+        delay_frames: float,
+        mirrors: tuple[float, float, float, float] | None,
+        min_gain_margin_db: float,
+        min_phase_margin_deg: float,
+        noise_min: float,
+        noise_max: float,
+        n_noise: int,
+    ) -> None: ...
+    @property
+    def frame_rates_hz(self) -> list[float]: ...
+    @property
+    def noise_nodes(self) -> list[float]: ...
+    def lookup(self, rate: int, noise_var: float) -> tuple[float, float, float]: ...
+    def lookup_many(
+        self, rate: npt.NDArray[np.int64], noise_var: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]: ...
+    def controller(self, rate: int, noise_var: float) -> tuple[str, list[float]] | None: ...

@@ -252,6 +252,59 @@ def tune(controller, f_hz, psd, noise_var: float, frame_rate_hz: float = 500.0, 
     return Tuned(c, Loop(c, frame_rate_hz, delay_frames, mirrors), res, npc, tot, Margins(*marg))
 
 
+class ControllerTable:
+    """Prepared tables for the sky-coverage engine: for each candidate frame rate, the tuned
+    controller's temporal residual and noise propagation as functions of the per-frame noise
+    variance (log grid of ``n_noise`` nodes over ``noise_var_range``), so that a look-up costs
+    nanoseconds.
+
+    ``controller`` is an :class:`Integrator` (gain varies) or an :class:`LQG` (its AR order is
+    kept; the model is identified from ``psd`` at each frame rate and its noise variance
+    varies). Tuning obeys the margins as in :func:`tune`. A look-up returns the better of the two
+    neighbouring nodes' controllers at the requested noise — an achievable budget, exact at the
+    nodes and an upper bound of the direct tuning in between (docs/performance.md states the
+    measured difference)."""
+
+    def __init__(self, controller, f_hz, psd, frame_rates_hz, noise_var_range=(1e-4, 1e4), n_noise: int = 64,
+                 delay_frames: float = 2.0, mirrors=None, min_gain_margin_db: float = 6.0,
+                 min_phase_margin_deg: float = 30.0):
+        kind, params = controller._spec()
+        lo, hi = map(float, noise_var_range)
+        self.controller_kind = type(controller).__name__
+        self._template = controller
+        self.delay_frames = float(delay_frames)
+        self.mirrors = mirrors
+        self._core = _core.ControllerTable(
+            kind, params, _f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float),
+            [float(r) for r in np.ravel(frame_rates_hz)], self.delay_frames,
+            None if mirrors is None else mirrors._spec(), float(min_gain_margin_db), float(min_phase_margin_deg),
+            lo, hi, int(n_noise))
+
+    @property
+    def frame_rates_hz(self) -> np.ndarray:
+        return np.array(self._core.frame_rates_hz)
+
+    @property
+    def noise_nodes(self) -> np.ndarray:
+        return np.array(self._core.noise_nodes)
+
+    def lookup(self, rate_index: int, noise_var: float) -> tuple[float, float, float]:
+        """(total, residual, noise propagation) at a frame-rate index and noise variance; NaN if
+        no controller meets the margins there."""
+        return self._core.lookup(int(rate_index), float(noise_var))
+
+    def lookup_many(self, rate_index, noise_var):
+        """Vectorised :meth:`lookup` over arrays (rate indices, noise variances)."""
+        r = np.ascontiguousarray(np.ravel(rate_index), dtype=np.int64)
+        n = np.ascontiguousarray(np.ravel(noise_var), dtype=float)
+        return self._core.lookup_many(r, n)
+
+    def controller(self, rate_index: int, noise_var: float):
+        """The controller the table uses at (rate, noise), or None if infeasible."""
+        spec = self._core.controller(int(rate_index), float(noise_var))
+        return None if spec is None else _controller_from_spec(spec[0], spec[1], self._template)
+
+
 def solve_dare(a, b, q, r) -> np.ndarray:
     """Stabilising solution of X = AᵀXA − AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q (Rust, doubling algorithm);
     same convention as scipy.linalg.solve_discrete_are."""

@@ -20,6 +20,7 @@
 
 use crate::error::{positive, Error, Result};
 use faer::c64;
+use rayon::prelude::*;
 use std::f64::consts::PI;
 
 /// Discrete SISO state-space x' = A x + B e, u = C x + D e (A row-major n×n).
@@ -78,21 +79,34 @@ impl StateSpace {
         })
     }
 
-    /// C (zI − A)⁻¹ B + D.
+    /// C (zI − A)⁻¹ B + D. Allocation-free for n ≤ 16 (every controller here), as it runs for
+    /// every frequency of every tuning candidate.
     pub fn freq(&self, z: c64) -> c64 {
         let n = self.n;
         if n == 0 {
             return c64::new(self.d, 0.0);
         }
-        let mut m = vec![c64::new(0.0, 0.0); n * n];
-        let mut x: Vec<c64> = self.b.iter().map(|&v| c64::new(v, 0.0)).collect();
+        const SMALL: usize = 16;
+        let zero = c64::new(0.0, 0.0);
+        let mut m_stack = [zero; SMALL * SMALL];
+        let mut x_stack = [zero; SMALL];
+        let mut m_heap;
+        let mut x_heap;
+        let (m, x): (&mut [c64], &mut [c64]) = if n <= SMALL {
+            (&mut m_stack[..n * n], &mut x_stack[..n])
+        } else {
+            m_heap = vec![zero; n * n];
+            x_heap = vec![zero; n];
+            (&mut m_heap[..], &mut x_heap[..])
+        };
         for i in 0..n {
+            x[i] = c64::new(self.b[i], 0.0);
             for j in 0..n {
                 m[i * n + j] = c64::new(-self.a[i * n + j], 0.0);
             }
             m[i * n + i] += z;
         }
-        solve_complex(&mut m, &mut x, n);
+        solve_complex(m, x, n);
         let mut y = c64::new(self.d, 0.0);
         for i in 0..n {
             y += x[i] * self.c[i];
@@ -674,6 +688,73 @@ impl Mirrors {
     }
 }
 
+/// Controller-independent factors of the open loop at one frequency:
+/// h_ol = p1·C(z) + p2·C(z)·C5(z), with h_wfs = `wfs` (1 for the discrete loop).
+/// Discrete loop: p1 = z^{−d}. Split mirrors: p1 = h_wfs h_dac h_lag G(s). Double stage:
+/// p1 = h_wfs h_dac h_lag M4, p2 = p1 · h_dac h_lag M5.
+#[derive(Clone, Copy, Debug)]
+struct PlantFactors {
+    z: c64,
+    p1: c64,
+    p2: c64,
+    wfs: c64,
+}
+
+impl PlantFactors {
+    fn at(
+        f: f64,
+        frame_rate_hz: f64,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+        double_stage: bool,
+    ) -> Self {
+        let t = 1.0 / frame_rate_hz;
+        let w = 2.0 * PI * f;
+        let z = c64::new(0.0, w * t).exp();
+        let zero = c64::new(0.0, 0.0);
+        match mirrors {
+            None => PlantFactors {
+                z,
+                p1: c64::new(0.0, -w * t * delay_frames).exp(),
+                p2: zero,
+                wfs: c64::new(1.0, 0.0),
+            },
+            Some(m) => {
+                let s = c64::new(0.0, w);
+                let zoh = if f == 0.0 {
+                    c64::new(1.0, 0.0)
+                } else {
+                    (c64::new(1.0, 0.0) - (-s * t).exp()) / (s * t)
+                };
+                let lag = (-s * ((delay_frames - 1.0) * t)).exp();
+                if double_stage {
+                    // WFS · [hold·lag·C4·M4] · [1 + hold·lag·C5·M5]: M5 follows M4's position.
+                    let p1 = zoh * zoh * lag * m.m4(s);
+                    PlantFactors {
+                        z,
+                        p1,
+                        p2: p1 * zoh * lag * m.m5(s),
+                        wfs: zoh,
+                    }
+                } else {
+                    PlantFactors {
+                        z,
+                        p1: zoh * zoh * lag * m.response(s),
+                        p2: zero,
+                        wfs: zoh,
+                    }
+                }
+            }
+        }
+    }
+    fn open_loop(&self, c: c64, c5: Option<c64>) -> c64 {
+        match c5 {
+            None => self.p1 * c,
+            Some(c5) => self.p1 * c + self.p2 * c * c5,
+        }
+    }
+}
+
 /// Stability margins of an open-loop response, the seed's Table 1 quantities.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Margins {
@@ -763,34 +844,16 @@ impl Loop {
 
     /// (h_ol, h_wfs) at frequency f (Hz).
     fn responses(&self, f: f64) -> (c64, c64) {
-        let t = self.period();
-        let w = 2.0 * PI * f;
-        let z = c64::new(0.0, w * t).exp();
-        let c = self.ss.freq(z);
-        match self.mirrors {
-            None => (
-                c * c64::new(0.0, -w * t * self.delay_frames).exp(),
-                c64::new(1.0, 0.0),
-            ),
-            Some(m) => {
-                let s = c64::new(0.0, w);
-                let zoh = if f == 0.0 {
-                    c64::new(1.0, 0.0)
-                } else {
-                    (c64::new(1.0, 0.0) - (-s * t).exp()) / (s * t)
-                };
-                let lag = (-s * ((self.delay_frames - 1.0) * t)).exp();
-                match &self.offload {
-                    None => (zoh * zoh * lag * c * m.response(s), zoh),
-                    // WFS · [hold·lag·C4·M4] · [1 + hold·lag·C5·M5]: M5 follows M4's position.
-                    Some(c5) => {
-                        let m4_path = zoh * lag * c * m.m4(s);
-                        let off = c64::new(1.0, 0.0) + zoh * lag * c5.freq(z) * m.m5(s);
-                        (zoh * m4_path * off, zoh)
-                    }
-                }
-            }
-        }
+        let fac = PlantFactors::at(
+            f,
+            self.frame_rate_hz,
+            self.delay_frames,
+            self.mirrors,
+            self.offload.is_some(),
+        );
+        let c = self.ss.freq(fac.z);
+        let c5 = self.offload.as_ref().map(|o| o.freq(fac.z));
+        (fac.open_loop(c, c5), fac.wfs)
     }
 
     pub fn open_loop(&self, f: f64) -> c64 {
@@ -992,13 +1055,14 @@ impl Loop {
     /// [`Loop::margins`] with `n` grid points (crossings are refined by bisection either way;
     /// a coarse grid can only miss crossings closer together than its spacing).
     pub fn margins_on(&self, n: usize) -> Result<Margins> {
-        let fs = self.frame_rate_hz;
-        let fmax = 0.5 * fs;
-        let fmin = fmax * 1e-6;
-        let grid: Vec<f64> = (0..=n)
-            .map(|i| fmin * (fmax / fmin).powf(i as f64 / n as f64))
-            .collect();
+        let grid = margin_grid(self.frame_rate_hz, n);
         let h: Vec<c64> = grid.iter().map(|&f| self.open_loop(f)).collect();
+        self.margins_from(&grid, &h)
+    }
+
+    /// Margins from the open loop `h` sampled on the increasing `grid` (crossings refined by
+    /// bisection on the exact response).
+    fn margins_from(&self, grid: &[f64], h: &[c64]) -> Result<Margins> {
         // unwrap phase
         let mut ph = vec![0.0; h.len()];
         ph[0] = h[0].arg();
@@ -1070,6 +1134,139 @@ impl Loop {
             p += 2.0 * PI;
         }
         p
+    }
+}
+
+/// Merge weighted samples (f_i, w_i) into at most `n` log-spaced bins: (centroid, Σw) per bin.
+fn compress_bins(f: &[f64], w: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
+    if f.len() <= n {
+        return (f.to_vec(), w.to_vec());
+    }
+    let lo = f.iter().copied().find(|&x| x > 0.0).unwrap_or(1e-12).ln();
+    let hi = f[f.len() - 1].max(1e-12).ln();
+    let width = ((hi - lo) / n as f64).max(1e-300);
+    let mut sw = vec![0.0; n];
+    let mut swf = vec![0.0; n];
+    for (&fi, &wi) in f.iter().zip(w) {
+        let b = if fi > 0.0 {
+            (((fi.ln() - lo) / width) as usize).min(n - 1)
+        } else {
+            0
+        };
+        sw[b] += wi;
+        swf[b] += wi * fi;
+    }
+    let mut fo = Vec::with_capacity(n);
+    let mut wo = Vec::with_capacity(n);
+    for b in 0..n {
+        if sw[b] > 0.0 {
+            fo.push(swf[b] / sw[b]);
+            wo.push(sw[b]);
+        }
+    }
+    (fo, wo)
+}
+
+fn margin_grid(frame_rate_hz: f64, n: usize) -> Vec<f64> {
+    let fmax = 0.5 * frame_rate_hz;
+    let fmin = fmax * 1e-6;
+    (0..=n)
+        .map(|i| fmin * (fmax / fmin).powf(i as f64 / n as f64))
+        .collect()
+}
+
+/// Precomputed plant factors on the three grids a tuning needs — the PSD grid compressed to
+/// ≤ 400 bins (residual), a 512-point Gauss–Legendre grid on [0, f_s/2] (noise propagation)
+/// and an 800-point log grid (margins, crossings refined by bisection) — so that a candidate
+/// costs one small complex solve per point. Used for the search only; the reported numbers come
+/// from the exact methods.
+pub struct Evaluator<'a> {
+    problem: &'a TuneProblem<'a>,
+    res: (Vec<PlantFactors>, Vec<f64>),
+    npc: (Vec<PlantFactors>, Vec<f64>),
+    marg: (Vec<PlantFactors>, Vec<f64>),
+}
+
+impl<'a> Evaluator<'a> {
+    pub fn new(problem: &'a TuneProblem<'a>, double_stage: bool) -> Self {
+        let fac = |f: f64| {
+            PlantFactors::at(
+                f,
+                problem.frame_rate_hz,
+                problem.delay_frames,
+                problem.mirrors,
+                double_stage,
+            )
+        };
+        // Residual: the PSD's trapezoid weights, merged into ≤ 400 log-spaced bins, each
+        // evaluated at its weight centroid (second-order accurate where |RTF|² varies little
+        // across a bin; the search only needs the optimum's location).
+        let fr = problem.f_hz;
+        let nr = fr.len();
+        let w_all: Vec<f64> = (0..nr)
+            .map(|i| {
+                let lo = if i > 0 { fr[i] - fr[i - 1] } else { 0.0 };
+                let hi = if i + 1 < nr { fr[i + 1] - fr[i] } else { 0.0 };
+                0.5 * (lo + hi) * problem.psd[i]
+            })
+            .collect();
+        let (fres, wres) = compress_bins(fr, &w_all, 400);
+        let fs = problem.frame_rate_hz;
+        let (gx, gw) = crate::special::gauss_legendre(16);
+        let panels = 32;
+        let h = 0.5 * fs / panels as f64;
+        let mut fn_ = Vec::with_capacity(panels * 16);
+        let mut wn = Vec::with_capacity(panels * 16);
+        for p in 0..panels {
+            for (u, w) in gx.iter().zip(&gw) {
+                fn_.push(p as f64 * h + 0.5 * h * (u + 1.0));
+                wn.push(0.5 * h * w * 2.0 / fs);
+            }
+        }
+        let fm = margin_grid(fs, 800);
+        Evaluator {
+            problem,
+            res: (fres.iter().map(|&f| fac(f)).collect(), wres),
+            npc: (fn_.iter().map(|&f| fac(f)).collect(), wn),
+            marg: (fm.iter().map(|&f| fac(f)).collect(), fm),
+        }
+    }
+
+    /// (total, residual, noise propagation, margins) of a candidate, or None if it is unstable
+    /// or violates a margin.
+    pub fn cost(&self, c: &Controller) -> Option<(f64, f64, f64, Margins)> {
+        let p = self.problem;
+        let lp = Loop::new(c.clone(), p.frame_rate_hz, p.delay_frames, p.mirrors).ok()?;
+        if !lp.is_stable().ok()? {
+            return None;
+        }
+        let h_of =
+            |fac: &PlantFactors| fac.open_loop(lp.ss.freq(fac.z), lp.offload.as_ref().map(|o| o.freq(fac.z)));
+        let hm: Vec<c64> = self.marg.0.iter().map(h_of).collect();
+        let m = lp.margins_from(&self.marg.1, &hm).ok()?;
+        if m.gain_db < p.min_gain_margin_db || m.phase_deg < p.min_phase_margin_deg {
+            return None;
+        }
+        let one = c64::new(1.0, 0.0);
+        let res: f64 = self
+            .res
+            .0
+            .iter()
+            .zip(&self.res.1)
+            .map(|(fac, w)| w * (one / (one + h_of(fac))).norm_sqr())
+            .sum();
+        let npc: f64 = self
+            .npc
+            .0
+            .iter()
+            .zip(&self.npc.1)
+            .map(|(fac, w)| {
+                let h = h_of(fac);
+                w * (h / fac.wfs / (one + h)).norm_sqr()
+            })
+            .sum();
+        let total = res + p.noise_var * npc;
+        total.is_finite().then_some((total, res, npc, m))
     }
 }
 
@@ -1164,33 +1361,28 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
             ),
         )
     };
-    let best = match template {
+    let ev = Evaluator::new(problem, matches!(template, Controller::DoubleStage { .. }));
+    let cost_of = |c: &Controller| ev.cost(c).map(|x| x.0).unwrap_or(f64::INFINITY);
+    let best: Option<Controller> = match template {
         Controller::Integrator { leak, .. } => {
             let leak = *leak;
-            let f = |lg: f64| problem.evaluate(&Controller::Integrator { gain: lg.exp(), leak });
-            scan_then_golden(f, (1e-3f64).ln(), (2.0f64).ln(), 60)
+            let make = |lg: f64| Controller::Integrator { gain: lg.exp(), leak };
+            scan_then_golden(|x| cost_of(&make(x)), (1e-3f64).ln(), (2.0f64).ln(), 40, 30).map(make)
         }
         Controller::Lqg { model, noise_var } => {
             let base = noise_var.max(1e-30);
-            let f = |lk: f64| {
-                problem.evaluate(&Controller::Lqg {
-                    model: model.clone(),
-                    noise_var: base * lk.exp(),
-                })
+            let make = |lk: f64| Controller::Lqg {
+                model: model.clone(),
+                noise_var: base * lk.exp(),
             };
-            scan_then_golden(f, (1e-3f64).ln(), (1e4f64).ln(), 50)
+            scan_then_golden(|x| cost_of(&make(x)), (1e-4f64).ln(), (1e8f64).ln(), 21, 20).map(make)
         }
         Controller::DoubleStage { .. } => {
             let make = |p: &[f64]| Controller::DoubleStage {
                 g4: p[0].exp(),
                 g5: p[1].exp(),
             };
-            let cost = |p: &[f64]| {
-                problem
-                    .evaluate(&make(p))
-                    .map(|t| t.total_var)
-                    .unwrap_or(f64::INFINITY)
-            };
+            let cost = |p: &[f64]| cost_of(&make(p));
             let mut start: Option<(f64, [f64; 2])> = None;
             for &g4 in &[0.05, 0.1, 0.2, 0.3, 0.5, 0.7] {
                 for &g5 in &[1e-3, 3e-3, 1e-2, 3e-2, 0.1] {
@@ -1201,7 +1393,7 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
                     }
                 }
             }
-            start.and_then(|(_, p0)| problem.evaluate(&make(&nelder_mead(&cost, &p0, 0.3, 200))))
+            start.map(|(_, p0)| make(&nelder_mead(&cost, &p0, 0.3, 200)))
         }
         Controller::DoubleIntegratorLead { .. } => {
             let fs = problem.frame_rate_hz;
@@ -1210,12 +1402,7 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
                 nu0_hz: p[1].exp().min(0.45 * fs),
                 a: 1.0 + p[2].exp(),
             };
-            let cost = |p: &[f64]| {
-                problem
-                    .evaluate(&make(p))
-                    .map(|t| t.total_var)
-                    .unwrap_or(f64::INFINITY)
-            };
+            let cost = |p: &[f64]| cost_of(&make(p));
             // coarse scan for a feasible start
             let mut start: Option<(f64, [f64; 3])> = None;
             for &g in &[1e-3, 3e-3, 1e-2, 3e-2, 0.1, 0.3] {
@@ -1229,35 +1416,33 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
                     }
                 }
             }
-            start.and_then(|(_, p0)| {
-                let p = nelder_mead(&cost, &p0, 0.3, 300);
-                problem.evaluate(&make(&p))
-            })
+            start.map(|(_, p0)| make(&nelder_mead(&cost, &p0, 0.3, 300)))
         }
     };
-    best.ok_or_else(infeasible)
+    // Final numbers from the exact methods (20 000-point margins, 8192-point NPC).
+    best.and_then(|c| problem.evaluate(&c)).ok_or_else(infeasible)
 }
 
-/// Log-spaced scan of a 1-D parameter, then golden-section refinement around the best feasible
-/// point (feasibility may be an interval; the refinement stays inside the neighbouring nodes).
-fn scan_then_golden(f: impl Fn(f64) -> Option<Tuned>, lo: f64, hi: f64, n: usize) -> Option<Tuned> {
+/// Scan of a 1-D parameter on `n` nodes, then `iters` golden-section steps around the best
+/// feasible node (feasibility may be an interval; the refinement stays between its
+/// neighbours). Returns the best parameter found, or None if no node is feasible.
+fn scan_then_golden(cost: impl Fn(f64) -> f64, lo: f64, hi: f64, n: usize, iters: usize) -> Option<f64> {
     let xs: Vec<f64> = (0..n)
         .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
         .collect();
-    let vals: Vec<Option<Tuned>> = xs.iter().map(|&x| f(x)).collect();
-    let (ibest, _) = vals
+    let vals: Vec<f64> = xs.iter().map(|&x| cost(x)).collect();
+    let (ibest, &vbest) = vals
         .iter()
         .enumerate()
-        .filter_map(|(i, v)| v.as_ref().map(|t| (i, t.total_var)))
-        .min_by(|a, b| a.1.partial_cmp(&b.1).unwrap_or(std::cmp::Ordering::Equal))?;
+        .filter(|(_, v)| v.is_finite())
+        .min_by(|a, b| a.1.partial_cmp(b.1).unwrap_or(std::cmp::Ordering::Equal))?;
     let mut a = xs[ibest.saturating_sub(1)];
     let mut b = xs[(ibest + 1).min(n - 1)];
-    let cost = |x: f64| f(x).map(|t| t.total_var).unwrap_or(f64::INFINITY);
     let r = 0.5 * (5f64.sqrt() - 1.0);
     let mut c = b - r * (b - a);
     let mut d = a + r * (b - a);
     let (mut fc, mut fd) = (cost(c), cost(d));
-    for _ in 0..40 {
+    for _ in 0..iters {
         if fc < fd {
             b = d;
             d = c;
@@ -1272,13 +1457,8 @@ fn scan_then_golden(f: impl Fn(f64) -> Option<Tuned>, lo: f64, hi: f64, n: usize
             fd = cost(d);
         }
     }
-    let xbest = if fc < fd { c } else { d };
-    let refined = f(xbest);
-    match (refined, vals[ibest].clone()) {
-        (Some(r), Some(s)) => Some(if r.total_var <= s.total_var { r } else { s }),
-        (None, s) => s,
-        (r, None) => r,
-    }
+    let (xg, vg) = if fc < fd { (c, fc) } else { (d, fd) };
+    Some(if vg <= vbest { xg } else { xs[ibest] })
 }
 
 /// Nelder–Mead simplex minimisation (standard coefficients 1, 2, ½, ½) [Nelder & Mead 1965].
@@ -1392,6 +1572,256 @@ pub fn offload_transient(
             from + (to - from) * 0.5 * (1.0 - (PI * x).cos())
         })
         .collect())
+}
+
+/// Prepared controller tables for the sky-coverage engine: for each candidate frame rate, the
+/// tuned controller's residual and noise propagation over a log grid of measurement-noise
+/// variances, so that a per-asterism look-up costs a few nanoseconds.
+///
+/// Built from one-parameter controller families (integrator gain; LQG with the AR model
+/// identified at that frame rate and its noise variance R as the parameter): each family is
+/// evaluated once per frame rate — residual r(θ), noise propagation p(θ), feasibility under the
+/// margins — and for every noise level σ² the optimum of r(θ) + σ² p(θ) is located on the
+/// family grid and refined by a parabola in log θ. A look-up at σ² takes the better of the two
+/// neighbouring nodes' controllers evaluated at σ², so every returned budget is achieved by an
+/// actual controller (an upper bound of the direct tuning, exact at the nodes; measured error
+/// in docs/performance.md).
+#[derive(Clone, Debug)]
+pub struct ControllerTable {
+    pub frame_rates_hz: Vec<f64>,
+    /// ln σ² of the nodes (uniform)
+    ln_noise0: f64,
+    d_ln_noise: f64,
+    pub n_noise: usize,
+    /// per (rate, node): residual variance, noise propagation, controller (None: infeasible)
+    residual: Vec<f64>,
+    npc: Vec<f64>,
+    controllers: Vec<Option<Controller>>,
+}
+
+/// One frame rate's column of a table: residuals, noise propagations, controllers per node.
+type RateColumn = (Vec<f64>, Vec<f64>, Vec<Option<Controller>>);
+
+/// Family of a table: which parameter varies.
+fn family_member(template: &Controller, model_at_rate: Option<&ArModel>, ln_theta: f64) -> Controller {
+    match template {
+        Controller::Integrator { leak, .. } => Controller::Integrator {
+            gain: ln_theta.exp(),
+            leak: *leak,
+        },
+        Controller::Lqg { model, .. } => Controller::Lqg {
+            model: model_at_rate.unwrap_or(model).clone(),
+            noise_var: ln_theta.exp(),
+        },
+        _ => unreachable!("checked by build"),
+    }
+}
+
+impl ControllerTable {
+    /// Build the table. `template` is an integrator or an LQG (its AR order is kept; the model
+    /// is re-identified from the PSD at each frame rate). Noise variances are per frame, in
+    /// the PSD's signal units², log-spaced over [noise_min, noise_max].
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        template: &Controller,
+        f_hz: &[f64],
+        psd: &[f64],
+        frame_rates_hz: &[f64],
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+        min_gain_margin_db: f64,
+        min_phase_margin_deg: f64,
+        noise_min: f64,
+        noise_max: f64,
+        n_noise: usize,
+    ) -> Result<Self> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        let (ln_lo, ln_hi) = match template {
+            Controller::Integrator { .. } => ((1e-3f64).ln(), (2.0f64).ln()),
+            Controller::Lqg { .. } => ((noise_min * 1e-3).ln(), (noise_max * 1e3).ln()),
+            _ => return Err(Error::invalid(
+                "controller",
+                template.name(),
+                "prepared tables are built for the integrator and LQG families; tune the others with tune()",
+            )),
+        };
+        if frame_rates_hz.is_empty() {
+            return Err(Error::invalid(
+                "frame_rates_hz",
+                "[]",
+                "at least one candidate frame rate",
+            ));
+        }
+        for (i, &r) in frame_rates_hz.iter().enumerate() {
+            positive(&format!("frame_rates_hz[{i}]"), r)?;
+        }
+        positive("noise_min", noise_min)?;
+        positive("noise_max", noise_max)?;
+        if noise_max <= noise_min || n_noise < 2 {
+            return Err(Error::invalid(
+                "noise_max",
+                noise_max,
+                format!("need noise_max > noise_min ({noise_min}) and n_noise ≥ 2 (got {n_noise})"),
+            ));
+        }
+        let ln_noise0 = noise_min.ln();
+        let d_ln_noise = (noise_max.ln() - ln_noise0) / (n_noise - 1) as f64;
+        let n_family = 64;
+        let per_rate: Vec<Result<RateColumn>> = frame_rates_hz
+            .par_iter()
+            .map(|&rate| {
+                let model = match template {
+                    Controller::Lqg { model, .. } => {
+                        Some(ArModel::fit(f_hz, psd, 1.0 / rate, model.coefs.len())?)
+                    }
+                    _ => None,
+                };
+                let problem = TuneProblem {
+                    f_hz,
+                    psd,
+                    noise_var: 0.0,
+                    frame_rate_hz: rate,
+                    delay_frames,
+                    mirrors,
+                    min_gain_margin_db,
+                    min_phase_margin_deg,
+                };
+                let ev = Evaluator::new(&problem, false);
+                let xs: Vec<f64> = (0..n_family)
+                    .map(|i| ln_lo + (ln_hi - ln_lo) * i as f64 / (n_family - 1) as f64)
+                    .collect();
+                let eval = |x: f64| {
+                    ev.cost(&family_member(template, model.as_ref(), x))
+                        .map(|c| (c.1, c.2))
+                };
+                let fam: Vec<Option<(f64, f64)>> = xs.iter().map(|&x| eval(x)).collect();
+                // The margins cut the family into feasible intervals; the optimum often sits on a
+                // cut, which is the same for every noise level: locate each cut by bisection
+                // once and keep its feasible side as an extra member.
+                let mut edges: Vec<(f64, (f64, f64))> = Vec::new();
+                for j in 0..n_family - 1 {
+                    if fam[j].is_some() != fam[j + 1].is_some() {
+                        let (mut good, mut bad) = if fam[j].is_some() {
+                            (xs[j], xs[j + 1])
+                        } else {
+                            (xs[j + 1], xs[j])
+                        };
+                        let mut val = fam[if fam[j].is_some() { j } else { j + 1 }].expect("feasible side");
+                        for _ in 0..12 {
+                            let mid = 0.5 * (good + bad);
+                            match eval(mid) {
+                                Some(v) => {
+                                    good = mid;
+                                    val = v;
+                                }
+                                None => bad = mid,
+                            }
+                        }
+                        edges.push((good, val));
+                    }
+                }
+                let mut res = vec![f64::NAN; n_noise];
+                let mut npc = vec![f64::NAN; n_noise];
+                let mut ctl = vec![None; n_noise];
+                for k in 0..n_noise {
+                    let s2 = (ln_noise0 + d_ln_noise * k as f64).exp();
+                    let tot = |j: usize| fam[j].map(|(r, p)| r + s2 * p).unwrap_or(f64::INFINITY);
+                    let jbest = match (0..n_family)
+                        .filter(|&j| tot(j).is_finite())
+                        .min_by(|&a, &b| tot(a).partial_cmp(&tot(b)).unwrap_or(std::cmp::Ordering::Equal))
+                    {
+                        Some(j) => j,
+                        None => continue,
+                    };
+                    // parabola through the neighbours in ln θ, kept only if feasible and better
+                    let mut best = (tot(jbest), fam[jbest].expect("feasible"), xs[jbest]);
+                    if jbest > 0 && jbest + 1 < n_family {
+                        let (y0, y1, y2) = (tot(jbest - 1), tot(jbest), tot(jbest + 1));
+                        if y0.is_finite() && y2.is_finite() {
+                            let den = y0 - 2.0 * y1 + y2;
+                            if den > 0.0 {
+                                let h = xs[1] - xs[0];
+                                let x = xs[jbest] + 0.5 * h * (y0 - y2) / den;
+                                if let Some(c) = ev.cost(&family_member(template, model.as_ref(), x)) {
+                                    let t = c.1 + s2 * c.2;
+                                    if t < best.0 {
+                                        best = (t, (c.1, c.2), x);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    for &(x, (r, p)) in &edges {
+                        let t = r + s2 * p;
+                        if t < best.0 {
+                            best = (t, (r, p), x);
+                        }
+                    }
+                    res[k] = best.1 .0;
+                    npc[k] = best.1 .1;
+                    ctl[k] = Some(family_member(template, model.as_ref(), best.2));
+                }
+                Ok((res, npc, ctl))
+            })
+            .collect();
+        let mut residual = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        let mut npcs = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        let mut controllers = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        for r in per_rate {
+            let (a, b, c) = r?;
+            residual.extend(a);
+            npcs.extend(b);
+            controllers.extend(c);
+        }
+        Ok(ControllerTable {
+            frame_rates_hz: frame_rates_hz.to_vec(),
+            ln_noise0,
+            d_ln_noise,
+            n_noise,
+            residual,
+            npc: npcs,
+            controllers,
+        })
+    }
+
+    /// (total, residual, noise propagation) at frame-rate index `rate` and per-frame noise
+    /// variance σ² (the better of the two neighbouring nodes' controllers at σ²; beyond the
+    /// grid, the end node's controller). NaN when no controller is feasible there.
+    #[inline]
+    pub fn lookup(&self, rate: usize, noise_var: f64) -> (f64, f64, f64) {
+        let base = rate * self.n_noise;
+        let u = ((noise_var.ln() - self.ln_noise0) / self.d_ln_noise).clamp(0.0, (self.n_noise - 1) as f64);
+        let i = (u as usize).min(self.n_noise - 2);
+        let (r0, p0) = (self.residual[base + i], self.npc[base + i]);
+        let (r1, p1) = (self.residual[base + i + 1], self.npc[base + i + 1]);
+        let t0 = r0 + noise_var * p0;
+        let t1 = r1 + noise_var * p1;
+        // NaN (infeasible) compares false: prefer the finite one
+        if t1 < t0 || t0.is_nan() {
+            (t1, r1, p1)
+        } else {
+            (t0, r0, p0)
+        }
+    }
+
+    /// The controller chosen at (rate, σ²) by [`ControllerTable::lookup`].
+    pub fn controller(&self, rate: usize, noise_var: f64) -> Option<&Controller> {
+        let base = rate * self.n_noise;
+        let u = ((noise_var.ln() - self.ln_noise0) / self.d_ln_noise).clamp(0.0, (self.n_noise - 1) as f64);
+        let i = (u as usize).min(self.n_noise - 2);
+        let t = |j: usize| self.residual[base + j] + noise_var * self.npc[base + j];
+        let j = if t(i + 1) < t(i) || t(i).is_nan() {
+            i + 1
+        } else {
+            i
+        };
+        self.controllers[base + j].as_ref()
+    }
+
+    /// Noise variance of node k.
+    pub fn noise_node(&self, k: usize) -> f64 {
+        (self.ln_noise0 + self.d_ln_noise * k as f64).exp()
+    }
 }
 
 struct ClosedLoop {

@@ -267,6 +267,11 @@ impl PyCovarianceTable {
 
 type ArrayPair<'py> = (Bound<'py, PyArray2<f64>>, Bound<'py, PyArray2<f64>>);
 type SeriesPair<'py> = (Bound<'py, PyArray1<f64>>, Bound<'py, PyArray1<f64>>);
+type SeriesTriple<'py> = (
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+    Bound<'py, PyArray1<f64>>,
+);
 
 /// Zernike-to-average-slope matrix: returns (D with shape (2·n_valid, n_modes),
 /// sub-apertures with columns ix, iy, x_centre, y_centre, fill; normalised pupil units).
@@ -775,6 +780,122 @@ fn psd_timeseries<'py>(
     Ok(x.into_pyarray(py))
 }
 
+/// Prepared controller tables (see skycov.control.ControllerTable).
+#[pyclass(name = "ControllerTable", module = "skycov._core", frozen)]
+struct PyControllerTable {
+    inner: core::control::ControllerTable,
+}
+
+#[pymethods]
+impl PyControllerTable {
+    #[new]
+    #[pyo3(signature = (kind, params, f_hz, psd, frame_rates_hz, delay_frames, mirrors, min_gain_margin_db, min_phase_margin_deg, noise_min, noise_max, n_noise))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        kind: &str,
+        params: Vec<f64>,
+        f_hz: PyReadonlyArray1<'_, f64>,
+        psd: PyReadonlyArray1<'_, f64>,
+        frame_rates_hz: Vec<f64>,
+        delay_frames: f64,
+        mirrors: Option<(f64, f64, f64, f64)>,
+        min_gain_margin_db: f64,
+        min_phase_margin_deg: f64,
+        noise_min: f64,
+        noise_max: f64,
+        n_noise: usize,
+    ) -> PyResult<Self> {
+        let template = controller_from(kind, &params)?;
+        let (f, p) = (f_hz.as_slice()?, psd.as_slice()?);
+        let mirrors = mirrors.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
+            low_pass_hz,
+            m4_hz,
+            m4_damping,
+            m5_hz,
+        });
+        let inner = py
+            .detach(|| {
+                core::control::ControllerTable::build(
+                    &template,
+                    f,
+                    p,
+                    &frame_rates_hz,
+                    delay_frames,
+                    mirrors,
+                    min_gain_margin_db,
+                    min_phase_margin_deg,
+                    noise_min,
+                    noise_max,
+                    n_noise,
+                )
+            })
+            .map_err(to_py)?;
+        Ok(PyControllerTable { inner })
+    }
+    #[getter]
+    fn frame_rates_hz(&self) -> Vec<f64> {
+        self.inner.frame_rates_hz.clone()
+    }
+    #[getter]
+    fn noise_nodes(&self) -> Vec<f64> {
+        (0..self.inner.n_noise)
+            .map(|k| self.inner.noise_node(k))
+            .collect()
+    }
+    fn lookup(&self, rate: usize, noise_var: f64) -> PyResult<(f64, f64, f64)> {
+        self.check_rate(rate)?;
+        Ok(self.inner.lookup(rate, noise_var))
+    }
+    /// Vectorised look-up: arrays of rate indices and noise variances → (total, residual, npc).
+    fn lookup_many<'py>(
+        &self,
+        py: Python<'py>,
+        rate: PyReadonlyArray1<'py, i64>,
+        noise_var: PyReadonlyArray1<'py, f64>,
+    ) -> PyResult<SeriesTriple<'py>> {
+        let (r, n) = (rate.as_slice()?, noise_var.as_slice()?);
+        if r.len() != n.len() {
+            return Err(PyValueError::new_err(
+                "invalid noise_var: must have the length of rate",
+            ));
+        }
+        let nr = self.inner.frame_rates_hz.len() as i64;
+        if let Some(bad) = r.iter().find(|&&x| x < 0 || x >= nr) {
+            return Err(PyValueError::new_err(format!(
+                "invalid rate index {bad}: 0 ≤ rate < {nr}"
+            )));
+        }
+        let mut t = Vec::with_capacity(r.len());
+        let mut re = Vec::with_capacity(r.len());
+        let mut p = Vec::with_capacity(r.len());
+        for (&ri, &ni) in r.iter().zip(n) {
+            let (a, b, c) = self.inner.lookup(ri as usize, ni);
+            t.push(a);
+            re.push(b);
+            p.push(c);
+        }
+        Ok((t.into_pyarray(py), re.into_pyarray(py), p.into_pyarray(py)))
+    }
+    /// (kind, params) of the controller chosen at (rate, noise_var), or None if infeasible.
+    fn controller(&self, rate: usize, noise_var: f64) -> PyResult<Option<(&'static str, Vec<f64>)>> {
+        self.check_rate(rate)?;
+        Ok(self.inner.controller(rate, noise_var).map(controller_spec))
+    }
+}
+
+impl PyControllerTable {
+    fn check_rate(&self, rate: usize) -> PyResult<()> {
+        let nr = self.inner.frame_rates_hz.len();
+        if rate >= nr {
+            return Err(PyValueError::new_err(format!(
+                "invalid rate index {rate}: 0 ≤ rate < {nr}"
+            )));
+        }
+        Ok(())
+    }
+}
+
 #[pyfunction]
 fn vk_constant() -> f64 {
     core::atmosphere::vk_constant()
@@ -803,6 +924,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(tune, m)?)?;
     m.add_function(wrap_pyfunction!(offload_transient, m)?)?;
     m.add_function(wrap_pyfunction!(psd_timeseries, m)?)?;
+    m.add_class::<PyControllerTable>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
