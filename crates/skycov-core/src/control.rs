@@ -114,6 +114,40 @@ impl StateSpace {
         y
     }
 
+    /// Transfer function in w = z⁻¹: (num, den) with den[0] = 1, such that
+    /// H = num(w)/den(w) — from the Faddeev–LeVerrier recursion
+    /// (zI − A)⁻¹ = Σ_k z^{n−1−k} M_k / det(zI − A), M_0 = I, c_k = −tr(A M_{k−1})/k,
+    /// M_k = A M_{k−1} + c_k I [Faddeev & Faddeeva 1963]. Well conditioned for the small,
+    /// well-scaled controllers here; used where C(z) is evaluated at many frequencies.
+    pub fn to_tf(&self) -> (Vec<f64>, Vec<f64>) {
+        let n = self.n;
+        let mut den = vec![1.0; n + 1];
+        let mut num = vec![0.0; n + 1];
+        num[0] = self.d;
+        let mut mk: Vec<f64> = (0..n * n)
+            .map(|i| if i % (n + 1) == 0 { 1.0 } else { 0.0 })
+            .collect();
+        for k in 1..=n {
+            // C M_{k−1} B is the coefficient of z^{n−k} in the adjugate numerator
+            let cmb: f64 = (0..n)
+                .map(|i| self.c[i] * (0..n).map(|j| mk[i * n + j] * self.b[j]).sum::<f64>())
+                .sum();
+            let am = matmul(&self.a, &mk, n, n, n);
+            let ck = -(0..n).map(|i| am[i * n + i]).sum::<f64>() / k as f64;
+            den[k] = ck;
+            num[k] = cmb;
+            mk = am;
+            for i in 0..n {
+                mk[i * n + i] += ck;
+            }
+        }
+        // H = C adj B / det + D: numerator Σ_k cmb_k w^k + D det(w)
+        for k in 1..=n {
+            num[k] += self.d * den[k];
+        }
+        (num, den)
+    }
+
     /// Advance one step: returns u_k and updates the state.
     pub fn step(&self, x: &mut [f64], e: f64, tmp: &mut [f64]) -> f64 {
         let n = self.n;
@@ -778,6 +812,9 @@ pub struct Loop {
     pub ss: StateSpace,
     /// Double stage only: M4 position → M5 command.
     pub offload: Option<StateSpace>,
+    /// Transfer functions (in z⁻¹) of `ss` and `offload`, for fast frequency responses.
+    tf: (Vec<f64>, Vec<f64>),
+    tf5: Option<(Vec<f64>, Vec<f64>)>,
     pub frame_rate_hz: f64,
     pub delay_frames: f64,
     pub mirrors: Option<Mirrors>,
@@ -828,10 +865,14 @@ impl Loop {
                 "the double stage off-loads M4 to M5: give mirror dynamics (EltM4M5)",
             ));
         }
+        let tf = ss.to_tf();
+        let tf5 = offload.as_ref().map(|o| o.to_tf());
         Ok(Loop {
             controller,
             ss,
             offload,
+            tf,
+            tf5,
             frame_rate_hz,
             delay_frames,
             mirrors,
@@ -851,9 +892,16 @@ impl Loop {
             self.mirrors,
             self.offload.is_some(),
         );
-        let c = self.ss.freq(fac.z);
-        let c5 = self.offload.as_ref().map(|o| o.freq(fac.z));
-        (fac.open_loop(c, c5), fac.wfs)
+        (self.open_loop_at(&fac), fac.wfs)
+    }
+
+    /// h_ol from precomputed plant factors (Horner on the controllers' transfer functions).
+    fn open_loop_at(&self, fac: &PlantFactors) -> c64 {
+        let w = fac.z.inv();
+        fac.open_loop(
+            horner_ratio(&self.tf, w),
+            self.tf5.as_ref().map(|t| horner_ratio(t, w)),
+        )
     }
 
     pub fn open_loop(&self, f: f64) -> c64 {
@@ -1063,6 +1111,12 @@ impl Loop {
     /// Margins from the open loop `h` sampled on the increasing `grid` (crossings refined by
     /// bisection on the exact response).
     fn margins_from(&self, grid: &[f64], h: &[c64]) -> Result<Margins> {
+        self.margins_from_with(grid, h, true)
+    }
+
+    /// `refine`: locate crossings by bisection on the exact response; otherwise by linear
+    /// interpolation in log f between grid points (error ~ (Δ ln f)², used in searches).
+    fn margins_from_with(&self, grid: &[f64], h: &[c64], refine: bool) -> Result<Margins> {
         // unwrap phase
         let mut ph = vec![0.0; h.len()];
         ph[0] = h[0].arg();
@@ -1084,18 +1138,32 @@ impl Loop {
             let k1 = ((ph[i + 1] + PI) / (2.0 * PI)).floor();
             if k0 != k1 {
                 let target = -PI + 2.0 * PI * k0.max(k1);
-                let f = bisect(grid[i], grid[i + 1], |f| {
-                    self.unwrapped_phase_near(f, ph[i]) - target
-                });
-                let g = -20.0 * self.open_loop(f).norm().log10();
+                let (f, g) = if refine {
+                    let f = bisect(grid[i], grid[i + 1], |f| {
+                        self.unwrapped_phase_near(f, ph[i]) - target
+                    });
+                    (f, -20.0 * self.open_loop(f).norm().log10())
+                } else {
+                    let t = (target - ph[i]) / (ph[i + 1] - ph[i]);
+                    let lf = grid[i].ln() + t * (grid[i + 1].ln() - grid[i].ln());
+                    let lh = h[i].norm().ln() + t * (h[i + 1].norm().ln() - h[i].norm().ln());
+                    (lf.exp(), -20.0 * lh / std::f64::consts::LN_10)
+                };
                 if g.abs() < gm.0.abs() || gm.0.is_infinite() {
                     gm = (g, f);
                 }
             }
-            let (m0, m1) = (h[i].norm() - 1.0, h[i + 1].norm() - 1.0);
+            let (m0, m1) = (h[i].norm_sqr() - 1.0, h[i + 1].norm_sqr() - 1.0);
             if m0 == 0.0 || m0 * m1 < 0.0 {
-                let f = bisect(grid[i], grid[i + 1], |f| self.open_loop(f).norm() - 1.0);
-                let p = self.unwrapped_phase_near(f, ph[i]);
+                let (f, p) = if refine {
+                    let f = bisect(grid[i], grid[i + 1], |f| self.open_loop(f).norm() - 1.0);
+                    (f, self.unwrapped_phase_near(f, ph[i]))
+                } else {
+                    let (l0, l1) = (h[i].norm().ln(), h[i + 1].norm().ln());
+                    let t = l0 / (l0 - l1);
+                    let lf = grid[i].ln() + t * (grid[i + 1].ln() - grid[i].ln());
+                    (lf.exp(), ph[i] + t * (ph[i + 1] - ph[i]))
+                };
                 // margin = distance of the phase to the nearest −180° (mod 360°)
                 let mut marg = (p + PI).rem_euclid(2.0 * PI);
                 if marg > PI {
@@ -1109,12 +1177,13 @@ impl Loop {
         }
         let (mut mm, mut mf) = (f64::INFINITY, f64::NAN);
         for (i, hv) in h.iter().enumerate() {
-            let d = (c64::new(1.0, 0.0) + hv).norm();
+            let d = (c64::new(1.0, 0.0) + hv).norm_sqr();
             if d < mm {
                 mm = d;
                 mf = grid[i];
             }
         }
+        let mm = mm.sqrt();
         Ok(Margins {
             gain_db: gm.0,
             gain_hz: gm.1,
@@ -1135,6 +1204,12 @@ impl Loop {
         }
         p
     }
+}
+
+/// num(w)/den(w) by Horner's rule.
+fn horner_ratio(tf: &(Vec<f64>, Vec<f64>), w: c64) -> c64 {
+    let ev = |c: &[f64]| c.iter().rev().fold(c64::new(0.0, 0.0), |acc, &v| acc * w + v);
+    ev(&tf.0) / ev(&tf.1)
 }
 
 /// Merge weighted samples (f_i, w_i) into at most `n` log-spaced bins: (centroid, Σw) per bin.
@@ -1176,8 +1251,8 @@ fn margin_grid(frame_rate_hz: f64, n: usize) -> Vec<f64> {
 }
 
 /// Precomputed plant factors on the three grids a tuning needs — the PSD grid compressed to
-/// ≤ 400 bins (residual), a 512-point Gauss–Legendre grid on [0, f_s/2] (noise propagation)
-/// and an 800-point log grid (margins, crossings refined by bisection) — so that a candidate
+/// ≤ 300 bins (residual), a 384-point Gauss–Legendre grid on [0, f_s/2] (noise propagation)
+/// and a 600-point log grid (margins, crossings interpolated in log f) — so that a candidate
 /// costs one small complex solve per point. Used for the search only; the reported numbers come
 /// from the exact methods.
 pub struct Evaluator<'a> {
@@ -1210,10 +1285,10 @@ impl<'a> Evaluator<'a> {
                 0.5 * (lo + hi) * problem.psd[i]
             })
             .collect();
-        let (fres, wres) = compress_bins(fr, &w_all, 400);
+        let (fres, wres) = compress_bins(fr, &w_all, 300);
         let fs = problem.frame_rate_hz;
         let (gx, gw) = crate::special::gauss_legendre(16);
-        let panels = 32;
+        let panels = 24;
         let h = 0.5 * fs / panels as f64;
         let mut fn_ = Vec::with_capacity(panels * 16);
         let mut wn = Vec::with_capacity(panels * 16);
@@ -1223,7 +1298,7 @@ impl<'a> Evaluator<'a> {
                 wn.push(0.5 * h * w * 2.0 / fs);
             }
         }
-        let fm = margin_grid(fs, 800);
+        let fm = margin_grid(fs, 600);
         Evaluator {
             problem,
             res: (fres.iter().map(|&f| fac(f)).collect(), wres),
@@ -1240,11 +1315,12 @@ impl<'a> Evaluator<'a> {
         if !lp.is_stable().ok()? {
             return None;
         }
-        let h_of =
-            |fac: &PlantFactors| fac.open_loop(lp.ss.freq(fac.z), lp.offload.as_ref().map(|o| o.freq(fac.z)));
+        let h_of = |fac: &PlantFactors| lp.open_loop_at(fac);
         let hm: Vec<c64> = self.marg.0.iter().map(h_of).collect();
-        let m = lp.margins_from(&self.marg.1, &hm).ok()?;
-        if m.gain_db < p.min_gain_margin_db || m.phase_deg < p.min_phase_margin_deg {
+        let m = lp.margins_from_with(&self.marg.1, &hm, false).ok()?;
+        // interpolated crossings: keep a small safety so that the exact check of the final
+        // candidate (bisection on the exact response) cannot fall below the constraint
+        if m.gain_db < p.min_gain_margin_db + 0.02 || m.phase_deg < p.min_phase_margin_deg + 0.1 {
             return None;
         }
         let one = c64::new(1.0, 0.0);
@@ -1375,7 +1451,7 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
                 model: model.clone(),
                 noise_var: base * lk.exp(),
             };
-            scan_then_golden(|x| cost_of(&make(x)), (1e-4f64).ln(), (1e8f64).ln(), 21, 20).map(make)
+            scan_then_golden(|x| cost_of(&make(x)), (1e-4f64).ln(), (1e8f64).ln(), 25, 24).map(make)
         }
         Controller::DoubleStage { .. } => {
             let make = |p: &[f64]| Controller::DoubleStage {
@@ -1426,11 +1502,20 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
 /// Scan of a 1-D parameter on `n` nodes, then `iters` golden-section steps around the best
 /// feasible node (feasibility may be an interval; the refinement stays between its
 /// neighbours). Returns the best parameter found, or None if no node is feasible.
-fn scan_then_golden(cost: impl Fn(f64) -> f64, lo: f64, hi: f64, n: usize, iters: usize) -> Option<f64> {
-    let xs: Vec<f64> = (0..n)
-        .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
-        .collect();
-    let vals: Vec<f64> = xs.iter().map(|&x| cost(x)).collect();
+fn scan_then_golden(cost: impl Fn(f64) -> f64, lo: f64, hi: f64, n0: usize, iters: usize) -> Option<f64> {
+    // A narrow feasible interval can fall between scan nodes: refine the scan up to 8× before
+    // declaring the problem infeasible.
+    let mut n = n0;
+    let (xs, vals) = loop {
+        let xs: Vec<f64> = (0..n)
+            .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
+            .collect();
+        let vals: Vec<f64> = xs.iter().map(|&x| cost(x)).collect();
+        if vals.iter().any(|v| v.is_finite()) || n >= 8 * n0 {
+            break (xs, vals);
+        }
+        n = 2 * n - 1;
+    };
     let (ibest, &vbest) = vals
         .iter()
         .enumerate()
@@ -1438,6 +1523,26 @@ fn scan_then_golden(cost: impl Fn(f64) -> f64, lo: f64, hi: f64, n: usize, iters
         .min_by(|a, b| a.1.partial_cmp(b.1).unwrap_or(std::cmp::Ordering::Equal))?;
     let mut a = xs[ibest.saturating_sub(1)];
     let mut b = xs[(ibest + 1).min(n - 1)];
+    // A margin cut next to the best node: move that end of the bracket onto the cut (bisection),
+    // so that the golden section never straddles the infeasible side.
+    let to_cut = |inside: f64, outside: f64| {
+        let (mut good, mut bad) = (inside, outside);
+        for _ in 0..14 {
+            let mid = 0.5 * (good + bad);
+            if cost(mid).is_finite() {
+                good = mid;
+            } else {
+                bad = mid;
+            }
+        }
+        good
+    };
+    if ibest > 0 && !vals[ibest - 1].is_finite() {
+        a = to_cut(xs[ibest], a);
+    }
+    if ibest + 1 < n && !vals[ibest + 1].is_finite() {
+        b = to_cut(xs[ibest], b);
+    }
     let r = 0.5 * (5f64.sqrt() - 1.0);
     let mut c = b - r * (b - a);
     let mut d = a + r * (b - a);
@@ -1458,7 +1563,15 @@ fn scan_then_golden(cost: impl Fn(f64) -> f64, lo: f64, hi: f64, n: usize, iters
         }
     }
     let (xg, vg) = if fc < fd { (c, fc) } else { (d, fd) };
-    Some(if vg <= vbest { xg } else { xs[ibest] })
+    // the bracket ends themselves (a cut may be the optimum)
+    let (fa, fb) = (cost(a), cost(b));
+    let mut best = (xs[ibest], vbest);
+    for (x, v) in [(xg, vg), (a, fa), (b, fb)] {
+        if v < best.1 {
+            best = (x, v);
+        }
+    }
+    Some(best.0)
 }
 
 /// Nelder–Mead simplex minimisation (standard coefficients 1, 2, ½, ½) [Nelder & Mead 1965].
@@ -1582,7 +1695,8 @@ pub fn offload_transient(
 /// identified at that frame rate and its noise variance R as the parameter): each family is
 /// evaluated once per frame rate — residual r(θ), noise propagation p(θ), feasibility under the
 /// margins — and for every noise level σ² the optimum of r(θ) + σ² p(θ) is located on the
-/// family grid and refined by a parabola in log θ. A look-up at σ² takes the better of the two
+/// family grid and refined by a parabola in log θ; the node then stores the exact residual and
+/// noise propagation of that controller. A look-up at σ² takes the better of the two
 /// neighbouring nodes' controllers evaluated at σ², so every returned budget is achieved by an
 /// actual controller (an upper bound of the direct tuning, exact at the nodes; measured error
 /// in docs/performance.md).
@@ -1757,9 +1871,14 @@ impl ControllerTable {
                             best = (t, (r, p), x);
                         }
                     }
-                    res[k] = best.1 .0;
-                    npc[k] = best.1 .1;
-                    ctl[k] = Some(family_member(template, model.as_ref(), best.2));
+                    // the table stores the exact budget of the chosen controller
+                    let chosen = family_member(template, model.as_ref(), best.2);
+                    let exact = Loop::new(chosen.clone(), rate, delay_frames, mirrors)
+                        .and_then(|lp| Ok((lp.residual_variance(f_hz, psd)?, lp.noise_propagation()?)));
+                    let (r, p) = exact.unwrap_or(best.1);
+                    res[k] = r;
+                    npc[k] = p;
+                    ctl[k] = Some(chosen);
                 }
                 Ok((res, npc, ctl))
             })
@@ -2008,7 +2127,8 @@ fn plant_gamma_new(eb: &[f64], na: usize, np: usize, i: usize, j: usize) -> f64 
 fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
     let fa0 = f(a);
     let mut fa = fa0;
-    for _ in 0..80 {
+    // 48 halvings of a grid interval: far below any quoted digit of a crossing frequency
+    for _ in 0..48 {
         let m = 0.5 * (a + b);
         let fm = f(m);
         if fm == 0.0 {
@@ -2095,6 +2215,34 @@ mod tests {
         for g in [0.2, 0.5] {
             let m = integrator(g, 2.0).margins().unwrap();
             assert!((m.gain_db - 20.0 * (1.0 / g).log10()).abs() < 1e-6, "{m:?}");
+        }
+    }
+
+    #[test]
+    fn transfer_function_equals_state_space_response() {
+        // LQG-AR2 (n = 4), DI + lead (n = 3): Faddeev–LeVerrier TF vs the direct solve
+        let model = ArModel {
+            coefs: vec![1.95, -0.96],
+            noise_var: 1.0,
+        };
+        for c in [
+            Controller::Lqg {
+                model,
+                noise_var: 3.0,
+            },
+            Controller::DoubleIntegratorLead {
+                gain: 0.05,
+                nu0_hz: 40.0,
+                a: 8.0,
+            },
+        ] {
+            let ss = c.state_space(500.0, 2.0).unwrap();
+            let tf = ss.to_tf();
+            for f in [0.1, 3.0, 47.0, 249.0] {
+                let z = c64::new(0.0, 2.0 * PI * f / 500.0).exp();
+                let (a, b) = (ss.freq(z), horner_ratio(&tf, z.inv()));
+                assert!((a - b).norm() < 1e-9 * a.norm().max(1.0), "{f}: {a} vs {b}");
+            }
         }
     }
 
