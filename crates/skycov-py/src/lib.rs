@@ -471,6 +471,16 @@ fn controller_from(kind: &str, params: &[f64]) -> PyResult<core::control::Contro
     })
 }
 
+/// (low_pass_hz, m4_hz, m4_damping, m5_hz) → mirror model.
+fn mirrors_from(m: Option<(f64, f64, f64, f64)>) -> Option<core::control::Mirrors> {
+    m.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
+        low_pass_hz,
+        m4_hz,
+        m4_damping,
+        m5_hz,
+    })
+}
+
 fn complex_array<'py>(py: Python<'py>, v: Vec<faer::c64>) -> Bound<'py, PyArray1<numpy::Complex64>> {
     v.into_iter()
         .map(|c| numpy::Complex64::new(c.re, c.im))
@@ -496,12 +506,7 @@ impl PyLoop {
         mirrors: Option<(f64, f64, f64, f64)>,
     ) -> PyResult<Self> {
         let c = controller_from(kind, &params)?;
-        let m = mirrors.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
-            low_pass_hz,
-            m4_hz,
-            m4_damping,
-            m5_hz,
-        });
+        let m = mirrors_from(mirrors);
         core::control::Loop::new(c, frame_rate_hz, delay_frames, m)
             .map(|inner| PyLoop { inner })
             .map_err(to_py)
@@ -710,12 +715,7 @@ fn tune(
 ) -> PyResult<TuneOut> {
     let template = controller_from(kind, &params)?;
     let (f, p) = (f_hz.as_slice()?, psd.as_slice()?);
-    let mirrors = mirrors.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
-        low_pass_hz,
-        m4_hz,
-        m4_damping,
-        m5_hz,
-    });
+    let mirrors = mirrors_from(mirrors);
     let problem = core::control::TuneProblem {
         f_hz: f,
         psd: p,
@@ -808,12 +808,7 @@ impl PyControllerTable {
     ) -> PyResult<Self> {
         let template = controller_from(kind, &params)?;
         let (f, p) = (f_hz.as_slice()?, psd.as_slice()?);
-        let mirrors = mirrors.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
-            low_pass_hz,
-            m4_hz,
-            m4_damping,
-            m5_hz,
-        });
+        let mirrors = mirrors_from(mirrors);
         let inner = py
             .detach(|| {
                 core::control::ControllerTable::build(
