@@ -122,15 +122,17 @@ def test_lqg_beats_the_best_integrator_on_an_ar2_disturbance():
     assert control.Loop(control.LQG.ar1(f, s, FS, noise), FS, 2).is_stable()
 
 
-@pytest.mark.parametrize("mirrors, tol", [(None, 0.03), (control.EltM4M5(), 0.05)])
-def test_time_domain_reproduces_frequency_domain(mirrors, tol):
+@pytest.mark.parametrize("mirrors, tol, delay", [(None, 0.03, 2.0), (control.EltM4M5(), 0.05, 2.0),
+                                                 (control.EltM4M5(), 0.05, 1.65)])
+def test_time_domain_reproduces_frequency_domain(mirrors, tol, delay):
     """Long stationary runs (2¹⁷ frames): residual variance of an AR2 disturbance matches
     ∫|RTF|²PSD and the noise-only run matches NPC·σ². Discrete loop: 3 % (statistical error of
     the variance estimate ~1 %). Hybrid loop: 5 %, which also covers the 3 % by which the seed's
-    continuous NTF formula differs from the sampled loop's noise gain (docs/controllers.md)."""
+    continuous NTF formula differs from the sampled loop's noise gain (docs/controllers.md).
+    A fractional delay (1.65 frames) exercises the command switching inside a frame."""
     rng = np.random.default_rng(11)
     n = 2**17
-    loop = control.Loop(control.Integrator(0.4), FS, 2, mirrors=mirrors)
+    loop = control.Loop(control.Integrator(0.4), FS, delay, mirrors=mirrors)
     x = ar2_series(1.9, -0.905, 1.0, n, rng)
     f, s = ar2_psd(1.9, -0.905, 1.0)
     r, u = loop.simulate(x)
@@ -342,3 +344,16 @@ def test_controller_table_rejects_bad_input(harmoni_tilt):
         tab.lookup(3, 1.0)
     with pytest.raises(ValueError, match="noise_max"):
         control.ControllerTable(control.Integrator(0.3), f, s, [500.0], noise_var_range=(1.0, 0.5))
+
+
+def test_latency_in_seconds():
+    """latency_s = 2 ms at 500 Hz is delay_frames = 2 (1 frame of WFS + DAC hold, 1 of latency);
+    a fractional latency is accepted by the hybrid loop."""
+    a = control.Loop(control.Integrator(0.4), FS, latency_s=2e-3, mirrors=control.EltM4M5())
+    b = control.Loop(control.Integrator(0.4), FS, 2, mirrors=control.EltM4M5())
+    assert a.delay_frames == pytest.approx(2.0)
+    assert a.noise_propagation() == pytest.approx(b.noise_propagation(), rel=1e-12)
+    c = control.Loop(control.Integrator(0.4), FS, latency_s=1.3e-3, mirrors=control.EltM4M5())
+    assert c.is_stable() and c.delay_frames == pytest.approx(1.65)
+    with pytest.raises(ValueError, match="latency_s"):
+        control.Loop(control.Integrator(0.4), FS, latency_s=-1.0)

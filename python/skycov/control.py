@@ -150,9 +150,17 @@ class Loop:
         an integer ≥ 1 for the discrete loop and for LQG, any value ≥ 1 for the hybrid loop
         (latency = delay_frames − 1 frames, the WFS and DAC holds giving the other frame).
     mirrors : None for the plain discrete loop, or :class:`EltM4M5`.
+    latency_s : alternatively, the pure latency in seconds (read-out + compute + DAC), giving
+        ``delay_frames = 1 + latency_s · frame_rate_hz``.
     """
 
-    def __init__(self, controller, frame_rate_hz: float = 500.0, delay_frames: float = 2.0, mirrors=None):
+    def __init__(self, controller, frame_rate_hz: float = 500.0, delay_frames: float | None = 2.0, mirrors=None,
+                 *, latency_s: float | None = None):
+        if latency_s is not None:
+            # latency given in seconds: WFS integration + DAC hold make the first frame
+            if not (math.isfinite(latency_s) and latency_s >= 0):
+                raise ValueError(f"invalid latency_s = {latency_s}: a latency ≥ 0 s")
+            delay_frames = 1.0 + float(latency_s) * float(frame_rate_hz)
         kind, params = controller._spec()
         self.controller = controller
         self.mirrors = mirrors
