@@ -150,23 +150,6 @@ impl Atmosphere {
         })
     }
 
-    /// The same profile at another zenith angle or outer scale.
-    pub fn with(&self, l0_m: Option<f64>, zenith_deg: Option<f64>) -> Result<Self> {
-        let h: Vec<f64> = self.layers.iter().map(|l| l.height_m).collect();
-        let w: Vec<f64> = self.layers.iter().map(|l| l.weight).collect();
-        let v: Vec<f64> = self.layers.iter().map(|l| l.wind_speed_mps).collect();
-        let d: Vec<f64> = self.layers.iter().map(|l| l.wind_dir_rad.to_degrees()).collect();
-        Atmosphere::new(
-            &h,
-            &w,
-            &v,
-            &d,
-            self.r0_m,
-            l0_m.unwrap_or(self.l0_m),
-            zenith_deg.unwrap_or(self.zenith_rad.to_degrees()),
-        )
-    }
-
     pub fn layers(&self) -> &[Layer] {
         &self.layers
     }

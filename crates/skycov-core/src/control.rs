@@ -147,24 +147,6 @@ impl StateSpace {
         }
         (num, den)
     }
-
-    /// Advance one step: returns u_k and updates the state.
-    pub fn step(&self, x: &mut [f64], e: f64, tmp: &mut [f64]) -> f64 {
-        let n = self.n;
-        let mut u = self.d * e;
-        for i in 0..n {
-            u += self.c[i] * x[i];
-        }
-        for i in 0..n {
-            let mut v = self.b[i] * e;
-            for j in 0..n {
-                v += self.a[i * n + j] * x[j];
-            }
-            tmp[i] = v;
-        }
-        x[..n].copy_from_slice(&tmp[..n]);
-        u
-    }
 }
 
 /// Gaussian elimination with partial pivoting, in place (small dense systems).
@@ -2092,7 +2074,7 @@ fn sampled_closed_loop(
             a[i * n + k] += phi[i * np + k];
         }
         for j in 0..ni {
-            let gn = plant_gamma_new(&eb, na, np, i, j);
+            let gn = gam_of(&eb, i, j);
             for k in 0..n {
                 a[i * n + k] += g_old[i * ni + j] * old_rows[j][k] + gn * new_rows[j].0[k];
             }
@@ -2118,10 +2100,6 @@ fn sampled_closed_loop(
         corr,
         u_slot: offsets[0].1,
     })
-}
-
-fn plant_gamma_new(eb: &[f64], na: usize, np: usize, i: usize, j: usize) -> f64 {
-    eb[i * na + np + j]
 }
 
 fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {

@@ -233,9 +233,6 @@ impl CovarianceModel {
     pub fn n_modes(&self) -> usize {
         self.modes.len()
     }
-    pub fn n_radial(&self) -> usize {
-        self.keys.len()
-    }
     /// Scratch length needed by [`CovarianceTable::block`]: radial values, then cos/sin(pψ).
     pub fn scratch_len(&self) -> usize {
         self.keys.len() + 2 * (self.pmax + 1)
