@@ -4,8 +4,9 @@ HARMONI LTAO preset (ESO 35-layer median profile, 1×1 H-band sensor, LQG-AR2 ta
 candidate frame rates), three-star tip/tilt asterisms in a 1' radius field. Throughput of the
 batch kernel with one thread (RAYON_NUM_THREADS=1 is set by this script for that run, in a
 subprocess) and with all threads, for a bright and a faint magnitude mix (faint stars make the
-slow rates win, so fewer rates are pruned); single evaluate_asterism latency from Python;
-preparation time of the system."""
+slow rates win, so fewer rates are pruned), and with temporal prediction
+(reconstruction.prediction = true); single evaluate_asterism latency from Python; preparation
+time of the system."""
 
 from __future__ import annotations
 
@@ -50,10 +51,17 @@ def main(single_thread_child=False):
     for name, mr in (("bright mix H 12-19", (12.0, 19.0)), ("faint mix H 17-20", (17.0, 20.0))):
         rate, valid = batch_rate(system, mr)
         print(f"batch kernel, {tag}, {name}: {rate:,.0f} asterisms/s ({valid:.0%} valid)")
+    t0 = time.perf_counter()
+    predicting = skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(prediction=True))
+    predicting.prepared()
+    t_prep_pred = time.perf_counter() - t0
+    rate, valid = batch_rate(predicting, (12.0, 19.0))
+    print(f"batch kernel, {tag}, bright mix H 12-19, temporal prediction: {rate:,.0f} asterisms/s ({valid:.0%} valid)")
     if single_thread_child:
         return
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores, skycov {skycov.__version__}")
-    print(f"prepare the HARMONI system (PSDs, covariance table, 2 controller tables): {t_prep:.2f} s")
+    print(f"prepare the HARMONI system (PSDs, covariance table, 2 controller tables, horizon table): {t_prep:.2f} s")
+    print(f"prepare it with temporal prediction: {t_prep_pred:.2f} s")
     stars = [(30.0, 0.0, {"H": 17.0}), (-20.0, 40.0, {"H": 18.5}), (10.0, 10.0, {"H": 16.0})]
     skycov.evaluate_asterism(system, stars)
     n = 500

@@ -113,20 +113,92 @@ def test_on_axis_bright_star_matches_an_independent_budget(harmoni):
     assert r.jitter_x_mas**2 == pytest.approx(sum(r.terms_x.values()), rel=1e-12)
 
 
+def _cyx_ahead(system, stars, dt):
+    """Science tip/tilt Δt ahead vs the stars' tip/tilt now, exact per-layer frozen-flow
+    displacements h_l θ + v_l Δt (the independent path of skycov.tomography)."""
+    atm, tel = system.atmosphere, system.telescope
+    ranges = np.asarray(atm.heights_m) / math.cos(math.radians(atm.zenith_deg))
+    th = np.radians(atm.wind_dir_deg)
+    vx, vy = atm.wind_speed_mps * np.cos(th), atm.wind_speed_mps * np.sin(th)
+    blocks = []
+    for sx, sy in stars:
+        disp = [(float(h * sx / RAD_TO_ARCSEC + u * dt), float(h * sy / RAD_TO_ARCSEC + q * dt))
+                for h, u, q in zip(ranges, vx, vy, strict=True)]
+        blocks.append(_core.zernike_covariance_displaced(atm._core, tel._core, [2, 3], disp)[:2])
+    return np.hstack(blocks)
+
+
+def _tomography_at_horizon(system, stars, r_result, predict):
+    """Noise-free numpy MMSE (estimating the tilt now, or at the horizon when ``predict``)
+    assessed against the science tilt at each axis's reported loop horizon, mas²."""
+    atm, tel = system.atmosphere, system.telescope
+    cxx = skycov.zernike_covariance(atm, tel, [2, 3], stars, stars)
+    cyy = skycov.zernike_covariance(atm, tel, [2, 3], [(0, 0)], [(0, 0)])
+    m2 = (4 / tel.diameter_m * RAD_TO_MAS) ** 2
+    out = []
+    for a, ax in enumerate("xy"):
+        cyx_h = _cyx_ahead(system, stars, r_result.horizon_ms[ax] * 1e-3)
+        cyx_r = cyx_h if predict else _cyx_ahead(system, stars, 0.0)
+        r = cyx_r @ np.linalg.inv(cxx)
+        e = cyy - cyx_h @ r.T - r @ cyx_h.T + r @ cxx @ r.T
+        out.append(e[a, a] * m2)
+    return out
+
+
 def test_off_axis_tomography_matches_numpy_on_exact_covariances(harmoni):
     """Two bright stars 30'' and 45'' off axis: the kernel's tomography term (table covariances,
-    closed-loop noise weighting) equals numpy's noise-free MMSE error on the exact covariances
-    within 1 % (the stars' residual noise, ~1e-3 of the term, and the table's 1e-8)."""
+    closed-loop noise weighting, assessed at each axis's loop horizon) equals numpy's noise-free
+    MMSE error on the exact covariances at that horizon within 1 % (the stars' residual noise,
+    ~1e-3 of the term, and the tables' 2e-5)."""
     stars = [(30.0, 0.0), (-20.0, 40.0)]
     r = skycov.evaluate_asterism(harmoni, [(x, y, {"H": 6.0}) for x, y in stars])
-    atm, tel = harmoni.atmosphere, harmoni.telescope
-    cxx = skycov.zernike_covariance(atm, tel, [2, 3], stars, stars)
-    cyx = skycov.zernike_covariance(atm, tel, [2, 3], [(0, 0)], stars)
-    cyy = skycov.zernike_covariance(atm, tel, [2, 3], [(0, 0)], [(0, 0)])
-    _, a, _ = _mmse_numpy(cxx, cyx, cyy, np.eye(4) * 1e-14 * cyy[0, 0])
-    m2 = (4 / tel.diameter_m * RAD_TO_MAS) ** 2
-    assert r.terms_x["tomography"] == pytest.approx(a[0] * m2, rel=1e-2)
-    assert r.terms_y["tomography"] == pytest.approx(a[1] * m2, rel=1e-2)
+    ref = _tomography_at_horizon(harmoni, stars, r, predict=False)
+    assert r.terms_x["tomography"] == pytest.approx(ref[0], rel=1e-2)
+    assert r.terms_y["tomography"] == pytest.approx(ref[1], rel=1e-2)
+
+
+@pytest.mark.parametrize("controller", ["integrator", "lqg_ar2"])
+def test_kernel_books_the_tomography_at_the_loop_horizon(controller):
+    """The kernel's horizon per axis is the chosen controller's best-fitting delay
+    (Loop.horizon_frames on the atmosphere PSD, 1e-9), its atmosphere term the advanced residual
+    there (1e-9), and its tomography numpy's at that horizon (1 %), without and with temporal
+    prediction; prediction does not raise tomography + noise (MMSE optimality, 1e-3 for the
+    node choice) and the horizon of an integrator is its lag 1/g (2 %)."""
+    stars = [(30.0, 0.0), (-20.0, 40.0)]
+    res = {}
+    for predict in (False, True):
+        s = skycov.System.harmoni_ltao(loop=skycov.LoopConfig(controller=controller),
+                                       reconstruction=skycov.Reconstruction(prediction=predict))
+        prep = s.prepared()
+        r = skycov.evaluate_asterism(s, [(x, y, {"H": 9.0}) for x, y in stars])
+        assert r.valid
+        ref = _tomography_at_horizon(s, stars, r, predict)
+        for a, ax in enumerate("xy"):
+            terms = r.terms_x if ax == "x" else r.terms_y
+            assert terms["tomography"] == pytest.approx(ref[a], rel=1e-2)
+            loop = skycov.control.Loop(r.controller[ax], frame_rate_hz=r.frame_rate_hz,
+                                       delay_frames=s.lowfs.delay_frames, mirrors=s.loop.mirror_model())
+            tau, best = loop.horizon_frames(prep.f_hz, prep.disturbance[ax][0])
+            assert r.horizon_ms[ax] == pytest.approx(tau / r.frame_rate_hz * 1e3, rel=1e-9, abs=1e-12)
+            assert terms["temporal"] == pytest.approx(best, rel=1e-9)
+            if controller == "integrator":
+                assert tau == pytest.approx(1 / r.controller[ax].gain, rel=2e-2)
+        res[predict] = r
+    for ax in ("terms_x", "terms_y"):
+        plain, pred = getattr(res[False], ax), getattr(res[True], ax)
+        assert pred["tomography"] + pred["noise"] <= (plain["tomography"] + plain["noise"]) * (1 + 1e-3)
+
+
+def test_prediction_needs_the_mmse_and_round_trips(tmp_path):
+    with pytest.raises(ValueError, match="reconstruction.prediction"):
+        skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(kind="glao", prediction=True))
+    with pytest.raises(ValueError, match="reconstruction.prediction"):
+        skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(prediction="yes"))
+    s = skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(prediction=True))
+    p = tmp_path / "pred.toml"
+    s.to_toml(p)
+    assert "prediction = true" in p.read_text()
+    assert skycov.System.from_toml(p).reconstruction.prediction is True
 
 
 def test_faint_star_is_unusable_and_gives_the_open_loop_jitter(harmoni):
@@ -282,7 +354,9 @@ def test_temporal_prediction_is_perfect_for_one_frozen_layer():
 
 def test_tuned_controller_tables_equal_direct_tuning():
     """A double-stage system (tuned at every table node): the controller the kernel reports at a
-    node and its budget equal control.tune at that node's noise (1e-9: the same tuning)."""
+    node and its budget equal control.tune at that node's noise (1e-9: the same tuning); the
+    node's residual is the tuned loop's, with the atmosphere booked at its horizon
+    (Loop.horizon_frames) and the other components through the plain RTF."""
     from skycov import control
 
     s = skycov.System.harmoni_ltao(loop=skycov.LoopConfig(controller="double_stage", n_noise=4),
@@ -298,7 +372,11 @@ def test_tuned_controller_tables_equal_direct_tuning():
     direct = control.tune(control.DoubleStage(0.4, 0.01), f, comps[0] + comps[1] + comps[2], node_noise, 500.0, 2.0,
                           mirrors=s.loop.mirror_model())
     total, res, npc = table.lookup(1, node_noise)
-    assert res == pytest.approx(direct.residual_var, rel=1e-9)
+    loop = control.Loop(direct.controller, frame_rate_hz=500.0, delay_frames=2.0, mirrors=s.loop.mirror_model())
+    booked = loop.horizon_frames(f, comps[0])[1] + loop.residual_variance(f, comps[1]) + \
+        loop.residual_variance(f, comps[2])
+    assert res == pytest.approx(booked, rel=1e-9)
+    assert loop.residual_variance(f, comps[0] + comps[1] + comps[2]) == pytest.approx(direct.residual_var, rel=1e-9)
     assert npc == pytest.approx(direct.noise_propagation, rel=1e-9)
 
 

@@ -55,6 +55,9 @@ class AsterismResult:
     stars: list
     n_used: int
     valid: bool
+    #: loop horizon per axis {"x", "y"} (ms): the chosen controller's low-frequency lag, at
+    #: which the tomography is assessed (and, with reconstruction.prediction, predicted)
+    horizon_ms: dict | None = None
 
     def __str__(self) -> str:
         t = ", ".join(f"{k} {v:.3g}" for k, v in self.terms.items())
@@ -188,7 +191,8 @@ def _evaluate_one(prep, x, y, arrays, science) -> AsterismResult:
     return AsterismResult(
         jitter_mas=math.sqrt(0.5 * (vx + vy)), jitter_x_mas=math.sqrt(vx), jitter_y_mas=math.sqrt(vy),
         terms={k: 0.5 * (tx[k] + ty[k]) for k in TERMS}, terms_x=tx, terms_y=ty, frame_rate_hz=rate,
-        controller=ctl, stars=infos, n_used=int(b["n_used"][0]), valid=valid)
+        controller=ctl, stars=infos, n_used=int(b["n_used"][0]), valid=valid,
+        horizon_ms={a: float(b[f"horizon_s_{a}"][0]) * 1e3 if valid else float("nan") for a in ("x", "y")})
 
 
 def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], science=(0.0, 0.0)) -> pa.Table:
@@ -196,7 +200,7 @@ def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], s
     ``star_table`` (pyarrow/astropy table or list as for :func:`evaluate_asterism`). Returns a
     pyarrow Table, one row per asterism: asterism_id, n_stars, n_used, valid, jitter_mas,
     jitter_x_mas, jitter_y_mas, var_<term> (mean of the axes, mas²) and var_<term>_x/_y,
-    frame_rate_hz."""
+    frame_rate_hz, horizon_ms_x/_y (the loop horizon of each axis's controller)."""
     prep = system.prepared()
     x, y, mags = _stars_from(star_table)
     arrays = _kernel_stars(system, x, y, mags)
@@ -234,4 +238,6 @@ def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], s
         cols[f"var_{k}_x"] = pa.array(b[f"{_KERNEL[k]}_x"])
         cols[f"var_{k}_y"] = pa.array(b[f"{_KERNEL[k]}_y"])
     cols["frame_rate_hz"] = pa.array(rate)
+    for a in ("x", "y"):
+        cols[f"horizon_ms_{a}"] = pa.array(np.where(valid, b[f"horizon_s_{a}"] * 1e3, np.nan))
     return pa.table(cols)

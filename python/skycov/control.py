@@ -228,9 +228,27 @@ class Loop:
         variance. Raises ValueError for an unstable loop."""
         return self._core.noise_propagation()
 
-    def residual_variance(self, f_hz, psd) -> float:
-        """∫ |RTF|² PSD dν on the PSD's grid (trapezoid). Raises ValueError if unstable."""
-        return self._core.residual_variance(_f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float))
+    def residual_variance(self, f_hz, psd, advance_frames: float = 0.0) -> float:
+        """∫ |RTF|² PSD dν on the PSD's grid (trapezoid). Raises ValueError if unstable.
+
+        ``advance_frames`` = k > 0: the loop's input is the disturbance predicted k frames
+        ahead (temporal prediction feeding the unchanged loop), ∫ |1 − e^{i2πνkT}(1 − RTF)|²
+        PSD dν (docs/system.md §Temporal prediction)."""
+        return self._core.residual_variance(_f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float),
+                                            float(advance_frames))
+
+    def lag_frames(self) -> float:
+        """Low-frequency lag of the correction, frames: T = 1 − RTF ≈ e^{−i2πν τ} as ν → 0
+        (1/g for an integrator of gain g, → 0 for a double integrator). The budget assesses
+        the tomography at this horizon (docs/system.md §Loop horizon)."""
+        return self._core.lag_frames()
+
+    def horizon_frames(self, f_hz, psd, cap: float = 10.0) -> tuple[float, float]:
+        """(τ*, residual): the pure delay τ* ∈ [−cap, cap] frames that best fits the correction
+        against ``psd``, argmin ∫ |1 − e^{i2πντ}(1 − RTF)|² PSD dν, and that minimum. The budget
+        books the tomography at τ* (docs/system.md §Loop horizon); τ* → :meth:`lag_frames` for
+        an integrator-like loop."""
+        return self._core.horizon_frames(_f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float), float(cap))
 
     def margins(self) -> Margins:
         """Gain margin (dB @ Hz), phase margin (deg @ Hz) and modulus margin min |1 + h_ol|."""

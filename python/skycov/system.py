@@ -270,11 +270,20 @@ class Reconstruction:
     squares, the upper layer at ``vdm_altitude_m``, default the profile's turbulence-weighted
     mean range). ``n_modes``: the estimator models Noll modes 2 … n_modes at every star
     (3: tip and tilt; more for N×N sensors, seed Fig. 8): each star's least-squares modal
-    estimate when its sensor resolves them, its slopes otherwise (a 1×1 sensor and coma)."""
+    estimate when its sensor resolves them, its slopes otherwise (a 1×1 sensor and coma).
+
+    ``prediction`` (MMSE only): estimate the science tilt at the loop's horizon instead of now
+    [seed §4.2, "adjusting the angles over which the correlations are computed"; Correia et
+    al. 2015]: the science–star covariances use the frozen-flow displacements h_l θ + v_l τ
+    per layer, τ the low-frequency lag of the chosen controller (1/g frames for an integrator
+    of gain g). Every budget, predicting or not, assesses its tomography at that horizon
+    (docs/system.md §Loop horizon), so the prediction's gain is the MMSE's own.
+    """
 
     kind: str = "mmse"
     vdm_altitude_m: float | None = None
     n_modes: int = 3
+    prediction: bool = False
 
     def validate(self, prefix: str = "reconstruction") -> None:
         if self.kind not in RECONSTRUCTORS:
@@ -284,6 +293,11 @@ class Reconstruction:
         self.n_modes = _num(f"{prefix}.n_modes", self.n_modes, lo=3, integer=True)
         if self.n_modes > 66:
             raise _bad(f"{prefix}.n_modes", self.n_modes, "at most 66 (radial order 10)")
+        if not isinstance(self.prediction, bool):
+            raise _bad(f"{prefix}.prediction", self.prediction, "true or false")
+        if self.prediction and self.kind != "mmse":
+            raise _bad(f"{prefix}.prediction", self.prediction,
+                       f"false with kind = {self.kind!r}: temporal prediction needs the MMSE reconstructor")
 
 
 class System:
@@ -570,6 +584,13 @@ class _Prepared:
     """Covariance table, controller tables (tip, tilt) split into [atmosphere, wind shake,
     vibrations], sensor geometry and noise model, handed to the Rust kernel."""
 
+    @staticmethod
+    def _wind(s: System) -> list[tuple[float, float]]:
+        """Wind vector (vx, vy) per profile layer, m/s, towards where the layer moves."""
+        a = s.atmosphere
+        d = np.radians(a.wind_dir_deg)
+        return [(float(v * math.cos(t)), float(v * math.sin(t))) for v, t in zip(a.wind_speed_mps, d, strict=True)]
+
     def __init__(self, system: System):
         s = system
         w = s.lowfs
@@ -582,15 +603,18 @@ class _Prepared:
         for axis in ("x", "y"):
             comps = dist[axis]
             total = comps[0] + comps[1] + comps[2]
+            # a lead frequency the slowest candidate rate can realise (below its Nyquist);
+            # the tuning moves it per node
+            lead = control.DoubleIntegratorLead(0.05, min(25.0, 0.2 * min(rates)), 5.0)
             if s.loop.controller == "integrator":
                 tpl = control.Integrator(0.3)
             elif s.loop.controller == "di_lead":
-                tpl = control.DoubleIntegratorLead(0.05, 25.0, 5.0)
+                tpl = lead
             elif s.loop.controller == "double_stage":
                 tpl = control.DoubleStage(0.4, 0.01)
             elif s.loop.controller.startswith("cascaded"):
                 v = int(s.loop.controller[-1])
-                inst = control.DoubleIntegratorLead(0.05, 25.0, 5.0) if v == 1 else control.Integrator(0.3)
+                inst = lead if v == 1 else control.Integrator(0.3)
                 tpl = control.CascadedHandover(v, inst, s.loop.handover_gamma)
             else:
                 order = 2 if s.loop.controller == "lqg_ar2" else 1
@@ -602,8 +626,10 @@ class _Prepared:
                                         n_noise=n_noise, delay_frames=w.delay_frames, mirrors=mir,
                                         min_gain_margin_db=s.loop.min_gain_margin_db,
                                         min_phase_margin_deg=s.loop.min_phase_margin_deg)
+            # component 0, the frozen-flow atmosphere, is booked at each node's loop horizon
+            # (wind shake and vibrations are not frozen flow)
             t._core = t._core.with_components(f, [np.ascontiguousarray(c) for c in comps], w.delay_frames,
-                                              None if mir is None else mir._spec())
+                                              None if mir is None else mir._spec(), 0)
             self.tables[axis] = t
             static = psd.turbulence_static_variance(s.atmosphere, s.telescope)
             self.open_loop.append([psd.rms(f, comps[0]) ** 2 + static, psd.rms(f, comps[1]) ** 2,
@@ -625,7 +651,8 @@ class _Prepared:
             s.telescope.diameter_m, self.covariance._core, self.tables["x"]._core, self.tables["y"]._core,
             w.centroider, int(w.window_px), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e, w.excess_noise,
             self.aliasing_var, [float(v) for v in np.ravel(d_u)], self.background_e_per_s,
-            w.snr_min, s.reconstruction.kind, float(vdm), [list(map(float, r)) for r in self.open_loop])
+            w.snr_min, s.reconstruction.kind, float(vdm), [list(map(float, r)) for r in self.open_loop],
+            self._wind(s), bool(s.reconstruction.prediction))
         self.frame_rates_hz = np.array(rates)
         self.f_hz = f
         #: per-axis disturbance components on f_hz (see System.disturbance)

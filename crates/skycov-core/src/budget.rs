@@ -24,7 +24,7 @@
 
 use crate::atmosphere::RAD_TO_MAS;
 use crate::control::ControllerTable;
-use crate::covariance::CovarianceTable;
+use crate::covariance::{CovarianceTable, PredictedCrossTable};
 use crate::error::{Error, Result};
 use crate::noise::{Detector, Spot};
 use crate::tomography::{Problem, Reconstructor, StarTilt, Workspace};
@@ -216,6 +216,8 @@ pub struct Budget {
     pub rate: usize,
     /// Controller-table nodes chosen per axis.
     pub nodes: [usize; 2],
+    /// Loop horizon per axis (s) at which the tomography was assessed (0 without horizons).
+    pub horizon_s: [f64; 2],
     pub n_used: usize,
     pub tomography: [f64; 2],
     pub noise: [f64; 2],
@@ -255,6 +257,15 @@ pub struct System {
     /// Uncorrected disturbance variance per axis (mas²) reported for invalid asterisms, split
     /// like the budget: [atmosphere, wind shake, vibrations] per axis.
     pub open_loop: [[f64; 3]; 2],
+    /// Science–star covariances with the science tilt a horizon Δt ahead (None: the budget of
+    /// a loop without lag bookkeeping, tomography at Δt = 0). With it, each axis's tomography
+    /// is assessed at its controller node's loop horizon τ_g / rate, the controller tables
+    /// carrying the matching advanced atmosphere component
+    /// ([`ControllerTable::with_turbulence_horizon`]). docs/system.md §Loop horizon.
+    pub horizon: Option<PredictedCrossTable>,
+    /// Temporal prediction: the MMSE estimates the science tilt at the loop horizon instead of
+    /// now [seed §4.2; Correia et al. 2015] (needs `horizon` and the MMSE reconstructor).
+    pub predict: bool,
 }
 
 /// Per-thread buffers of the kernel.
@@ -269,6 +280,8 @@ pub struct Scratch {
     cyy: [f64; 4],
     cxx: Vec<f64>,
     cyx: Vec<f64>,
+    cyx_pred: Vec<f64>,
+    cyx_h: Vec<f64>,
     h: Vec<f64>,
     noise: Vec<f64>,
     noise_cl: Vec<f64>,
@@ -325,6 +338,43 @@ impl System {
                 format!("{} / {} components", tx.n_components, ty.n_components),
                 "split the controller tables into [atmosphere, wind shake, vibrations]",
             ));
+        }
+        if let Some(h) = &self.horizon {
+            if h.n_modes() != modes.len() {
+                return Err(Error::invalid(
+                    "horizon",
+                    "modes",
+                    "the horizon table must have the covariance table's modes",
+                ));
+            }
+            let (lo, hi) = h.horizon_range_s();
+            for t in &self.tables {
+                let (a, b) = t.horizon_range_s();
+                if a < lo - 1e-12 || b > hi + 1e-12 {
+                    return Err(Error::invalid(
+                        "horizon",
+                        format!("[{lo}, {hi}] s"),
+                        format!("must cover the controller tables' loop horizons [{a}, {b}] s"),
+                    ));
+                }
+            }
+        }
+        if self.predict {
+            if self.horizon.is_none() {
+                return Err(Error::invalid(
+                    "reconstruction.prediction",
+                    "true",
+                    "temporal prediction needs the horizon table",
+                ));
+            }
+            if self.reconstructor != Reconstructor::Mmse {
+                return Err(Error::invalid(
+                    "reconstruction.prediction",
+                    "true",
+                    "temporal prediction needs the MMSE reconstructor (the GLAO average and the \
+                     virtual DM do not predict)",
+                ));
+            }
         }
         if !(self.sensor.snr_min.is_finite() && self.sensor.snr_min >= 0.0) {
             return Err(Error::invalid(
@@ -602,12 +652,14 @@ impl System {
             let mut r = std::mem::take(&mut sc.r);
             let t1 = self.reconstruct(&p1, &sc.used, stars, science, &mut sc.ws, &mut r, &sc.slope)?;
             let mut npc = [0.0; 2];
+            let mut nodes1 = [0usize; 2];
             let mut feasible = true;
             for a in 0..2 {
                 let node = self.tables[a].select(ri, t1.noise[a] * m2);
                 let (res, p) = self.tables[a].node(node);
                 feasible &= res.is_finite() && p.is_finite();
                 npc[a] = p;
+                nodes1[a] = node;
             }
             if !feasible {
                 sc.r = r;
@@ -629,13 +681,62 @@ impl System {
                     sc.noise_cl[row * nm + col] *= (npc_of(row) * npc_of(col)).sqrt();
                 }
             }
-            let p2 = Problem {
-                noise: &sc.noise_cl,
-                ..p1
+            // loop horizon of a node on axis a, seconds
+            let dt_of = |a: usize, node: usize| self.tables[a].horizon_frames(node) / rate;
+            let p2 = match (&self.horizon, self.predict) {
+                (Some(tab), true) => {
+                    // temporal prediction: estimate the science tilt at pass 1's horizons
+                    let dts = [dt_of(0, nodes1[0]), dt_of(1, nodes1[1])];
+                    horizon_cyx(
+                        tab,
+                        &sc.used,
+                        stars,
+                        science,
+                        dts,
+                        nmod,
+                        &mut sc.blk,
+                        &mut sc.cyx_pred,
+                    )?;
+                    Problem {
+                        noise: &sc.noise_cl,
+                        cyx: &sc.cyx_pred,
+                        ..p1
+                    }
+                }
+                _ => Problem {
+                    noise: &sc.noise_cl,
+                    ..p1
+                },
             };
             self.reconstruct(&p2, &sc.used, stars, science, &mut sc.ws, &mut r, &sc.slope)?;
-            // p1 and p2 differ only by their noise: the projection in ws serves both
+            // p1 and p2 differ only by their noise and target: the projection in ws serves both
             let t = p1.terms_with_projection(&r, &sc.ws);
+            let mut nodes = [0usize; 2];
+            for a in 0..2 {
+                nodes[a] = self.tables[a].select(ri, t.noise[a] * m2);
+            }
+            // the tomography is assessed against the science tilt at each axis's loop horizon
+            let aniso = match &self.horizon {
+                Some(tab) => {
+                    let dts = [dt_of(0, nodes[0]), dt_of(1, nodes[1])];
+                    if dts.iter().all(|d| d.is_finite()) {
+                        horizon_cyx(
+                            tab,
+                            &sc.used,
+                            stars,
+                            science,
+                            dts,
+                            nmod,
+                            &mut sc.blk,
+                            &mut sc.cyx_h,
+                        )?;
+                        p1.terms_against(&r, &mut sc.ws, &sc.cyx_h).aniso
+                    } else {
+                        [f64::NAN; 2]
+                    }
+                }
+                None => t.aniso,
+            };
             sc.r = r;
             let mut b = Budget {
                 valid: true,
@@ -643,16 +744,16 @@ impl System {
                 n_used: ku,
                 ..Budget::default()
             };
-            for a in 0..2 {
+            for (a, &node) in nodes.iter().enumerate() {
                 let s2 = t.noise[a] * m2;
-                let node = self.tables[a].select(ri, s2);
                 let (res, p) = self.tables[a].node(node);
-                if !(res.is_finite() && p.is_finite()) {
+                if !(res.is_finite() && p.is_finite() && aniso[a].is_finite()) {
                     feasible = false;
                     break;
                 }
                 b.nodes[a] = node;
-                b.tomography[a] = t.aniso[a].max(0.0) * m2;
+                b.horizon_s[a] = dt_of(a, node);
+                b.tomography[a] = aniso[a].max(0.0) * m2;
                 b.noise[a] = p * s2;
                 b.atmosphere[a] = self.tables[a].component(node, 0);
                 b.windshake[a] = self.tables[a].component(node, 1);
@@ -772,6 +873,34 @@ impl System {
             )
             .collect()
     }
+}
+
+/// Σ_yx (2 × K·nmod) of the used stars with the science tip at horizon `dt_s[0]` and the
+/// science tilt at `dt_s[1]` (each row from its own horizon's block).
+#[allow(clippy::too_many_arguments)]
+fn horizon_cyx(
+    tab: &PredictedCrossTable,
+    used: &[usize],
+    stars: &[Star],
+    science: (f64, f64),
+    dt_s: [f64; 2],
+    nmod: usize,
+    blk: &mut [f64],
+    out: &mut Vec<f64>,
+) -> Result<()> {
+    let n = nmod * used.len();
+    out.clear();
+    out.resize(2 * n, 0.0);
+    for (a, &i) in used.iter().enumerate() {
+        let (dx, dy) = (stars[i].x - science.0, stars[i].y - science.1);
+        for r in 0..2 {
+            if r == 0 || dt_s[1] != dt_s[0] {
+                tab.block(dx, dy, dt_s[r], &mut blk[..2 * nmod])?;
+            }
+            out[r * n + nmod * a..r * n + nmod * (a + 1)].copy_from_slice(&blk[r * nmod..(r + 1) * nmod]);
+        }
+    }
+    Ok(())
 }
 
 /// CSR offsets over `total` items: start at 0, end at `total`, never decrease.

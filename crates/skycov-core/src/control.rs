@@ -1057,6 +1057,104 @@ impl Loop {
         Ok(crate::psd::integrate(f_hz, &w))
     }
 
+    /// ∫ |1 − e^{i2πνΔ} T|² PSD dν, T = 1 − RTF, over the PSD's grid (trapezoid): the
+    /// residual when the loop's input is the disturbance predicted Δ = `advance_frames` frames
+    /// ahead (a feed-forward advance of the pseudo-open-loop signal; the loop itself — delay,
+    /// controller, mirrors — is unchanged). Δ = 0 is [`Loop::residual_variance`]; Δ < 0 is a
+    /// horizon in the past (a loop whose correction leads, e.g. a double integrator). Temporal
+    /// prediction of the atmospheric tilt: docs/system.md §Temporal prediction.
+    pub fn residual_variance_advanced(&self, f_hz: &[f64], psd: &[f64], advance_frames: f64) -> Result<f64> {
+        if advance_frames == 0.0 {
+            return self.residual_variance(f_hz, psd);
+        }
+        if !advance_frames.is_finite() {
+            return Err(Error::invalid(
+                "advance_frames",
+                advance_frames,
+                "a finite horizon in frames (negative for a loop that leads)",
+            ));
+        }
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        self.require_stable()?;
+        let one = c64::new(1.0, 0.0);
+        let w: Vec<f64> = f_hz
+            .iter()
+            .zip(psd)
+            .map(|(&f, &p)| {
+                let adv = c64::new(0.0, 2.0 * PI * f * advance_frames / self.frame_rate_hz).exp();
+                p * (one - adv * (one - self.rtf(f))).norm_sqr()
+            })
+            .collect();
+        Ok(crate::psd::integrate(f_hz, &w))
+    }
+
+    /// Low-frequency group delay of the correction, in frames: T = 1 − RTF ≈ e^{−i2πν τ_g}
+    /// as ν → 0, τ_g = −arg T(ν₀)/(2πν₀T) at ν₀ = 10⁻⁵ f_s. An integrator of gain g has
+    /// τ_g = 1/g frames whatever the delay (DESIGN.md closed forms; tested); a type-2 loop
+    /// (double integrator) has τ_g → 0. The budget assesses the tomography at this horizon
+    /// (docs/system.md §Loop horizon), where the anisoplanatism–lag cross term vanishes to
+    /// first order.
+    pub fn lag_frames(&self) -> Result<f64> {
+        self.require_stable()?;
+        let f0 = 1e-5 * self.frame_rate_hz;
+        let t = c64::new(1.0, 0.0) - self.rtf(f0);
+        Ok(-t.im.atan2(t.re) / (2.0 * PI * 1e-5))
+    }
+
+    /// Loop horizon against a disturbance: the pure delay τ (frames, in [−cap, cap]) that best
+    /// fits the correction, τ* = argmin_τ ∫|1 − e^{i2πντ}T|²·PSD dν (T = 1 − RTF), and that
+    /// minimum. Booking the tomography at τ* and the temporal error as this minimum moves the
+    /// delay-like part of the lag into the spatio-temporal covariance, where frozen flow makes
+    /// it exact; the cross term the budget drops is bounded (Cauchy–Schwarz) by the remaining
+    /// residual, so the smallest residual is the best horizon. For a type-1 loop τ* → τ_g
+    /// ([`Loop::lag_frames`]; an integrator: 1/g). docs/system.md §Loop horizon.
+    pub fn horizon_frames(&self, f_hz: &[f64], psd: &[f64], cap: f64) -> Result<(f64, f64)> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        self.require_stable()?;
+        if !(cap.is_finite() && cap >= 0.0) {
+            return Err(Error::invalid("cap", cap, "a horizon bound ≥ 0 frames"));
+        }
+        let one = c64::new(1.0, 0.0);
+        let t: Vec<c64> = f_hz.iter().map(|&f| one - self.rtf(f)).collect();
+        let w = 2.0 * PI / self.frame_rate_hz;
+        let mut buf = vec![0.0; f_hz.len()];
+        let mut cost = |tau: f64| {
+            for (i, (&f, &p)) in f_hz.iter().zip(psd).enumerate() {
+                buf[i] = p * (one - c64::new(0.0, w * f * tau).exp() * t[i]).norm_sqr();
+            }
+            crate::psd::integrate(f_hz, &buf)
+        };
+        // coarse scan (¼ frame), then golden-section refinement around the best node
+        let n = (4.0 * 2.0 * cap).ceil().max(1.0) as usize;
+        let grid: Vec<f64> = (0..=n).map(|i| -cap + 2.0 * cap * i as f64 / n as f64).collect();
+        let (mut ib, mut cb) = (0, f64::INFINITY);
+        for (i, &g) in grid.iter().enumerate() {
+            let c = cost(g);
+            if c < cb {
+                (ib, cb) = (i, c);
+            }
+        }
+        let (mut a, mut b) = (grid[ib.saturating_sub(1)], grid[(ib + 1).min(n)]);
+        let r = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
+        let (mut f1, mut f2) = (cost(x1), cost(x2));
+        for _ in 0..40 {
+            if f1 < f2 {
+                b = x2;
+                (x2, f2) = (x1, f1);
+                x1 = b - r * (b - a);
+                f1 = cost(x1);
+            } else {
+                a = x1;
+                (x1, f1) = (x2, f2);
+                x2 = a + r * (b - a);
+                f2 = cost(x2);
+            }
+        }
+        let (x, fx) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
+        Ok(if fx < cb { (x, fx) } else { (grid[ib], cb) })
+    }
+
     fn require_stable(&self) -> Result<()> {
         if self.is_stable()? {
             Ok(())
@@ -1968,6 +2066,28 @@ pub struct ControllerTable {
     /// Per rate: the smallest residual over the feasible nodes (a lower bound of any budget
     /// at that rate, for pruning).
     min_residual: Vec<f64>,
+    /// Per node: the loop horizon τ_g in frames (empty without
+    /// [`ControllerTable::with_turbulence_horizon`]).
+    horizon_frames: Vec<f64>,
+}
+
+/// Loop horizons are searched within ±10 frames (very sluggish loops at the noisiest nodes hit
+/// the bound): the split of the residual into tomography at a horizon and the advanced
+/// temporal term is an identity for any horizon; away from the best one only the cancellation
+/// of the cross term the budget neglects weakens.
+pub const HORIZON_CAP_FRAMES: f64 = 10.0;
+
+/// Per rate: the smallest finite residual over its `n_noise` nodes (∞ if none).
+fn min_per_rate(residual: &[f64], n_noise: usize) -> Vec<f64> {
+    residual
+        .chunks(n_noise)
+        .map(|c| {
+            c.iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect()
 }
 
 /// One frame rate's column of a table: residuals, noise propagations, controllers per node.
@@ -2216,15 +2336,7 @@ impl ControllerTable {
         npcs: Vec<f64>,
         controllers: Vec<Option<Controller>>,
     ) -> Self {
-        let min_residual = residual
-            .chunks(n_noise)
-            .map(|c| {
-                c.iter()
-                    .copied()
-                    .filter(|v| v.is_finite())
-                    .fold(f64::INFINITY, f64::min)
-            })
-            .collect();
+        let min_residual = min_per_rate(&residual, n_noise);
         ControllerTable {
             frame_rates_hz: frame_rates_hz.to_vec(),
             ln_noise0,
@@ -2236,6 +2348,7 @@ impl ControllerTable {
             components: Vec::new(),
             n_components: 0,
             min_residual,
+            horizon_frames: Vec::new(),
         }
     }
 
@@ -2252,7 +2365,6 @@ impl ControllerTable {
         for (i, c) in components.iter().enumerate() {
             crate::psd::check_psd(&format!("components[{i}]"), f_hz, c)?;
         }
-        let nc = components.len();
         let n_noise = self.n_noise;
         let rates = self.frame_rates_hz.clone();
         let parts: Vec<Vec<f64>> = self
@@ -2274,9 +2386,101 @@ impl ControllerTable {
                     .collect()
             })
             .collect();
+        self.n_components = components.len();
         self.components = parts.into_iter().flatten().collect();
-        self.n_components = nc;
+        self.horizon_frames.clear();
         Ok(self)
+    }
+
+    /// [`ControllerTable::with_components`] where component `turbulence` is the frozen-flow
+    /// atmosphere: every node gets its loop horizon τ* ([`Loop::horizon_frames`] on that
+    /// component, within ±[`HORIZON_CAP_FRAMES`]) and that component's residual is the one left
+    /// once the delay-like lag is booked in the tomography at τ*: ∫|1 − e^{i2πντ*}T|²·PSD. Each node's residual (which the node choice and
+    /// the rate pruning use) becomes the sum of its components. docs/system.md §Loop horizon.
+    pub fn with_turbulence_horizon(
+        mut self,
+        f_hz: &[f64],
+        components: &[Vec<f64>],
+        turbulence: usize,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Result<Self> {
+        if turbulence >= components.len() {
+            return Err(Error::invalid(
+                "turbulence",
+                turbulence,
+                format!(
+                    "the index of the atmosphere among the {} components",
+                    components.len()
+                ),
+            ));
+        }
+        for (i, c) in components.iter().enumerate() {
+            crate::psd::check_psd(&format!("components[{i}]"), f_hz, c)?;
+        }
+        let n_noise = self.n_noise;
+        let rates = self.frame_rates_hz.clone();
+        let parts: Vec<(f64, Vec<f64>)> = self
+            .controllers
+            .par_iter()
+            .enumerate()
+            .map(|(node, ctl)| {
+                let rate = rates[node / n_noise];
+                let lp = ctl
+                    .as_ref()
+                    .and_then(|c| Loop::new(c.clone(), rate, delay_frames, mirrors).ok());
+                let best = lp.as_ref().and_then(|l| {
+                    l.horizon_frames(f_hz, &components[turbulence], HORIZON_CAP_FRAMES)
+                        .ok()
+                });
+                let tau = best.map_or(f64::NAN, |b| b.0);
+                let comps = components
+                    .iter()
+                    .enumerate()
+                    .map(|(c, psd)| match (c == turbulence, best) {
+                        (true, Some(b)) => b.1,
+                        (true, None) => f64::NAN,
+                        (false, _) => lp
+                            .as_ref()
+                            .and_then(|l| l.residual_variance(f_hz, psd).ok())
+                            .unwrap_or(f64::NAN),
+                    })
+                    .collect();
+                (tau, comps)
+            })
+            .collect();
+        for (node, (_, p)) in parts.iter().enumerate() {
+            if self.controllers[node].is_some() {
+                self.residual[node] = p.iter().sum();
+            }
+        }
+        self.min_residual = min_per_rate(&self.residual, n_noise);
+        self.horizon_frames = parts.iter().map(|p| p.0).collect();
+        self.n_components = components.len();
+        self.components = parts.into_iter().flat_map(|p| p.1).collect();
+        Ok(self)
+    }
+
+    /// Loop horizon τ_g of node `node` in frames (0 without
+    /// [`ControllerTable::with_turbulence_horizon`], NaN when infeasible).
+    #[inline]
+    pub fn horizon_frames(&self, node: usize) -> f64 {
+        self.horizon_frames.get(node).copied().unwrap_or(0.0)
+    }
+
+    /// Smallest and largest loop horizon over the feasible nodes, in seconds ((0, 0) without
+    /// horizons).
+    pub fn horizon_range_s(&self) -> (f64, f64) {
+        let mut lo: f64 = 0.0;
+        let mut hi: f64 = 0.0;
+        for (node, &h) in self.horizon_frames.iter().enumerate() {
+            if h.is_finite() {
+                let s = h / self.frame_rates_hz[node / self.n_noise];
+                lo = lo.min(s);
+                hi = hi.max(s);
+            }
+        }
+        (lo, hi)
     }
 
     /// Node chosen at (rate index, σ²): the better of the two neighbouring nodes' controllers
@@ -2784,6 +2988,46 @@ mod tests {
             let npc = integrator(g, 1.0).noise_propagation().unwrap();
             assert!((npc / (g / (2.0 - g)) - 1.0).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn integrator_lag_is_one_over_gain() {
+        // Closed form: T = g z^{-d}/(1 − z^{-1} + g z^{-d}) has phase −ω/g + O(ω³) whatever d
+        // (expand z = e^{iω}); 1e-6 covers the O(ω²) of the numerical derivative at 1e-5 f_s.
+        for (g, d) in [(0.5, 2.0), (0.2, 2.0), (0.9, 1.0), (0.3, 3.0)] {
+            let tau = integrator(g, d).lag_frames().unwrap();
+            assert!((tau * g - 1.0).abs() < 1e-6, "g={g} d={d}: τ = {tau}");
+        }
+    }
+
+    #[test]
+    fn advanced_residual_limits() {
+        // Δ = 0 is the plain residual (identical code path up to the phase factor: 1e-12);
+        // g = 1, d = 1 gives T = z^{-1}, so advancing the input by one frame corrects it
+        // exactly: the advanced residual vanishes (to rounding, 1e-20 of the PSD's variance).
+        let f: Vec<f64> = (1..2000).map(|i| i as f64 * 0.1).collect();
+        // a tilt-like spectrum: flat below 1 Hz, f^{-17/3} above (Conan et al. 1995)
+        let psd: Vec<f64> = f.iter().map(|&x| (1.0 + x * x).powf(-17.0 / 6.0)).collect();
+        let lp = integrator(0.4, 2.0);
+        let a = lp.residual_variance(&f, &psd).unwrap();
+        let b = lp.residual_variance_advanced(&f, &psd, 0.0).unwrap();
+        assert!((a - b).abs() <= 1e-12 * a);
+        let c = lp.residual_variance_advanced(&f, &psd, 1e-9).unwrap();
+        assert!((a - c).abs() <= 1e-6 * a, "{a} vs {c}");
+        let var = crate::psd::integrate(&f, &psd);
+        let exact = integrator(1.0, 1.0)
+            .residual_variance_advanced(&f, &psd, 1.0)
+            .unwrap();
+        assert!(exact.abs() < 1e-20 * var, "{exact}");
+        // the best-fitting horizon of an integrator is its lag 1/g (first order in ν/f_s: 1 %
+        // for a spectrum concentrated below a few Hz), its residual is the advanced residual there and
+        // is below the residual at horizons a frame either side
+        let (tau, best) = lp.horizon_frames(&f, &psd, 10.0).unwrap();
+        assert!((tau * 0.4 - 1.0).abs() < 1e-2, "τ* = {tau}");
+        let at = |k: f64| lp.residual_variance_advanced(&f, &psd, k).unwrap();
+        assert!((best - at(tau)).abs() <= 1e-12 * best);
+        assert!(best < at(tau - 1.0) && best < at(tau + 1.0) && best < a);
+        assert!(lp.residual_variance_advanced(&f, &psd, f64::NAN).is_err());
     }
 
     #[test]

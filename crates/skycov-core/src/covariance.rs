@@ -574,6 +574,226 @@ impl CovarianceModel {
     }
 }
 
+impl CovarianceModel {
+    /// [`PredictedCrossTable`] of this (natural-star) model for the per-profile-layer wind
+    /// vectors `wind_mps` (vx, vy: where each layer moves to), horizons Δt in
+    /// [`dt_min_s`, `dt_max_s`], offsets θ_star − θ_science up to `max_separation` radians per
+    /// axis. `step` (radians) defaults to 1/240 of D/h_max; horizons are spaced so that the
+    /// fastest layer moves ≤ D/40 between nodes (error ≲ 2e-5 of the tilt variance, tested).
+    pub fn predicted_cross_table(
+        &self,
+        wind_mps: &[(f64, f64)],
+        dt_min_s: f64,
+        dt_max_s: f64,
+        max_separation: f64,
+        step: Option<f64>,
+    ) -> Result<PredictedCrossTable> {
+        if !self.is_ngs() {
+            return Err(Error::invalid(
+                "source_height_m",
+                "finite",
+                "temporal prediction tables are for natural stars",
+            ));
+        }
+        if wind_mps.len() != self.n_profile_layers {
+            return Err(Error::invalid(
+                "wind",
+                format!("{} values", wind_mps.len()),
+                format!(
+                    "one (vx, vy) in m/s per profile layer ({})",
+                    self.n_profile_layers
+                ),
+            ));
+        }
+        for (i, v) in wind_mps.iter().enumerate() {
+            check_direction(&format!("wind[{i}]"), v.0, v.1)?;
+        }
+        if !(dt_min_s.is_finite() && dt_max_s.is_finite() && dt_max_s >= dt_min_s) {
+            return Err(Error::invalid(
+                "horizon_s",
+                format!("[{dt_min_s}, {dt_max_s}]"),
+                "a finite range of horizons (s), min ≤ max",
+            ));
+        }
+        if !(max_separation.is_finite() && max_separation > 0.0) {
+            return Err(Error::invalid(
+                "max_separation_arcsec",
+                max_separation * crate::atmosphere::RAD_TO_ARCSEC,
+                "must be a finite angle > 0",
+            ));
+        }
+        let hmax = self.max_range().max(1.0);
+        let step = match step {
+            Some(st) if st.is_finite() && st > 0.0 => st,
+            Some(st) => return Err(Error::invalid("step", st, "a grid step > 0 rad")),
+            // ≤ 641 nodes per side keeps a tip/tilt grid under 14 MB
+            None => (self.diameter / hmax / 240.0).max(2.0 * max_separation / 640.0),
+        };
+        let half = (max_separation / step).ceil() as usize;
+        let n = 2 * half + 1;
+        let half_width = half as f64 * step;
+        let vmax = wind_mps.iter().map(|v| v.0.hypot(v.1)).fold(0.0, f64::max);
+        let n_dt = ((vmax * (dt_max_s - dt_min_s) / (self.diameter / 40.0)).ceil() as usize + 1).max(3);
+        let ddt = (dt_max_s - dt_min_s) / (n_dt - 1) as f64;
+        // Natural stars see no cone effect: layer l's radial functions are w_l U(ρ) with one
+        // universal U of the footprint distance ρ (metres). Tabulate U once (a one-layer model
+        // at unit range, so its "angle" is ρ) and sum the layers' displaced blocks.
+        let mut unit = self.clone();
+        unit.layers = vec![(1.0, 1.0)];
+        unit.layer_of = vec![0];
+        unit.n_profile_layers = 1;
+        let dt_abs = dt_min_s.abs().max(dt_max_s.abs());
+        let rho_max = hmax * half_width * std::f64::consts::SQRT_2 + vmax * dt_abs;
+        let utab = unit.table(rho_max.max(1e-3) * 1.001, None)?;
+        let nm = self.n_modes();
+        let layers: Vec<(f64, f64, (f64, f64))> = self
+            .layers
+            .iter()
+            .zip(&self.layer_of)
+            .map(|(&(h, w), &l)| (h, w, wind_mps[l]))
+            .collect();
+        let rows: Vec<Vec<f64>> = (0..n_dt * n)
+            .into_par_iter()
+            .map(|job| {
+                let (it, iy) = (job / n, job % n);
+                let dt = dt_min_s + it as f64 * ddt;
+                let ty = iy as f64 * step - half_width;
+                let mut scratch = vec![0.0; unit.scratch_len()];
+                let mut blk = vec![0.0; nm * nm];
+                let mut row = vec![0.0; n * 2 * nm];
+                for ix in 0..n {
+                    let tx = ix as f64 * step - half_width;
+                    let cell = &mut row[ix * 2 * nm..(ix + 1) * 2 * nm];
+                    for &(h, w, (vx, vy)) in &layers {
+                        utab.block(h * tx + vx * dt, h * ty + vy * dt, &mut blk, &mut scratch)
+                            .expect("within the unit table by construction");
+                        for (o, b) in cell.iter_mut().zip(&blk[..2 * nm]) {
+                            *o += w * b;
+                        }
+                    }
+                }
+                row
+            })
+            .collect();
+        Ok(PredictedCrossTable {
+            n_modes: nm,
+            half_width,
+            step,
+            n,
+            dt_min_s,
+            ddt,
+            n_dt,
+            values: rows.concat(),
+        })
+    }
+}
+
+/// Covariance between the science tip/tilt Δt ahead and a natural star's modes now,
+/// E{a_{2,3}(θ_sci, t + Δt) a(θ_star, t)ᵀ}, as a function of the offset θ_star − θ_sci and of
+/// Δt, under frozen flow: layer l's footprint displacement is h_l (θ_star − θ_sci) + v_l Δt
+/// [seed §4.2, "adjusting the angles over which the correlations are computed"; Correia et
+/// al. 2015]. The wind vectors break the isotropy, so the table is a 2-D grid in the offset
+/// (bilinear) on a few horizons (quadratic); the values are the exact per-layer sum
+/// ([`CovarianceModel::block_exact_displaced`]) through the cubic-Hermite radial table.
+#[derive(Clone, Debug)]
+pub struct PredictedCrossTable {
+    n_modes: usize,
+    half_width: f64,
+    step: f64,
+    n: usize,
+    dt_min_s: f64,
+    ddt: f64,
+    n_dt: usize,
+    /// values[((it · n + iy) · n + ix) · 2 n_modes + r · n_modes + c], r ∈ {tip, tilt} of the
+    /// science
+    values: Vec<f64>,
+}
+
+impl PredictedCrossTable {
+    pub fn n_modes(&self) -> usize {
+        self.n_modes
+    }
+    /// Range of horizons Δt covered (s).
+    pub fn horizon_range_s(&self) -> (f64, f64) {
+        (self.dt_min_s, self.dt_min_s + self.ddt * (self.n_dt - 1) as f64)
+    }
+    /// Largest offset per axis (radians).
+    pub fn max_separation(&self) -> f64 {
+        self.half_width
+    }
+
+    /// Block (2 × n_modes, row-major) for the offset θ_star − θ_sci = (dx, dy) radians and the
+    /// horizon `dt_s`.
+    #[inline]
+    pub fn block(&self, dx: f64, dy: f64, dt_s: f64, out: &mut [f64]) -> Result<()> {
+        if !(dx.is_finite() && dy.is_finite()) {
+            return Err(Error::invalid(
+                "separation",
+                format!("({dx}, {dy})"),
+                "directions must be finite",
+            ));
+        }
+        let lim = self.half_width * (1.0 + 1e-12);
+        if dx.abs() > lim || dy.abs() > lim {
+            return Err(Error::invalid(
+                "separation_arcsec",
+                format!(
+                    "({:.3}, {:.3})",
+                    dx * crate::atmosphere::RAD_TO_ARCSEC,
+                    dy * crate::atmosphere::RAD_TO_ARCSEC
+                ),
+                format!(
+                    "the prediction table covers offsets up to {} arcsec per axis",
+                    self.half_width * crate::atmosphere::RAD_TO_ARCSEC
+                ),
+            ));
+        }
+        let (lo, hi) = self.horizon_range_s();
+        let tol = 1e-9 * (hi - lo).abs().max(1e-9);
+        if !(dt_s >= lo - tol && dt_s <= hi + tol) {
+            return Err(Error::invalid(
+                "horizon_s",
+                dt_s,
+                format!("the prediction table covers horizons in [{lo}, {hi}] s"),
+            ));
+        }
+        let m = 2 * self.n_modes;
+        let n = self.n;
+        let ux = ((dx + self.half_width) / self.step).clamp(0.0, (n - 1) as f64);
+        let uy = ((dy + self.half_width) / self.step).clamp(0.0, (n - 1) as f64);
+        let ut = if self.ddt > 0.0 {
+            ((dt_s - self.dt_min_s) / self.ddt).clamp(0.0, (self.n_dt - 1) as f64)
+        } else {
+            0.0
+        };
+        let ix = (ux as usize).min(n - 2);
+        let iy = (uy as usize).min(n - 2);
+        let (tx, ty) = (ux - ix as f64, uy - iy as f64);
+        // quadratic Lagrange through the three horizons nearest Δt (third-order error)
+        let it = (ut.round() as usize).saturating_sub(1).min(self.n_dt - 3);
+        let u = ut - it as f64;
+        let wts = [
+            (it, 0.5 * (u - 1.0) * (u - 2.0)),
+            (it + 1, -u * (u - 2.0)),
+            (it + 2, 0.5 * u * (u - 1.0)),
+        ];
+        let at = |t: usize, i: usize, j: usize| {
+            let o = ((t * n + j) * n + i) * m;
+            &self.values[o..o + m]
+        };
+        for (k, o) in out.iter_mut().enumerate().take(m) {
+            let mut v = 0.0;
+            for &(t, wt) in &wts {
+                let c = (1.0 - ty) * ((1.0 - tx) * at(t, ix, iy)[k] + tx * at(t, ix + 1, iy)[k])
+                    + ty * ((1.0 - tx) * at(t, ix, iy + 1)[k] + tx * at(t, ix + 1, iy + 1)[k]);
+                v += wt * c;
+            }
+            *o = v;
+        }
+        Ok(())
+    }
+}
+
 fn check_direction(name: &str, x: f64, y: f64) -> Result<()> {
     if !(x.is_finite() && y.is_finite()) {
         return Err(Error::invalid(
@@ -769,6 +989,76 @@ mod tests {
             assert!((x - y).abs() <= 1e-12 * a[0].abs(), "{x} vs {y}");
         }
     }
+    #[test]
+    fn predicted_cross_table_matches_exact_displaced_blocks() {
+        // Independent truth: block_exact_displaced (per-layer Bessel quadrature at the exact
+        // displacements h_l θ + v_l Δt). The table adds a cubic-Hermite radial table and a
+        // bilinear grid in θ; at the default step the error must stay below 2e-5 of the tip
+        // variance (the bilinear bound (step/scale)²/8 with scale ≈ D/h_max).
+        let atm = Atmosphere::new(
+            &[0.0, 4000.0, 14000.0],
+            &[0.6, 0.25, 0.15],
+            &[8.0, 15.0, 30.0],
+            &[10.0, 120.0, 250.0],
+            0.15,
+            25.0,
+            30.0,
+        )
+        .unwrap();
+        let tel = Telescope::elt();
+        let m = CovarianceModel::new(&atm, &tel, &[2, 3, 4], f64::INFINITY, f64::INFINITY).unwrap();
+        let wind: Vec<(f64, f64)> = atm
+            .layers()
+            .iter()
+            .map(|l| {
+                (
+                    l.wind_speed_mps * l.wind_dir_rad.cos(),
+                    l.wind_speed_mps * l.wind_dir_rad.sin(),
+                )
+            })
+            .collect();
+        let as_rad = 1.0 / crate::atmosphere::RAD_TO_ARCSEC;
+        let t = m
+            .predicted_cross_table(&wind, -0.01, 0.05, 120.0 * as_rad, None)
+            .unwrap();
+        let mut var = vec![0.0; 9];
+        m.block_exact(0.0, 0.0, &mut var).unwrap();
+        let mut exact = vec![0.0; 9];
+        let mut got = vec![0.0; 6];
+        let cases = [
+            (0.0, 0.0, 0.0),
+            (33.3, -71.7, 0.004),
+            (-118.9, 5.1, 0.0317),
+            (60.0, 60.0, -0.0093),
+            (-0.37, 0.81, 0.05),
+        ];
+        for &(x, y, dt) in &cases {
+            let (dx, dy) = (x * as_rad, y * as_rad);
+            let d: Vec<(f64, f64)> = (0..3)
+                .map(|l| {
+                    (
+                        atm.range_m(l) * dx + wind[l].0 * dt,
+                        atm.range_m(l) * dy + wind[l].1 * dt,
+                    )
+                })
+                .collect();
+            m.block_exact_displaced(&d, &mut exact).unwrap();
+            t.block(dx, dy, dt, &mut got).unwrap();
+            for k in 0..6 {
+                let err = (got[k] - exact[k]).abs() / var[0];
+                assert!(
+                    err < 2e-5,
+                    "offset ({x}, {y})″ Δt {dt} s entry {k}: {} vs {} ({err:e})",
+                    got[k],
+                    exact[k]
+                );
+            }
+        }
+        // outside the grid or the horizons: an error, never an extrapolation
+        assert!(t.block(121.0 * as_rad, 0.0, 0.0, &mut got).is_err());
+        assert!(t.block(0.0, 0.0, 0.06, &mut got).is_err());
+    }
+
     use crate::special::gamma;
 
     fn one_layer(h: f64, l0: f64) -> Atmosphere {

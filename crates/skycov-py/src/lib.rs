@@ -586,13 +586,32 @@ impl PyLoop {
     fn noise_propagation(&self, py: Python<'_>) -> PyResult<f64> {
         py.detach(|| self.inner.noise_propagation()).map_err(to_py)
     }
+    /// (τ*, residual): the pure delay in [−cap, cap] frames best fitting T = 1 − RTF on `psd`.
+    #[pyo3(signature = (f_hz, psd, cap=10.0))]
+    fn horizon_frames(
+        &self,
+        f_hz: PyReadonlyArray1<'_, f64>,
+        psd: PyReadonlyArray1<'_, f64>,
+        cap: f64,
+    ) -> PyResult<(f64, f64)> {
+        self.inner
+            .horizon_frames(f_hz.as_slice()?, psd.as_slice()?, cap)
+            .map_err(to_py)
+    }
+    /// Low-frequency group delay of the correction T = 1 − RTF, frames.
+    fn lag_frames(&self) -> PyResult<f64> {
+        self.inner.lag_frames().map_err(to_py)
+    }
+    /// ∫|RTF|²·PSD; with `advance_frames` > 0, ∫|1 − e^{i2πfΔ}(1 − RTF)|²·PSD (input predicted).
+    #[pyo3(signature = (f_hz, psd, advance_frames=0.0))]
     fn residual_variance(
         &self,
         f_hz: PyReadonlyArray1<'_, f64>,
         psd: PyReadonlyArray1<'_, f64>,
+        advance_frames: f64,
     ) -> PyResult<f64> {
         self.inner
-            .residual_variance(f_hz.as_slice()?, psd.as_slice()?)
+            .residual_variance_advanced(f_hz.as_slice()?, psd.as_slice()?, advance_frames)
             .map_err(to_py)
     }
     /// (gain_db, gain_hz, phase_deg, phase_hz, modulus, modulus_hz)
@@ -932,7 +951,9 @@ impl PyControllerTable {
         }
         Ok((t.into_pyarray(py), re.into_pyarray(py), p.into_pyarray(py)))
     }
-    /// A copy with every node's residual split over the disturbance components (PSDs on f_hz).
+    /// A copy with every node's residual split over the disturbance components (PSDs on f_hz);
+    /// `turbulence` (the atmosphere's index) books the first-order lag at each node's horizon.
+    #[pyo3(signature = (f_hz, components, delay_frames, mirrors, turbulence=None))]
     fn with_components(
         &self,
         py: Python<'_>,
@@ -940,6 +961,7 @@ impl PyControllerTable {
         components: Vec<PyReadonlyArray1<'_, f64>>,
         delay_frames: f64,
         mirrors: Option<(f64, f64, f64, f64)>,
+        turbulence: Option<usize>,
     ) -> PyResult<Self> {
         let f = f_hz.as_slice()?.to_vec();
         let comps: Vec<Vec<f64>> = components
@@ -947,8 +969,12 @@ impl PyControllerTable {
             .map(|c| c.as_slice().map(|s| s.to_vec()))
             .collect::<Result<_, _>>()?;
         let t = self.inner.clone();
+        let mir = mirrors_from(mirrors);
         let inner = py
-            .detach(move || t.with_components(&f, &comps, delay_frames, mirrors_from(mirrors)))
+            .detach(move || match turbulence {
+                Some(c) => t.with_turbulence_horizon(&f, &comps, c, delay_frames, mir),
+                None => t.with_components(&f, &comps, delay_frames, mir),
+            })
             .map_err(to_py)?;
         Ok(PyControllerTable { inner })
     }
@@ -1088,6 +1114,10 @@ fn budget_dict<'py>(
             format!("vibration_{ax}"),
             col(&|x| x.vibration[a]).into_pyarray(py),
         )?;
+        d.set_item(
+            format!("horizon_s_{ax}"),
+            col(&|x| x.horizon_s[a]).into_pyarray(py),
+        )?;
     }
     Ok(d)
 }
@@ -1095,9 +1125,10 @@ fn budget_dict<'py>(
 #[pymethods]
 impl PyPreparedSystem {
     #[new]
-    #[pyo3(signature = (diameter_m, covariance, table_x, table_y, centroider, window_px, pixel_scale_rad, read_noise_e, excess_noise, aliasing_var, slope_matrix, background_e_per_s, snr_min, reconstructor, vdm_altitude_m, open_loop))]
+    #[pyo3(signature = (diameter_m, covariance, table_x, table_y, centroider, window_px, pixel_scale_rad, read_noise_e, excess_noise, aliasing_var, slope_matrix, background_e_per_s, snr_min, reconstructor, vdm_altitude_m, open_loop, wind=None, predict=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
+        py: Python<'_>,
         diameter_m: f64,
         covariance: &PyCovarianceTable,
         table_x: &PyControllerTable,
@@ -1114,6 +1145,8 @@ impl PyPreparedSystem {
         reconstructor: &str,
         vdm_altitude_m: f64,
         open_loop: [[f64; 3]; 2],
+        wind: Option<Vec<(f64, f64)>>,
+        predict: bool,
     ) -> PyResult<Self> {
         use core::tomography::Reconstructor;
         let centroider = centroider_from(centroider, window_px)?;
@@ -1146,6 +1179,21 @@ impl PyPreparedSystem {
             snr_min,
         )
         .map_err(to_py)?;
+        // loop-horizon bookkeeping (and temporal prediction): the science–star covariances
+        // over the horizons of the tables' nodes, from the wind (vx, vy) per profile layer
+        let horizon = match wind {
+            None => None,
+            Some(wind) => {
+                let model = covariance.inner.model().clone();
+                let smax = covariance.inner.max_separation();
+                let (ax, bx) = table_x.inner.horizon_range_s();
+                let (ay, by) = table_y.inner.horizon_range_s();
+                Some(
+                    py.detach(move || model.predicted_cross_table(&wind, ax.min(ay), bx.max(by), smax, None))
+                        .map_err(to_py)?,
+                )
+            }
+        };
         let inner = core::budget::System {
             diameter_m,
             covariance: covariance.inner.clone(),
@@ -1154,6 +1202,8 @@ impl PyPreparedSystem {
             reconstructor,
             tilt,
             open_loop,
+            horizon,
+            predict,
         };
         inner.check().map_err(to_py)?;
         Ok(PyPreparedSystem { inner })
