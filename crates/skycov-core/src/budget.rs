@@ -282,6 +282,7 @@ pub struct Scratch {
     cyx: Vec<f64>,
     cyx_pred: Vec<f64>,
     cyx_h: Vec<f64>,
+    hcols: Vec<f64>,
     h: Vec<f64>,
     noise: Vec<f64>,
     noise_cl: Vec<f64>,
@@ -478,6 +479,20 @@ impl System {
         sc: &mut Scratch,
         bound: f64,
     ) -> Result<Option<Budget>> {
+        self.evaluate_bounded_with(stars, science, sc, bound, None)
+    }
+
+    /// [`System::evaluate_bounded`] with the stars' horizon columns given (`cols`, star-major,
+    /// [`PredictedCrossTable::column_len`] each): the asterism search reads them once per
+    /// field star instead of once per asterism.
+    pub(crate) fn evaluate_bounded_with(
+        &self,
+        stars: &[Star],
+        science: (f64, f64),
+        sc: &mut Scratch,
+        bound: f64,
+        cols: Option<&[f64]>,
+    ) -> Result<Option<Budget>> {
         for (i, st) in stars.iter().enumerate() {
             if !(st.x.is_finite() && st.y.is_finite()) {
                 return Err(Error::invalid(
@@ -550,6 +565,21 @@ impl System {
                 for c in 0..nmod {
                     sc.cyx_full[r * nx + nmod * i + c] = sc.blk[r * nmod + c];
                 }
+            }
+        }
+        if let (Some(tab), Some(c)) = (&self.horizon, cols) {
+            sc.hcols.clear();
+            sc.hcols.extend_from_slice(&c[..k * tab.column_len()]);
+        } else if let Some(tab) = &self.horizon {
+            // every star's science covariances over the horizons, read once per asterism
+            let len = tab.column_len();
+            sc.hcols.resize(k * len, 0.0);
+            for (i, st) in stars.iter().enumerate() {
+                tab.column(
+                    st.x - science.0,
+                    st.y - science.1,
+                    &mut sc.hcols[i * len..(i + 1) * len],
+                )?;
             }
         }
         let rates = self.frame_rates_hz();
@@ -687,16 +717,7 @@ impl System {
                 (Some(tab), true) => {
                     // temporal prediction: estimate the science tilt at pass 1's horizons
                     let dts = [dt_of(0, nodes1[0]), dt_of(1, nodes1[1])];
-                    horizon_cyx(
-                        tab,
-                        &sc.used,
-                        stars,
-                        science,
-                        dts,
-                        nmod,
-                        &mut sc.blk,
-                        &mut sc.cyx_pred,
-                    )?;
+                    horizon_cyx(tab, &sc.hcols, &sc.used, dts, nmod, &mut sc.cyx_pred)?;
                     Problem {
                         noise: &sc.noise_cl,
                         cyx: &sc.cyx_pred,
@@ -720,17 +741,8 @@ impl System {
                 Some(tab) => {
                     let dts = [dt_of(0, nodes[0]), dt_of(1, nodes[1])];
                     if dts.iter().all(|d| d.is_finite()) {
-                        horizon_cyx(
-                            tab,
-                            &sc.used,
-                            stars,
-                            science,
-                            dts,
-                            nmod,
-                            &mut sc.blk,
-                            &mut sc.cyx_h,
-                        )?;
-                        p1.terms_against(&r, &mut sc.ws, &sc.cyx_h).aniso
+                        horizon_cyx(tab, &sc.hcols, &sc.used, dts, nmod, &mut sc.cyx_h)?;
+                        p1.terms_against(&r, &sc.ws, &sc.cyx_h, &t).aniso
                     } else {
                         [f64::NAN; 2]
                     }
@@ -876,28 +888,27 @@ impl System {
 }
 
 /// Σ_yx (2 × K·nmod) of the used stars with the science tip at horizon `dt_s[0]` and the
-/// science tilt at `dt_s[1]` (each row from its own horizon's block).
-#[allow(clippy::too_many_arguments)]
+/// science tilt at `dt_s[1]`, from each star's horizon column (`cols`, star-major).
 fn horizon_cyx(
     tab: &PredictedCrossTable,
+    cols: &[f64],
     used: &[usize],
-    stars: &[Star],
-    science: (f64, f64),
     dt_s: [f64; 2],
     nmod: usize,
-    blk: &mut [f64],
     out: &mut Vec<f64>,
 ) -> Result<()> {
     let n = nmod * used.len();
+    let len = tab.column_len();
     out.clear();
     out.resize(2 * n, 0.0);
     for (a, &i) in used.iter().enumerate() {
-        let (dx, dy) = (stars[i].x - science.0, stars[i].y - science.1);
         for r in 0..2 {
-            if r == 0 || dt_s[1] != dt_s[0] {
-                tab.block(dx, dy, dt_s[r], &mut blk[..2 * nmod])?;
-            }
-            out[r * n + nmod * a..r * n + nmod * (a + 1)].copy_from_slice(&blk[r * nmod..(r + 1) * nmod]);
+            tab.row_from_column(
+                &cols[i * len..(i + 1) * len],
+                dt_s[r],
+                r,
+                &mut out[r * n + nmod * a..r * n + nmod * (a + 1)],
+            )?;
         }
     }
     Ok(())

@@ -652,23 +652,26 @@ impl CovarianceModel {
             .zip(&self.layer_of)
             .map(|(&(h, w), &l)| (h, w, wind_mps[l]))
             .collect();
-        let rows: Vec<Vec<f64>> = (0..n_dt * n)
+        // layout: per grid point, its horizons contiguous (a look-up reads 4 short runs)
+        let rows: Vec<Vec<f64>> = (0..n)
             .into_par_iter()
-            .map(|job| {
-                let (it, iy) = (job / n, job % n);
-                let dt = dt_min_s + it as f64 * ddt;
+            .map(|iy| {
                 let ty = iy as f64 * step - half_width;
                 let mut scratch = vec![0.0; unit.scratch_len()];
                 let mut blk = vec![0.0; nm * nm];
-                let mut row = vec![0.0; n * 2 * nm];
+                let mut row = vec![0.0; n * n_dt * 2 * nm];
                 for ix in 0..n {
                     let tx = ix as f64 * step - half_width;
-                    let cell = &mut row[ix * 2 * nm..(ix + 1) * 2 * nm];
-                    for &(h, w, (vx, vy)) in &layers {
-                        utab.block(h * tx + vx * dt, h * ty + vy * dt, &mut blk, &mut scratch)
-                            .expect("within the unit table by construction");
-                        for (o, b) in cell.iter_mut().zip(&blk[..2 * nm]) {
-                            *o += w * b;
+                    for it in 0..n_dt {
+                        let dt = dt_min_s + it as f64 * ddt;
+                        let o = (ix * n_dt + it) * 2 * nm;
+                        let cell = &mut row[o..o + 2 * nm];
+                        for &(h, w, (vx, vy)) in &layers {
+                            utab.block(h * tx + vx * dt, h * ty + vy * dt, &mut blk, &mut scratch)
+                                .expect("within the unit table by construction");
+                            for (c, b) in cell.iter_mut().zip(&blk[..2 * nm]) {
+                                *c += w * b;
+                            }
                         }
                     }
                 }
@@ -683,7 +686,7 @@ impl CovarianceModel {
             dt_min_s,
             ddt,
             n_dt,
-            values: rows.concat(),
+            values: rows.concat().into_iter().map(|v| v as f32).collect(),
         })
     }
 }
@@ -704,9 +707,10 @@ pub struct PredictedCrossTable {
     dt_min_s: f64,
     ddt: f64,
     n_dt: usize,
-    /// values[((it · n + iy) · n + ix) · 2 n_modes + r · n_modes + c], r ∈ {tip, tilt} of the
-    /// science
-    values: Vec<f64>,
+    /// values[((iy · n + ix) · n_dt + it) · 2 n_modes + r · n_modes + c], r ∈ {tip, tilt} of
+    /// the science; single precision (1e-7, far below the interpolation's 2e-5) halves the
+    /// memory the kernel's random look-ups walk through
+    values: Vec<f32>,
 }
 
 impl PredictedCrossTable {
@@ -722,10 +726,27 @@ impl PredictedCrossTable {
         self.half_width
     }
 
+    /// Values per offset: n_horizons × 2 n_modes (the length of a [`PredictedCrossTable::column`]).
+    pub fn column_len(&self) -> usize {
+        self.n_dt * 2 * self.n_modes
+    }
+
     /// Block (2 × n_modes, row-major) for the offset θ_star − θ_sci = (dx, dy) radians and the
     /// horizon `dt_s`.
-    #[inline]
     pub fn block(&self, dx: f64, dy: f64, dt_s: f64, out: &mut [f64]) -> Result<()> {
+        let nm = self.n_modes;
+        let mut col = vec![0.0; self.column_len()];
+        self.column(dx, dy, &mut col)?;
+        let (a, b) = out[..2 * nm].split_at_mut(nm);
+        self.row_from_column(&col, dt_s, 0, a)?;
+        self.row_from_column(&col, dt_s, 1, b)
+    }
+
+    /// Every horizon's block at the offset (dx, dy) radians (bilinear in the offset), into
+    /// `out` ([`PredictedCrossTable::column_len`] values). The kernel reads it once per star
+    /// and asterism (4 contiguous runs of the table) and interpolates the horizons per frame
+    /// rate from it ([`PredictedCrossTable::row_from_column`]).
+    pub fn column(&self, dx: f64, dy: f64, out: &mut [f64]) -> Result<()> {
         if !(dx.is_finite() && dy.is_finite()) {
             return Err(Error::invalid(
                 "separation",
@@ -748,6 +769,31 @@ impl PredictedCrossTable {
                 ),
             ));
         }
+        let len = self.column_len();
+        let n = self.n;
+        let ux = ((dx + self.half_width) / self.step).clamp(0.0, (n - 1) as f64);
+        let uy = ((dy + self.half_width) / self.step).clamp(0.0, (n - 1) as f64);
+        let ix = (ux as usize).min(n - 2);
+        let iy = (uy as usize).min(n - 2);
+        let (tx, ty) = (ux - ix as f64, uy - iy as f64);
+        out[..len].iter_mut().for_each(|v| *v = 0.0);
+        for (j, wy) in [(iy, 1.0 - ty), (iy + 1, ty)] {
+            for (i, wx) in [(ix, 1.0 - tx), (ix + 1, tx)] {
+                let base = (j * n + i) * len;
+                let c = wx * wy;
+                for (o, &x) in out[..len].iter_mut().zip(&self.values[base..base + len]) {
+                    *o += c * f64::from(x);
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Row `r` (0: science tip, 1: tilt; n_modes values) at horizon `dt_s` from a
+    /// [`PredictedCrossTable::column`]: quadratic Lagrange through the three nearest horizons
+    /// (third-order error).
+    #[inline]
+    pub fn row_from_column(&self, col: &[f64], dt_s: f64, r: usize, out: &mut [f64]) -> Result<()> {
         let (lo, hi) = self.horizon_range_s();
         let tol = 1e-9 * (hi - lo).abs().max(1e-9);
         if !(dt_s >= lo - tol && dt_s <= hi + tol) {
@@ -757,38 +803,19 @@ impl PredictedCrossTable {
                 format!("the prediction table covers horizons in [{lo}, {hi}] s"),
             ));
         }
-        let m = 2 * self.n_modes;
-        let n = self.n;
-        let ux = ((dx + self.half_width) / self.step).clamp(0.0, (n - 1) as f64);
-        let uy = ((dy + self.half_width) / self.step).clamp(0.0, (n - 1) as f64);
+        let nm = self.n_modes;
+        let m = 2 * nm;
+        let nt = self.n_dt;
         let ut = if self.ddt > 0.0 {
-            ((dt_s - self.dt_min_s) / self.ddt).clamp(0.0, (self.n_dt - 1) as f64)
+            ((dt_s - self.dt_min_s) / self.ddt).clamp(0.0, (nt - 1) as f64)
         } else {
             0.0
         };
-        let ix = (ux as usize).min(n - 2);
-        let iy = (uy as usize).min(n - 2);
-        let (tx, ty) = (ux - ix as f64, uy - iy as f64);
-        // quadratic Lagrange through the three horizons nearest Δt (third-order error)
-        let it = (ut.round() as usize).saturating_sub(1).min(self.n_dt - 3);
+        let it = (ut.round() as usize).saturating_sub(1).min(nt - 3);
         let u = ut - it as f64;
-        let wts = [
-            (it, 0.5 * (u - 1.0) * (u - 2.0)),
-            (it + 1, -u * (u - 2.0)),
-            (it + 2, 0.5 * u * (u - 1.0)),
-        ];
-        let at = |t: usize, i: usize, j: usize| {
-            let o = ((t * n + j) * n + i) * m;
-            &self.values[o..o + m]
-        };
-        for (k, o) in out.iter_mut().enumerate().take(m) {
-            let mut v = 0.0;
-            for &(t, wt) in &wts {
-                let c = (1.0 - ty) * ((1.0 - tx) * at(t, ix, iy)[k] + tx * at(t, ix + 1, iy)[k])
-                    + ty * ((1.0 - tx) * at(t, ix, iy + 1)[k] + tx * at(t, ix + 1, iy + 1)[k]);
-                v += wt * c;
-            }
-            *o = v;
+        let wt = [0.5 * (u - 1.0) * (u - 2.0), -u * (u - 2.0), 0.5 * u * (u - 1.0)];
+        for (k, o) in out[..nm].iter_mut().enumerate() {
+            *o = (0..3).map(|q| wt[q] * col[(it + q) * m + r * nm + k]).sum();
         }
         Ok(())
     }

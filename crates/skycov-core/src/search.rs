@@ -64,6 +64,9 @@ pub struct SearchScratch {
     merged: Vec<(Star, u32)>,
     cand: Vec<(Star, u32)>,
     ast: Vec<Star>,
+    /// horizon columns of the candidates, and of the current asterism
+    cols: Vec<f64>,
+    ast_cols: Vec<f64>,
 }
 
 impl System {
@@ -128,6 +131,18 @@ impl System {
             n_usable,
         };
         let n = sc.cand.len();
+        // the candidates' horizon columns, read once per field
+        let len = self.horizon.as_ref().map_or(0, |t| t.column_len());
+        if let Some(tab) = &self.horizon {
+            sc.cols.resize(n * len, 0.0);
+            for (j, (s, _)) in sc.cand.iter().enumerate() {
+                tab.column(
+                    s.x - science.0,
+                    s.y - science.1,
+                    &mut sc.cols[j * len..(j + 1) * len],
+                )?;
+            }
+        }
         let mut best_total = f64::INFINITY;
         let mut idx = [0usize; 4];
         for k in 1..=cfg.max_ngs.min(n) {
@@ -138,7 +153,14 @@ impl System {
             loop {
                 sc.ast.clear();
                 sc.ast.extend(idx[..k].iter().map(|&j| sc.cand[j].0));
-                if let Some(b) = self.evaluate_bounded(&sc.ast, science, &mut sc.kernel, best_total)? {
+                sc.ast_cols.clear();
+                for &j in &idx[..k] {
+                    sc.ast_cols.extend_from_slice(&sc.cols[j * len..(j + 1) * len]);
+                }
+                let cols = self.horizon.as_ref().map(|_| &sc.ast_cols[..]);
+                if let Some(b) =
+                    self.evaluate_bounded_with(&sc.ast, science, &mut sc.kernel, best_total, cols)?
+                {
                     let t = b.total();
                     let tot = t[0] + t[1];
                     if tot < best_total {

@@ -66,7 +66,6 @@ pub struct Workspace {
     pub r: Vec<f64>,
     rt: Vec<f64>,
     tmp: Vec<f64>,
-    cys_alt: Vec<f64>,
 }
 
 fn resize(v: &mut Vec<f64>, n: usize) {
@@ -226,34 +225,6 @@ impl Problem<'_> {
     /// Error terms of the reconstructor `r` (2 × nm). `ws` must hold this problem's projection
     /// (call after [`Problem::mmse`], or use [`Problem::assess`]).
     fn terms_projected(&self, r: &[f64], ws: &Workspace) -> ErrorTerms {
-        self.terms_with_cys(r, ws, &ws.cys)
-    }
-
-    /// Error terms of `r` against another target: the same unknowns, H and noise, but the
-    /// target's covariance with the unknowns is `cyx` (2 × nx) — e.g. the science tilt at a
-    /// later time (temporal prediction, the loop horizon). `ws` must hold the projection of a
-    /// problem with this one's Σ_xx and H.
-    pub fn terms_against(&self, r: &[f64], ws: &mut Workspace, cyx: &[f64]) -> ErrorTerms {
-        let (nx, nm) = (self.nx, self.nm);
-        let mut alt = std::mem::take(&mut ws.cys_alt);
-        alt.clear();
-        alt.resize(2 * nm, 0.0);
-        match self.h {
-            None => alt.copy_from_slice(&cyx[..2 * nm]),
-            Some(h) => {
-                for r in 0..2 {
-                    for i in 0..nm {
-                        alt[r * nm + i] = (0..nx).map(|k| cyx[r * nx + k] * h[i * nx + k]).sum();
-                    }
-                }
-            }
-        }
-        let t = self.terms_with_cys(r, ws, &alt);
-        ws.cys_alt = alt;
-        t
-    }
-
-    fn terms_with_cys(&self, r: &[f64], ws: &Workspace, cys: &[f64]) -> ErrorTerms {
         let nm = self.nm;
         let mut t = ErrorTerms::default();
         for a in 0..2 {
@@ -262,7 +233,7 @@ impl Problem<'_> {
             let mut quad = 0.0;
             let mut noise = 0.0;
             for i in 0..nm {
-                cross += ra[i] * cys[a * nm + i];
+                cross += ra[i] * ws.cys[a * nm + i];
                 let mut q = 0.0;
                 let mut n = 0.0;
                 for j in 0..nm {
@@ -274,6 +245,33 @@ impl Problem<'_> {
             }
             t.aniso[a] = self.cyy[a * 2 + a] - 2.0 * cross + quad;
             t.noise[a] = noise;
+        }
+        t
+    }
+
+    /// Error terms of `r` against another target: the same unknowns, H and noise, but the
+    /// target's covariance with the unknowns is `cyx` (2 × nx) — e.g. the science tilt at a
+    /// later time (temporal prediction, the loop horizon). `ws` must hold the projection of a
+    /// problem with this one's Σ_xx and H, and `base` the terms of `r` on that projection
+    /// ([`Problem::terms_with_projection`]): only the cross term −2 r·Σ_syᵀ changes.
+    pub fn terms_against(&self, r: &[f64], ws: &Workspace, cyx: &[f64], base: &ErrorTerms) -> ErrorTerms {
+        let (nx, nm) = (self.nx, self.nm);
+        let mut t = *base;
+        for a in 0..2 {
+            let ra = &r[a * nm..(a + 1) * nm];
+            let old: f64 = ra
+                .iter()
+                .zip(&ws.cys[a * nm..(a + 1) * nm])
+                .map(|(x, y)| x * y)
+                .sum();
+            let new: f64 = match self.h {
+                None => ra.iter().zip(&cyx[a * nx..a * nx + nm]).map(|(x, y)| x * y).sum(),
+                // r·(Σ_yx Hᵀ)_a = Σ_i r_i Σ_k cyx_ak h_ik
+                Some(h) => (0..nm)
+                    .map(|i| ra[i] * (0..nx).map(|k| cyx[a * nx + k] * h[i * nx + k]).sum::<f64>())
+                    .sum(),
+            };
+            t.aniso[a] += 2.0 * (old - new);
         }
         t
     }
