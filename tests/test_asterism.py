@@ -189,6 +189,16 @@ def test_kernel_books_the_tomography_at_the_loop_horizon(controller):
         assert pred["tomography"] + pred["noise"] <= (plain["tomography"] + plain["noise"]) * (1 + 1e-3)
 
 
+def test_double_integrator_lead_budget_with_the_harmoni_rates():
+    """The DI + lead template must be realisable at the slowest candidate rate (50 Hz: its lead
+    frequency below Nyquist); its budget is valid and, a type-2 loop, books the tomography at
+    a horizon of ~0 (|τ*| < 0.1 frame)."""
+    s = skycov.System.harmoni_ltao(loop=skycov.LoopConfig(controller="di_lead", n_noise=4))
+    r = skycov.evaluate_asterism(s, [(20.0, 0.0, {"H": 15.0})])
+    assert r.valid and isinstance(r.controller["x"], skycov.control.DoubleIntegratorLead)
+    assert all(abs(h) * 1e-3 * r.frame_rate_hz < 0.1 for h in r.horizon_ms.values())
+
+
 def test_prediction_needs_the_mmse_and_round_trips(tmp_path):
     with pytest.raises(ValueError, match="reconstruction.prediction"):
         skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(kind="glao", prediction=True))

@@ -55,8 +55,9 @@ class AsterismResult:
     stars: list
     n_used: int
     valid: bool
-    #: loop horizon per axis {"x", "y"} (ms): the chosen controller's low-frequency lag, at
-    #: which the tomography is assessed (and, with reconstruction.prediction, predicted)
+    #: loop horizon per axis {"x", "y"} (ms): the pure delay best fitting the chosen
+    #: controller's correction, at which the tomography is assessed (and, with
+    #: reconstruction.prediction, predicted); docs/system.md §Loop horizon
     horizon_ms: dict | None = None
 
     def __str__(self) -> str:

@@ -231,9 +231,9 @@ class Loop:
     def residual_variance(self, f_hz, psd, advance_frames: float = 0.0) -> float:
         """∫ |RTF|² PSD dν on the PSD's grid (trapezoid). Raises ValueError if unstable.
 
-        ``advance_frames`` = k > 0: the loop's input is the disturbance predicted k frames
-        ahead (temporal prediction feeding the unchanged loop), ∫ |1 − e^{i2πνkT}(1 − RTF)|²
-        PSD dν (docs/system.md §Temporal prediction)."""
+        ``advance_frames`` = k ≠ 0: the loop's input is the disturbance k frames ahead
+        (negative: behind), the loop itself unchanged: ∫ |1 − e^{i2πνkT}(1 − RTF)|² PSD dν, the
+        budget's atmosphere term at the loop horizon (docs/system.md §Loop horizon)."""
         return self._core.residual_variance(_f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float),
                                             float(advance_frames))
 

@@ -275,9 +275,10 @@ class Reconstruction:
     ``prediction`` (MMSE only): estimate the science tilt at the loop's horizon instead of now
     [seed §4.2, "adjusting the angles over which the correlations are computed"; Correia et
     al. 2015]: the science–star covariances use the frozen-flow displacements h_l θ + v_l τ
-    per layer, τ the low-frequency lag of the chosen controller (1/g frames for an integrator
-    of gain g). Every budget, predicting or not, assesses its tomography at that horizon
-    (docs/system.md §Loop horizon), so the prediction's gain is the MMSE's own.
+    per layer, τ the chosen controller's loop horizon (the pure delay best fitting its
+    correction; 1/g frames for an integrator of gain g). Every budget, predicting or not,
+    assesses its tomography at that horizon (docs/system.md §Loop horizon), so the
+    prediction's gain is the MMSE's own.
     """
 
     kind: str = "mmse"

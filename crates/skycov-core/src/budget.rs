@@ -17,7 +17,11 @@
 //!    NPC; the reconstructor is then recomputed for the loop-filtered noise NPC·Σ_η (the noise
 //!    it carries in closed loop [seed §4.3]) and the controller re-chosen for its σ²_n;
 //! 4. budget per axis: tomography (seed eq. 14 without noise) + NPC·σ²_n + the controller's
-//!    residual on each disturbance component (∫|RTF|²·PSD).
+//!    residual on each disturbance component (∫|RTF|²·PSD). With a horizon table the
+//!    tomography is assessed against the science tilt at the chosen node's loop horizon τ*
+//!    and the atmosphere's residual is ∫|1 − e^{i2πντ*}T|²·PSD (the delay-like lag moved into
+//!    the frozen-flow covariance); with prediction the MMSE of pass 2 also estimates the tilt
+//!    at that horizon. docs/system.md §Loop horizon.
 //!
 //! The rate with the lowest σ²_x + σ²_y wins. No rate with a usable star (or with a feasible
 //! controller) leaves the asterism invalid, reported with the open-loop (uncorrected) variance.

@@ -439,26 +439,7 @@ impl CovarianceModel {
     /// temporal prediction under frozen flow adds v_l Δt [seed §4.2; Correia et al. 2015]:
     /// E{a(θ_a, t + Δt) a(θ_b, t)} uses d_l = h_l (θ_b − θ_a) + v_l Δt. Natural stars only.
     pub fn block_exact_displaced(&self, displacements: &[(f64, f64)], out: &mut [f64]) -> Result<()> {
-        if !self.is_ngs() {
-            return Err(Error::invalid(
-                "source_height_m",
-                "finite",
-                "per-layer displacements (temporal prediction) are for natural stars",
-            ));
-        }
-        if displacements.len() != self.n_profile_layers {
-            return Err(Error::invalid(
-                "displacements",
-                format!("{} values", displacements.len()),
-                format!(
-                    "one (dx, dy) in metres per profile layer ({})",
-                    self.n_profile_layers
-                ),
-            ));
-        }
-        for (i, d) in displacements.iter().enumerate() {
-            check_direction(&format!("displacements[{i}]"), d.0, d.1)?;
-        }
+        self.check_per_layer("displacements", "(dx, dy) in metres", displacements)?;
         let rho_max = displacements.iter().map(|d| d.0.hypot(d.1)).fold(0.0, f64::max);
         let hmax = self.max_range().max(1e-9);
         let prep = self.prepare(rho_max / hmax);
@@ -474,6 +455,29 @@ impl CovarianceModel {
             for (o, b) in out.iter_mut().zip(&blk) {
                 *o += b;
             }
+        }
+        Ok(())
+    }
+
+    /// Per-layer vectors (displacements, winds) of a frozen-flow evaluation: natural stars
+    /// only, one finite pair per profile layer.
+    fn check_per_layer(&self, name: &str, what: &str, v: &[(f64, f64)]) -> Result<()> {
+        if !self.is_ngs() {
+            return Err(Error::invalid(
+                "source_height_m",
+                "finite",
+                "per-layer frozen-flow displacements (temporal prediction) are for natural stars",
+            ));
+        }
+        if v.len() != self.n_profile_layers {
+            return Err(Error::invalid(
+                name,
+                format!("{} values", v.len()),
+                format!("one {what} per profile layer ({})", self.n_profile_layers),
+            ));
+        }
+        for (i, d) in v.iter().enumerate() {
+            check_direction(&format!("{name}[{i}]"), d.0, d.1)?;
         }
         Ok(())
     }
@@ -579,7 +583,7 @@ impl CovarianceModel {
     /// vectors `wind_mps` (vx, vy: where each layer moves to), horizons Δt in
     /// [`dt_min_s`, `dt_max_s`], offsets θ_star − θ_science up to `max_separation` radians per
     /// axis. `step` (radians) defaults to 1/240 of D/h_max; horizons are spaced so that the
-    /// fastest layer moves ≤ D/40 between nodes (error ≲ 2e-5 of the tilt variance, tested).
+    /// fastest layer moves ≤ D/60 between nodes (error ≲ 2e-5 of the tilt variance, tested).
     pub fn predicted_cross_table(
         &self,
         wind_mps: &[(f64, f64)],
@@ -588,26 +592,7 @@ impl CovarianceModel {
         max_separation: f64,
         step: Option<f64>,
     ) -> Result<PredictedCrossTable> {
-        if !self.is_ngs() {
-            return Err(Error::invalid(
-                "source_height_m",
-                "finite",
-                "temporal prediction tables are for natural stars",
-            ));
-        }
-        if wind_mps.len() != self.n_profile_layers {
-            return Err(Error::invalid(
-                "wind",
-                format!("{} values", wind_mps.len()),
-                format!(
-                    "one (vx, vy) in m/s per profile layer ({})",
-                    self.n_profile_layers
-                ),
-            ));
-        }
-        for (i, v) in wind_mps.iter().enumerate() {
-            check_direction(&format!("wind[{i}]"), v.0, v.1)?;
-        }
+        self.check_per_layer("wind", "(vx, vy) in m/s", wind_mps)?;
         if !(dt_min_s.is_finite() && dt_max_s.is_finite() && dt_max_s >= dt_min_s) {
             return Err(Error::invalid(
                 "horizon_s",
@@ -633,7 +618,7 @@ impl CovarianceModel {
         let n = 2 * half + 1;
         let half_width = half as f64 * step;
         let vmax = wind_mps.iter().map(|v| v.0.hypot(v.1)).fold(0.0, f64::max);
-        let n_dt = ((vmax * (dt_max_s - dt_min_s) / (self.diameter / 40.0)).ceil() as usize + 1).max(3);
+        let n_dt = ((vmax * (dt_max_s - dt_min_s) / (self.diameter / 60.0)).ceil() as usize + 1).max(4);
         let ddt = (dt_max_s - dt_min_s) / (n_dt - 1) as f64;
         // Natural stars see no cone effect: layer l's radial functions are w_l U(ρ) with one
         // universal U of the footprint distance ρ (metres). Tabulate U once (a one-layer model
@@ -696,7 +681,7 @@ impl CovarianceModel {
 /// Δt, under frozen flow: layer l's footprint displacement is h_l (θ_star − θ_sci) + v_l Δt
 /// [seed §4.2, "adjusting the angles over which the correlations are computed"; Correia et
 /// al. 2015]. The wind vectors break the isotropy, so the table is a 2-D grid in the offset
-/// (bilinear) on a few horizons (quadratic); the values are the exact per-layer sum
+/// (bilinear) on a few horizons (cubic); the values are the exact per-layer sum
 /// ([`CovarianceModel::block_exact_displaced`]) through the cubic-Hermite radial table.
 #[derive(Clone, Debug)]
 pub struct PredictedCrossTable {
@@ -790,8 +775,8 @@ impl PredictedCrossTable {
     }
 
     /// Row `r` (0: science tip, 1: tilt; n_modes values) at horizon `dt_s` from a
-    /// [`PredictedCrossTable::column`]: quadratic Lagrange through the three nearest horizons
-    /// (third-order error).
+    /// [`PredictedCrossTable::column`]: cubic Lagrange through the four horizons around it
+    /// (fourth-order error).
     #[inline]
     pub fn row_from_column(&self, col: &[f64], dt_s: f64, r: usize, out: &mut [f64]) -> Result<()> {
         let (lo, hi) = self.horizon_range_s();
@@ -811,11 +796,17 @@ impl PredictedCrossTable {
         } else {
             0.0
         };
-        let it = (ut.round() as usize).saturating_sub(1).min(nt - 3);
+        // cubic Lagrange through the four horizons around Δt (fourth-order error)
+        let it = (ut.floor() as usize).saturating_sub(1).min(nt - 4);
         let u = ut - it as f64;
-        let wt = [0.5 * (u - 1.0) * (u - 2.0), -u * (u - 2.0), 0.5 * u * (u - 1.0)];
+        let wt = [
+            -(u - 1.0) * (u - 2.0) * (u - 3.0) / 6.0,
+            u * (u - 2.0) * (u - 3.0) / 2.0,
+            -u * (u - 1.0) * (u - 3.0) / 2.0,
+            u * (u - 1.0) * (u - 2.0) / 6.0,
+        ];
         for (k, o) in out[..nm].iter_mut().enumerate() {
-            *o = (0..3).map(|q| wt[q] * col[(it + q) * m + r * nm + k]).sum();
+            *o = (0..4).map(|q| wt[q] * col[(it + q) * m + r * nm + k]).sum();
         }
         Ok(())
     }
@@ -1081,6 +1072,24 @@ mod tests {
                 );
             }
         }
+        // on a grid node (zero offset) only the horizon interpolation remains: the budget's
+        // tomography is a small difference of such values (a bright star on axis must give
+        // ~0), so it is held to 2e-6 of the variance over ±0.2 s (observed 7.5e-7; quadratic
+        // interpolation at D/40 gave 1.7e-5, at D/20 1.1e-4)
+        let wide = m
+            .predicted_cross_table(&wind, -0.2, 0.2, 60.0 * as_rad, None)
+            .unwrap();
+        let mut worst: f64 = 0.0;
+        for i in 0..40 {
+            let dt = -0.2 + 0.4 * (i as f64 + 0.37) / 40.0;
+            let d: Vec<(f64, f64)> = (0..3).map(|l| (wind[l].0 * dt, wind[l].1 * dt)).collect();
+            m.block_exact_displaced(&d, &mut exact).unwrap();
+            wide.block(0.0, 0.0, dt, &mut got).unwrap();
+            for k in 0..6 {
+                worst = worst.max((got[k] - exact[k]).abs() / var[0]);
+            }
+        }
+        assert!(worst < 2e-6, "on axis over ±0.2 s: {worst:e}");
         // outside the grid or the horizons: an error, never an extrapolation
         assert!(t.block(121.0 * as_rad, 0.0, 0.0, &mut got).is_err());
         assert!(t.block(0.0, 0.0, 0.06, &mut got).is_err());
