@@ -1105,8 +1105,8 @@ impl Loop {
     /// fits the correction, τ* = argmin_τ ∫|1 − e^{i2πντ}T|²·PSD dν (T = 1 − RTF), and that
     /// minimum. Booking the tomography at τ* and the temporal error as this minimum moves the
     /// delay-like part of the lag into the spatio-temporal covariance, where frozen flow makes
-    /// it exact; the cross term the budget drops is bounded (Cauchy–Schwarz) by the remaining
-    /// residual, so the smallest residual is the best horizon. For a type-1 loop τ* → τ_g
+    /// it exact; the cross term the budget drops is at most 2√(residual × tomography)
+    /// (Cauchy–Schwarz), so the smallest residual is the best horizon. For a type-1 loop τ* → τ_g
     /// ([`Loop::lag_frames`]; an integrator: 1/g). docs/system.md §Loop horizon.
     pub fn horizon_frames(&self, f_hz: &[f64], psd: &[f64], cap: f64) -> Result<(f64, f64)> {
         crate::psd::check_psd("psd", f_hz, psd)?;
