@@ -16,6 +16,13 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path) -> Path:
+    """Write the figure as PNG and release it (long runs make many figures)."""
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def rtf_ntf(loops: dict, path: str | Path, f_hz=None) -> Path:
     """|RTF|² and |NTF|² of several loops (name → Loop) on log axes."""
     plt = _plt()
@@ -32,9 +39,7 @@ def rtf_ntf(loops: dict, path: str | Path, f_hz=None) -> Path:
         ax.grid(True, which="both", alpha=0.3)
         ax.axhline(1.0, color="k", lw=0.6)
         ax.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def transient(series: dict, frame_rate_hz: float, path: str | Path, disturbance=None) -> Path:
@@ -52,9 +57,7 @@ def transient(series: dict, frame_rate_hz: float, path: str | Path, disturbance=
         tw = ax.twinx()
         tw.plot(np.arange(len(disturbance)) / frame_rate_hz, disturbance, color="0.6", lw=0.8, ls="--")
         tw.set_ylabel("input [mas] (dashed)")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def jitter_vs_pde(one: dict, two: dict | None, path: str | Path) -> Path:
@@ -73,9 +76,7 @@ def jitter_vs_pde(one: dict, two: dict | None, path: str | Path) -> Path:
         ax.set(title=title, xlabel="PDE per aperture per frame", ylabel="residual jitter [mas, one axis]")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=7)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def tomography_vs_modes(res: dict, path: str | Path) -> Path:
@@ -92,9 +93,7 @@ def tomography_vs_modes(res: dict, path: str | Path) -> Path:
                xlabel="Zernike modes estimated (Noll 2 … n)", ylabel="open-loop error [mas, one axis]")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def reconstructors(res: dict, path: str | Path) -> Path:
@@ -108,9 +107,7 @@ def reconstructors(res: dict, path: str | Path) -> Path:
            title=f"3 stars on a {np.hypot(*res['stars'][0]):.0f}'' circle, {res['pde']:g} PDE/frame each")
     ax.grid(True, alpha=0.3)
     ax.legend()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def jitter_map(res: dict, path: str | Path) -> Path:
@@ -123,9 +120,7 @@ def jitter_map(res: dict, path: str | Path) -> Path:
     fig.colorbar(im, ax=ax, label="jitter [mas, one axis]")
     ax.set(xlabel="x [arcsec]", ylabel="y [arcsec]", aspect="equal",
            title=f"one star, {res['band']} = {res['mag']:g}, science on axis")
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def coverage_curve(result, path: str | Path) -> Path:
@@ -150,6 +145,4 @@ def coverage_curve(result, path: str | Path) -> Path:
           title="coverage versus limiting magnitude (seed Fig. 11)")
     b.grid(True, alpha=0.3)
     b.legend(fontsize=8)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)

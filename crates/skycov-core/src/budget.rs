@@ -571,10 +571,7 @@ impl System {
                 }
             }
         }
-        if let (Some(tab), Some(c)) = (&self.horizon, cols) {
-            sc.hcols.clear();
-            sc.hcols.extend_from_slice(&c[..k * tab.column_len()]);
-        } else if let Some(tab) = &self.horizon {
+        if let (Some(tab), None) = (&self.horizon, cols) {
             // every star's science covariances over the horizons, read once per asterism
             let len = tab.column_len();
             sc.hcols.resize(k * len, 0.0);
@@ -586,6 +583,8 @@ impl System {
                 )?;
             }
         }
+        // the horizon columns: the caller's, or those just read
+        let hcols: &[f64] = cols.unwrap_or(&sc.hcols);
         let rates = self.frame_rates_hz();
         let rows = self.sensor.rows(nmod);
         let mut best: Option<Budget> = None;
@@ -721,7 +720,7 @@ impl System {
                 (Some(tab), true) => {
                     // temporal prediction: estimate the science tilt at pass 1's horizons
                     let dts = [dt_of(0, nodes1[0]), dt_of(1, nodes1[1])];
-                    horizon_cyx(tab, &sc.hcols, &sc.used, dts, nmod, &mut sc.cyx_pred)?;
+                    horizon_cyx(tab, hcols, &sc.used, dts, nmod, &mut sc.cyx_pred)?;
                     Problem {
                         noise: &sc.noise_cl,
                         cyx: &sc.cyx_pred,
@@ -745,7 +744,7 @@ impl System {
                 Some(tab) => {
                     let dts = [dt_of(0, nodes[0]), dt_of(1, nodes[1])];
                     if dts.iter().all(|d| d.is_finite()) {
-                        horizon_cyx(tab, &sc.hcols, &sc.used, dts, nmod, &mut sc.cyx_h)?;
+                        horizon_cyx(tab, hcols, &sc.used, dts, nmod, &mut sc.cyx_h)?;
                         p1.terms_against(&r, &sc.ws, &sc.cyx_h, &t).aniso
                     } else {
                         [f64::NAN; 2]

@@ -1076,16 +1076,24 @@ impl Loop {
         }
         crate::psd::check_psd("psd", f_hz, psd)?;
         self.require_stable()?;
-        let one = c64::new(1.0, 0.0);
-        let w: Vec<f64> = f_hz
-            .iter()
-            .zip(psd)
-            .map(|(&f, &p)| {
-                let adv = c64::new(0.0, 2.0 * PI * f * advance_frames / self.frame_rate_hz).exp();
-                p * (one - adv * (one - self.rtf(f))).norm_sqr()
-            })
-            .collect();
-        Ok(crate::psd::integrate(f_hz, &w))
+        let t = self.correction(f_hz);
+        let mut buf = vec![0.0; f_hz.len()];
+        Ok(self.advanced_integral(f_hz, psd, &t, advance_frames, &mut buf))
+    }
+
+    /// T = 1 − RTF on `f_hz`.
+    fn correction(&self, f_hz: &[f64]) -> Vec<c64> {
+        f_hz.iter().map(|&f| c64::new(1.0, 0.0) - self.rtf(f)).collect()
+    }
+
+    /// ∫ |1 − e^{i2πντ}T|² PSD dν (τ in frames) from T on the PSD's grid; `buf` holds the
+    /// integrand.
+    fn advanced_integral(&self, f_hz: &[f64], psd: &[f64], t: &[c64], tau: f64, buf: &mut [f64]) -> f64 {
+        let w = 2.0 * PI * tau / self.frame_rate_hz;
+        for (b, ((&f, &p), &ti)) in buf.iter_mut().zip(f_hz.iter().zip(psd).zip(t)) {
+            *b = p * (c64::new(1.0, 0.0) - c64::new(0.0, w * f).exp() * ti).norm_sqr();
+        }
+        crate::psd::integrate(f_hz, buf)
     }
 
     /// Low-frequency group delay of the correction, in frames: T = 1 − RTF ≈ e^{−i2πν τ_g}
@@ -1114,16 +1122,9 @@ impl Loop {
         if !(cap.is_finite() && cap >= 0.0) {
             return Err(Error::invalid("cap", cap, "a horizon bound ≥ 0 frames"));
         }
-        let one = c64::new(1.0, 0.0);
-        let t: Vec<c64> = f_hz.iter().map(|&f| one - self.rtf(f)).collect();
-        let w = 2.0 * PI / self.frame_rate_hz;
+        let t = self.correction(f_hz);
         let mut buf = vec![0.0; f_hz.len()];
-        let mut cost = |tau: f64| {
-            for (i, (&f, &p)) in f_hz.iter().zip(psd).enumerate() {
-                buf[i] = p * (one - c64::new(0.0, w * f * tau).exp() * t[i]).norm_sqr();
-            }
-            crate::psd::integrate(f_hz, &buf)
-        };
+        let mut cost = |tau: f64| self.advanced_integral(f_hz, psd, &t, tau, &mut buf);
         // coarse scan (¼ frame), then golden-section refinement around the best node
         let n = (4.0 * 2.0 * cap).ceil().max(1.0) as usize;
         let grid: Vec<f64> = (0..=n).map(|i| -cap + 2.0 * cap * i as f64 / n as f64).collect();

@@ -706,11 +706,6 @@ impl PredictedCrossTable {
     pub fn horizon_range_s(&self) -> (f64, f64) {
         (self.dt_min_s, self.dt_min_s + self.ddt * (self.n_dt - 1) as f64)
     }
-    /// Largest offset per axis (radians).
-    pub fn max_separation(&self) -> f64 {
-        self.half_width
-    }
-
     /// Values per offset: n_horizons × 2 n_modes (the length of a [`PredictedCrossTable::column`]).
     pub fn column_len(&self) -> usize {
         self.n_dt * 2 * self.n_modes

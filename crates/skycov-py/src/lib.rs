@@ -1065,59 +1065,36 @@ fn stars_from(a: &StarArrays<'_>) -> PyResult<Vec<core::budget::Star>> {
         .collect())
 }
 
+/// One per-asterism number of a [`core::budget::Budget`].
+type BudgetField<'a> = dyn Fn(&core::budget::Budget) -> f64 + 'a;
+
 fn budget_dict<'py>(
     py: Python<'py>,
     b: &[core::budget::Budget],
 ) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
     let d = pyo3::types::PyDict::new(py);
-    let col = |f: &dyn Fn(&core::budget::Budget) -> f64| -> Vec<f64> { b.iter().map(f).collect() };
+    let col = |f: &BudgetField<'_>| -> Vec<f64> { b.iter().map(f).collect() };
+    let icol =
+        |f: &dyn Fn(&core::budget::Budget) -> usize| -> Vec<i64> { b.iter().map(|x| f(x) as i64).collect() };
     d.set_item(
         "valid",
         b.iter().map(|x| x.valid).collect::<Vec<bool>>().into_pyarray(py),
     )?;
-    d.set_item(
-        "rate_index",
-        b.iter()
-            .map(|x| x.rate as i64)
-            .collect::<Vec<i64>>()
-            .into_pyarray(py),
-    )?;
-    d.set_item(
-        "n_used",
-        b.iter()
-            .map(|x| x.n_used as i64)
-            .collect::<Vec<i64>>()
-            .into_pyarray(py),
-    )?;
+    d.set_item("rate_index", icol(&|x| x.rate).into_pyarray(py))?;
+    d.set_item("n_used", icol(&|x| x.n_used).into_pyarray(py))?;
     for (a, ax) in ["x", "y"].iter().enumerate() {
-        d.set_item(
-            format!("node_{ax}"),
-            b.iter()
-                .map(|x| x.nodes[a] as i64)
-                .collect::<Vec<i64>>()
-                .into_pyarray(py),
-        )?;
-        d.set_item(
-            format!("tomography_{ax}"),
-            col(&|x| x.tomography[a]).into_pyarray(py),
-        )?;
-        d.set_item(format!("noise_{ax}"), col(&|x| x.noise[a]).into_pyarray(py))?;
-        d.set_item(
-            format!("atmosphere_{ax}"),
-            col(&|x| x.atmosphere[a]).into_pyarray(py),
-        )?;
-        d.set_item(
-            format!("windshake_{ax}"),
-            col(&|x| x.windshake[a]).into_pyarray(py),
-        )?;
-        d.set_item(
-            format!("vibration_{ax}"),
-            col(&|x| x.vibration[a]).into_pyarray(py),
-        )?;
-        d.set_item(
-            format!("horizon_s_{ax}"),
-            col(&|x| x.horizon_s[a]).into_pyarray(py),
-        )?;
+        d.set_item(format!("node_{ax}"), icol(&|x| x.nodes[a]).into_pyarray(py))?;
+        let terms: [(&str, &BudgetField<'_>); 6] = [
+            ("tomography", &|x| x.tomography[a]),
+            ("noise", &|x| x.noise[a]),
+            ("atmosphere", &|x| x.atmosphere[a]),
+            ("windshake", &|x| x.windshake[a]),
+            ("vibration", &|x| x.vibration[a]),
+            ("horizon_s", &|x| x.horizon_s[a]),
+        ];
+        for (name, f) in terms {
+            d.set_item(format!("{name}_{ax}"), col(f).into_pyarray(py))?;
+        }
     }
     Ok(d)
 }
