@@ -23,6 +23,11 @@ use faer::c64;
 use rayon::prelude::*;
 use std::f64::consts::PI;
 
+use crate::math::expm::expm;
+use crate::math::linalg::{matmul, solve_complex, transpose};
+use crate::math::optimise::{bisect, nelder_mead, scan_then_golden};
+pub use crate::math::riccati::solve_dare;
+
 /// Discrete SISO state-space x' = A x + B e, u = C x + D e (A row-major n×n).
 #[derive(Clone, Debug, PartialEq)]
 pub struct StateSpace {
@@ -149,44 +154,6 @@ impl StateSpace {
     }
 }
 
-/// Gaussian elimination with partial pivoting, in place (small dense systems).
-fn solve_complex(m: &mut [c64], x: &mut [c64], n: usize) {
-    for col in 0..n {
-        let mut p = col;
-        for r in col + 1..n {
-            if m[r * n + col].norm() > m[p * n + col].norm() {
-                p = r;
-            }
-        }
-        if p != col {
-            for j in 0..n {
-                m.swap(col * n + j, p * n + j);
-            }
-            x.swap(col, p);
-        }
-        let piv = m[col * n + col];
-        for r in col + 1..n {
-            let f = m[r * n + col] / piv;
-            if f == c64::new(0.0, 0.0) {
-                continue;
-            }
-            for j in col..n {
-                let v = m[col * n + j];
-                m[r * n + j] -= f * v;
-            }
-            let v = x[col];
-            x[r] -= f * v;
-        }
-    }
-    for col in (0..n).rev() {
-        let mut v = x[col];
-        for j in col + 1..n {
-            v -= m[col * n + j] * x[j];
-        }
-        x[col] = v / m[col * n + col];
-    }
-}
-
 /// Autoregressive disturbance model φ_{k+1} = Σ a_i φ_{k+1−i} + v_k, Var v = `noise_var`.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ArModel {
@@ -305,140 +272,6 @@ fn ar_state(model: &ArModel) -> (usize, Vec<f64>) {
         a[i * m + i - 1] = 1.0;
     }
     (m, a)
-}
-
-fn matmul(a: &[f64], b: &[f64], n: usize, k: usize, m: usize) -> Vec<f64> {
-    let mut c = vec![0.0; n * m];
-    for i in 0..n {
-        for l in 0..k {
-            let v = a[i * k + l];
-            for j in 0..m {
-                c[i * m + j] += v * b[l * m + j];
-            }
-        }
-    }
-    c
-}
-
-fn transpose(a: &[f64], n: usize, m: usize) -> Vec<f64> {
-    let mut t = vec![0.0; n * m];
-    for i in 0..n {
-        for j in 0..m {
-            t[j * n + i] = a[i * m + j];
-        }
-    }
-    t
-}
-
-/// Inverse of a small dense matrix by Gauss–Jordan with partial pivoting.
-fn invert(a: &[f64], n: usize) -> Result<Vec<f64>> {
-    let mut m = a.to_vec();
-    let mut inv = vec![0.0; n * n];
-    for i in 0..n {
-        inv[i * n + i] = 1.0;
-    }
-    for col in 0..n {
-        let mut p = col;
-        for r in col + 1..n {
-            if m[r * n + col].abs() > m[p * n + col].abs() {
-                p = r;
-            }
-        }
-        if m[p * n + col].abs() < 1e-300 {
-            return Err(Error::invalid(
-                "matrix",
-                "singular",
-                "Riccati iteration met a singular matrix",
-            ));
-        }
-        for j in 0..n {
-            m.swap(col * n + j, p * n + j);
-            inv.swap(col * n + j, p * n + j);
-        }
-        let piv = m[col * n + col];
-        for j in 0..n {
-            m[col * n + j] /= piv;
-            inv[col * n + j] /= piv;
-        }
-        for r in 0..n {
-            if r != col {
-                let f = m[r * n + col];
-                if f != 0.0 {
-                    for j in 0..n {
-                        m[r * n + j] -= f * m[col * n + j];
-                        inv[r * n + j] -= f * inv[col * n + j];
-                    }
-                }
-            }
-        }
-    }
-    Ok(inv)
-}
-
-/// Stabilising solution X of the discrete algebraic Riccati equation (control form, as
-/// scipy.linalg.solve_discrete_are): X = AᵀXA − AᵀXB (R + BᵀXB)⁻¹ BᵀXA + Q, A n×n, B n×m.
-/// Structure-preserving doubling algorithm [Chu, Fan, Lin & Wang 2004, J. Phys. A 37, 4]:
-/// quadratic convergence; H_k → X.
-pub fn solve_dare(a: &[f64], b: &[f64], q: &[f64], r: &[f64], n: usize, m: usize) -> Result<Vec<f64>> {
-    for (name, v, len) in [("A", a, n * n), ("B", b, n * m), ("Q", q, n * n), ("R", r, m * m)] {
-        if v.len() != len || v.iter().any(|x| !x.is_finite()) {
-            return Err(Error::invalid(
-                name,
-                format!("{} values", v.len()),
-                format!("must be {len} finite values"),
-            ));
-        }
-    }
-    let rinv = invert(r, m)?;
-    let g0 = matmul(&matmul(b, &rinv, n, m, m), &transpose(b, n, m), n, m, n);
-    let mut ak = a.to_vec();
-    let mut gk = g0;
-    let mut hk = q.to_vec();
-    let eye: Vec<f64> = (0..n * n)
-        .map(|i| if i % (n + 1) == 0 { 1.0 } else { 0.0 })
-        .collect();
-    for _ in 0..100 {
-        let mut w = matmul(&gk, &hk, n, n, n);
-        for i in 0..n * n {
-            w[i] += eye[i];
-        }
-        let winv = invert(&w, n)?;
-        let akt = transpose(&ak, n, n);
-        let winv_a = matmul(&winv, &ak, n, n, n);
-        let a_next = matmul(&ak, &winv_a, n, n, n);
-        let g_next: Vec<f64> = {
-            let t = matmul(&matmul(&ak, &matmul(&winv, &gk, n, n, n), n, n, n), &akt, n, n, n);
-            gk.iter().zip(&t).map(|(x, y)| x + y).collect()
-        };
-        let h_next: Vec<f64> = {
-            let t = matmul(&matmul(&akt, &hk, n, n, n), &winv_a, n, n, n);
-            hk.iter().zip(&t).map(|(x, y)| x + y).collect()
-        };
-        let change: f64 = h_next
-            .iter()
-            .zip(&hk)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max);
-        let scale: f64 = h_next.iter().map(|x| x.abs()).fold(0.0, f64::max).max(1e-300);
-        ak = a_next;
-        gk = g_next;
-        hk = h_next;
-        if change <= 1e-15 * scale {
-            // symmetrise
-            let mut x = hk.clone();
-            for i in 0..n {
-                for j in 0..n {
-                    x[i * n + j] = 0.5 * (hk[i * n + j] + hk[j * n + i]);
-                }
-            }
-            return Ok(x);
-        }
-    }
-    Err(Error::invalid(
-        "A",
-        "(Riccati)",
-        "the doubling iteration did not converge: is (A, B) stabilisable?",
-    ))
 }
 
 impl Controller {
@@ -1098,7 +931,7 @@ impl Loop {
 
     /// Low-frequency group delay of the correction, in frames: T = 1 − RTF ≈ e^{−i2πν τ_g}
     /// as ν → 0, τ_g = −arg T(ν₀)/(2πν₀T) at ν₀ = 10⁻⁵ f_s. An integrator of gain g has
-    /// τ_g = 1/g frames whatever the delay (DESIGN.md closed forms; tested); a type-2 loop
+    /// τ_g = 1/g frames whatever the delay (closed form in docs/controllers.md; tested); a type-2 loop
     /// (double integrator) has τ_g → 0. The budget assesses the tomography at this horizon
     /// (docs/system.md §Loop horizon), where the anisoplanatism–lag cross term vanishes to
     /// first order.
@@ -1844,147 +1677,6 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
     };
     // Final numbers from the exact methods (20 000-point margins, 8192-point NPC).
     best.and_then(|c| problem.evaluate(&c)).ok_or_else(infeasible)
-}
-
-/// Scan of a 1-D parameter on `n` nodes, then `iters` golden-section steps around the best
-/// feasible node (feasibility may be an interval; the refinement stays between its
-/// neighbours). Returns the best parameter found, or None if no node is feasible.
-fn scan_then_golden(cost: impl Fn(f64) -> f64, lo: f64, hi: f64, n0: usize, iters: usize) -> Option<f64> {
-    // A narrow feasible interval can fall between scan nodes: refine the scan up to 8× before
-    // declaring the problem infeasible.
-    let mut n = n0;
-    let (xs, vals) = loop {
-        let xs: Vec<f64> = (0..n)
-            .map(|i| lo + (hi - lo) * i as f64 / (n - 1) as f64)
-            .collect();
-        let vals: Vec<f64> = xs.iter().map(|&x| cost(x)).collect();
-        if vals.iter().any(|v| v.is_finite()) || n >= 8 * n0 {
-            break (xs, vals);
-        }
-        n = 2 * n - 1;
-    };
-    let (ibest, &vbest) = vals
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.is_finite())
-        .min_by(|a, b| a.1.partial_cmp(b.1).unwrap_or(std::cmp::Ordering::Equal))?;
-    let mut a = xs[ibest.saturating_sub(1)];
-    let mut b = xs[(ibest + 1).min(n - 1)];
-    // A margin cut next to the best node: move that end of the bracket onto the cut (bisection),
-    // so that the golden section never straddles the infeasible side.
-    let to_cut = |inside: f64, outside: f64| {
-        let (mut good, mut bad) = (inside, outside);
-        for _ in 0..14 {
-            let mid = 0.5 * (good + bad);
-            if cost(mid).is_finite() {
-                good = mid;
-            } else {
-                bad = mid;
-            }
-        }
-        good
-    };
-    if ibest > 0 && !vals[ibest - 1].is_finite() {
-        a = to_cut(xs[ibest], a);
-    }
-    if ibest + 1 < n && !vals[ibest + 1].is_finite() {
-        b = to_cut(xs[ibest], b);
-    }
-    let r = 0.5 * (5f64.sqrt() - 1.0);
-    let mut c = b - r * (b - a);
-    let mut d = a + r * (b - a);
-    let (mut fc, mut fd) = (cost(c), cost(d));
-    for _ in 0..iters {
-        if fc < fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - r * (b - a);
-            fc = cost(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + r * (b - a);
-            fd = cost(d);
-        }
-    }
-    let (xg, vg) = if fc < fd { (c, fc) } else { (d, fd) };
-    // the bracket ends themselves (a cut may be the optimum)
-    let (fa, fb) = (cost(a), cost(b));
-    let mut best = (xs[ibest], vbest);
-    for (x, v) in [(xg, vg), (a, fa), (b, fb)] {
-        if v < best.1 {
-            best = (x, v);
-        }
-    }
-    Some(best.0)
-}
-
-/// Nelder–Mead simplex minimisation (standard coefficients 1, 2, ½, ½) [Nelder & Mead 1965].
-fn nelder_mead(f: &dyn Fn(&[f64]) -> f64, x0: &[f64], step: f64, iters: usize) -> Vec<f64> {
-    let n = x0.len();
-    let mut pts: Vec<Vec<f64>> = vec![x0.to_vec()];
-    for i in 0..n {
-        let mut p = x0.to_vec();
-        p[i] += step;
-        pts.push(p);
-    }
-    let mut vals: Vec<f64> = pts.iter().map(|p| f(p)).collect();
-    for _ in 0..iters {
-        let mut idx: Vec<usize> = (0..=n).collect();
-        idx.sort_by(|&a, &b| vals[a].partial_cmp(&vals[b]).unwrap_or(std::cmp::Ordering::Equal));
-        pts = idx.iter().map(|&i| pts[i].clone()).collect();
-        vals = idx.iter().map(|&i| vals[i]).collect();
-        if (vals[n] - vals[0]).abs() <= 1e-10 * vals[0].abs() {
-            break;
-        }
-        let centroid: Vec<f64> = (0..n)
-            .map(|j| pts[..n].iter().map(|p| p[j]).sum::<f64>() / n as f64)
-            .collect();
-        let along = |t: f64| -> Vec<f64> {
-            (0..n)
-                .map(|j| centroid[j] + t * (pts[n][j] - centroid[j]))
-                .collect()
-        };
-        let xr = along(-1.0);
-        let fr = f(&xr);
-        if fr < vals[0] {
-            let xe = along(-2.0);
-            let fe = f(&xe);
-            if fe < fr {
-                pts[n] = xe;
-                vals[n] = fe;
-            } else {
-                pts[n] = xr;
-                vals[n] = fr;
-            }
-        } else if fr < vals[n - 1] {
-            pts[n] = xr;
-            vals[n] = fr;
-        } else {
-            let xc = along(0.5);
-            let fcv = f(&xc);
-            if fcv < vals[n] {
-                pts[n] = xc;
-                vals[n] = fcv;
-            } else {
-                for i in 1..=n {
-                    let p: Vec<f64> = (0..n)
-                        .map(|j| pts[0][j] + 0.5 * (pts[i][j] - pts[0][j]))
-                        .collect();
-                    vals[i] = f(&p);
-                    pts[i] = p;
-                }
-            }
-        }
-    }
-    let (i, _) = vals
-        .iter()
-        .enumerate()
-        .min_by(|a, b| a.1.partial_cmp(b.1).unwrap_or(std::cmp::Ordering::Equal))
-        .expect("simplex");
-    pts[i].clone()
 }
 
 /// The M1-3 off-load transient [seed §3.1, Fig. 4]: the seed gives only its amplitude
@@ -2904,62 +2596,6 @@ fn sampled_closed_loop(
     })
 }
 
-fn bisect(mut a: f64, mut b: f64, f: impl Fn(f64) -> f64) -> f64 {
-    let fa0 = f(a);
-    let mut fa = fa0;
-    // 48 halvings of a grid interval: far below any quoted digit of a crossing frequency
-    for _ in 0..48 {
-        let m = 0.5 * (a + b);
-        let fm = f(m);
-        if fm == 0.0 {
-            return m;
-        }
-        if (fm < 0.0) == (fa < 0.0) {
-            a = m;
-            fa = fm;
-        } else {
-            b = m;
-        }
-    }
-    0.5 * (a + b)
-}
-
-/// Matrix exponential of a small dense n×n matrix: scaling and squaring with a degree-18
-/// Taylor series (the scaled norm is ≤ 0.5, so the truncation error is below 1e-17)
-/// [Moler & Van Loan 2003].
-fn expm(m: &[f64], n: usize) -> Vec<f64> {
-    let norm = (0..n)
-        .map(|i| (0..n).map(|j| m[i * n + j].abs()).sum::<f64>())
-        .fold(0.0, f64::max);
-    let mut s = 0;
-    let mut scale = 1.0;
-    while norm * scale > 0.5 {
-        scale *= 0.5;
-        s += 1;
-    }
-    let a: Vec<f64> = m.iter().map(|v| v * scale).collect();
-    let mut result = vec![0.0; n * n];
-    let mut term = vec![0.0; n * n];
-    for i in 0..n {
-        result[i * (n + 1)] = 1.0;
-        term[i * (n + 1)] = 1.0;
-    }
-    for k in 1..=18 {
-        let mut next = matmul(&term, &a, n, n, n);
-        for v in next.iter_mut() {
-            *v /= k as f64;
-        }
-        for i in 0..n * n {
-            result[i] += next[i];
-        }
-        term = next;
-    }
-    for _ in 0..s {
-        result = matmul(&result, &result, n, n, n);
-    }
-    result
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -3092,16 +2728,5 @@ mod tests {
         assert_eq!(v2.neutral_modes().unwrap(), 0);
         // an unstable cascade stays unstable
         assert!(!casc(2, 3.0, 0.5, 0.1).is_stable().unwrap());
-    }
-
-    #[test]
-    fn expm_matches_closed_form_rotation() {
-        // exp([[0, w],[−w, 0]]) = [[cos w, sin w], [−sin w, cos w]]
-        let mut m = [0.0; 36];
-        m[1] = 3.0;
-        m[6] = -3.0;
-        let e = expm(&m, 6);
-        assert!((e[0] - 3f64.cos()).abs() < 1e-13 && (e[1] - 3f64.sin()).abs() < 1e-13);
-        assert!((e[14] - 1.0).abs() < 1e-15);
     }
 }

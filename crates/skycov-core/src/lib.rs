@@ -16,10 +16,10 @@ pub mod budget;
 pub mod control;
 pub mod covariance;
 pub mod error;
+pub mod math;
 pub mod noise;
 pub mod psd;
 pub mod search;
-pub mod special;
 pub mod tomography;
 pub mod wfs;
 pub mod zernike;
@@ -27,4 +27,6 @@ pub mod zernike;
 pub use atmosphere::{Atmosphere, Layer, Telescope};
 pub use covariance::{CovarianceModel, CovarianceTable};
 pub use error::{Error, Result};
+/// `crate::special::…` paths of the covariance and PSD code.
+pub use math::special;
 pub use zernike::Mode;

@@ -15,7 +15,9 @@
 
 use crate::atmosphere::{Atmosphere, Telescope, LAMBDA_REF_M, RAD_TO_MAS};
 use crate::error::{positive, Error, Result};
-use crate::special::{bessel_j_all, gauss_legendre, BESSEL_MAX_ORDER};
+use crate::math::fft::{fft_in_place, Complex64};
+use crate::math::rng::SplitMix64;
+use crate::math::special::{bessel_j_all, gauss_legendre, BESSEL_MAX_ORDER};
 use rayon::prelude::*;
 use std::f64::consts::PI;
 
@@ -272,8 +274,8 @@ pub fn timeseries(
         ));
     }
     let df = frame_rate_hz / n as f64;
-    let mut rng = SplitMix64(seed);
-    let mut spec = vec![(0.0, 0.0); n];
+    let mut rng = SplitMix64::new(seed);
+    let mut spec = vec![Complex64::new(0.0, 0.0); n];
     for k in 1..=n / 2 {
         let nu = k as f64 * df;
         let mut s = interp_linear(f_hz, psd, nu);
@@ -284,17 +286,17 @@ pub fn timeseries(
         // one-sided variance S df split over bins +k and −k (Hermitian), except at Nyquist
         let var = s * df;
         if k == n / 2 {
-            spec[k] = (var.sqrt() * rng.normal(), 0.0);
+            spec[k] = Complex64::new(var.sqrt() * rng.normal(), 0.0);
         } else {
             // x_m gets 2 Re(X_k e^{iθ}): Var = 4 a² = S Δν
             let a = (0.25 * var).sqrt();
             let (re, im) = (a * rng.normal(), a * rng.normal());
-            spec[k] = (re, im);
-            spec[n - k] = (re, -im);
+            spec[k] = Complex64::new(re, im);
+            spec[n - k] = Complex64::new(re, -im);
         }
     }
     fft_in_place(&mut spec, true);
-    Ok(spec.into_iter().map(|c| c.0).collect())
+    Ok(spec.into_iter().map(|c| c.re).collect())
 }
 
 fn interp_linear(x: &[f64], y: &[f64], v: f64) -> f64 {
@@ -306,85 +308,9 @@ fn interp_linear(x: &[f64], y: &[f64], v: f64) -> f64 {
     y[i - 1] + t * (y[i] - y[i - 1])
 }
 
-/// SplitMix64 generator (Steele, Lea & Flood 2014) with Box–Muller normals.
-struct SplitMix64(u64);
-
-impl SplitMix64 {
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn uniform(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
-    }
-    fn normal(&mut self) -> f64 {
-        let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (2.0 * PI * u2).cos()
-    }
-}
-
-/// Iterative radix-2 FFT (Cooley–Tukey); `inverse` uses e^{+2πi kn/N} without 1/N scaling.
-fn fft_in_place(a: &mut [(f64, f64)], inverse: bool) {
-    let n = a.len();
-    let mut j = 0;
-    for i in 1..n {
-        let mut bit = n >> 1;
-        while j & bit != 0 {
-            j ^= bit;
-            bit >>= 1;
-        }
-        j |= bit;
-        if i < j {
-            a.swap(i, j);
-        }
-    }
-    let sign = if inverse { 1.0 } else { -1.0 };
-    let mut len = 2;
-    while len <= n {
-        let ang = sign * 2.0 * PI / len as f64;
-        let (wr, wi) = (ang.cos(), ang.sin());
-        for start in (0..n).step_by(len) {
-            let (mut cr, mut ci) = (1.0, 0.0);
-            for k in 0..len / 2 {
-                let (ur, ui) = a[start + k];
-                let (xr, xi) = a[start + k + len / 2];
-                let (vr, vi) = (xr * cr - xi * ci, xr * ci + xi * cr);
-                a[start + k] = (ur + vr, ui + vi);
-                a[start + k + len / 2] = (ur - vr, ui - vi);
-                let t = cr * wr - ci * wi;
-                ci = cr * wi + ci * wr;
-                cr = t;
-            }
-        }
-        len <<= 1;
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn fft_matches_direct_dft() {
-        let n = 16;
-        let x: Vec<(f64, f64)> = (0..n)
-            .map(|k| ((k as f64 * 0.7).sin(), (k as f64 * 0.3).cos()))
-            .collect();
-        let mut y = x.clone();
-        fft_in_place(&mut y, false);
-        for (k, yk) in y.iter().enumerate() {
-            let (mut re, mut im) = (0.0, 0.0);
-            for (m, xm) in x.iter().enumerate() {
-                let a = -2.0 * PI * (k * m) as f64 / n as f64;
-                re += xm.0 * a.cos() - xm.1 * a.sin();
-                im += xm.0 * a.sin() + xm.1 * a.cos();
-            }
-            assert!((yk.0 - re).abs() < 1e-12 && (yk.1 - im).abs() < 1e-12);
-        }
-    }
 
     #[test]
     fn timeseries_variance_is_the_psd_integral() {
