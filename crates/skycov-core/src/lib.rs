@@ -1,27 +1,35 @@
 //! skycov-core: the physics of sky coverage for laser-assisted adaptive optics, in pure Rust.
-//!
-//! Modules mirror the concepts of the field: [`zernike`] (Noll modes and their pupil Fourier
-//! transforms), [`atmosphere`] (Cn2 profiles, von Kármán spectrum, telescope pupil),
-//! [`covariance`] (spatio-angular Zernike covariances, exact and tabulated), [`wfs`]
-//! (Shack-Hartmann Zernike-to-slope matrices), [`psd`] (temporal disturbance spectra),
-//! [`control`] (loops, controllers, margins, Riccati, time-domain simulation) and [`special`]
-//! (Bessel, Gamma, quadrature).
 //! Units and axes are those of docs/conventions.md: metres of OPD, radians inside, Noll indices.
+//!
+//! Module map, in pipeline order (atmosphere → covariance → wfs/noise → tomography → control →
+//! budget → search):
 
 // Index loops over several parallel arrays read better than zipped iterators in numeric code.
 #![allow(clippy::needless_range_loop)]
 
+/// Cn² profiles, the von Kármán phase spectrum, the telescope pupil.
 pub mod atmosphere;
+/// The closed-loop jitter budget of one asterism at the best frame rate.
 pub mod budget;
+/// Tip/tilt loops: controllers, LQG, mirrors, margins, closed loops, tuning, controller tables.
 pub mod control;
+/// Spatio-angular Zernike covariances between directions, exact and tabulated.
 pub mod covariance;
+/// Errors: every invalid input names the argument, the value and what is allowed.
 pub mod error;
+/// Shared numerics: special functions, small linear algebra, expm, Riccati, optimisers, FFT, RNG.
 pub mod math;
+/// Centroid noise of a low-order sub-aperture (quad cell, centre of gravity).
 pub mod noise;
+/// Temporal disturbance spectra (frozen-flow tilt, vibrations) and time series.
 pub mod psd;
+/// Asterism search per star field.
 pub mod search;
+/// Tip/tilt estimation in the science direction from the guide stars (reconstructors).
 pub mod tomography;
+/// Shack-Hartmann Zernike-to-slope matrices.
 pub mod wfs;
+/// Noll Zernike modes and their pupil Fourier transforms.
 pub mod zernike;
 
 pub use atmosphere::{Atmosphere, Layer, Telescope};

@@ -1,0 +1,361 @@
+//! The closed tip/tilt loop in the frequency domain: open-loop, rejection and noise transfer
+//! functions, noise propagation, residuals, the loop's lag and its horizon against a disturbance.
+
+use super::controller::integer_delay;
+use super::mirrors::{PlantFactors, Topology};
+use super::state_space::horner_ratio;
+use super::{Controller, Mirrors, StateSpace};
+use crate::error::{positive, Error, Result};
+use faer::c64;
+use std::f64::consts::PI;
+
+/// A closed tip/tilt loop: controller, frame rate, total delay, optional mirror dynamics.
+#[derive(Clone, Debug)]
+pub struct Loop {
+    pub controller: Controller,
+    /// Main path: WFS measurement → command (M4 for the double stage, the instrument's
+    /// controller for a cascaded handover).
+    pub ss: StateSpace,
+    /// The telescope's stage integrators ([`Controller::stage_state_spaces`]).
+    pub stages: Vec<StateSpace>,
+    /// Transfer functions (in z⁻¹) of `ss` and `stages`, for fast frequency responses.
+    pub(super) tf: (Vec<f64>, Vec<f64>),
+    pub(super) stage_tf: Vec<(Vec<f64>, Vec<f64>)>,
+    pub(super) topology: Topology,
+    pub frame_rate_hz: f64,
+    pub delay_frames: f64,
+    pub mirrors: Option<Mirrors>,
+}
+
+impl Loop {
+    pub fn new(
+        controller: Controller,
+        frame_rate_hz: f64,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Result<Self> {
+        positive("frame_rate_hz", frame_rate_hz)?;
+        if !(delay_frames.is_finite() && delay_frames >= 0.0) {
+            return Err(Error::invalid(
+                "delay_frames",
+                delay_frames,
+                "must be finite and ≥ 0",
+            ));
+        }
+        match mirrors {
+            None => {
+                integer_delay(delay_frames).map_err(|_| {
+                    Error::invalid(
+                        "delay_frames",
+                        delay_frames,
+                        "the discrete loop needs a whole number of frames ≥ 1",
+                    )
+                })?;
+            }
+            Some(m) => {
+                m.check()?;
+                if delay_frames < 1.0 {
+                    return Err(Error::invalid(
+                        "delay_frames",
+                        delay_frames,
+                        "the hybrid loop needs ≥ 1 frame (WFS integration + DAC hold make 1 frame)",
+                    ));
+                }
+            }
+        }
+        let ss = controller.state_space(frame_rate_hz, delay_frames)?;
+        let stages = controller.stage_state_spaces()?;
+        if !stages.is_empty() && mirrors.is_none() {
+            return Err(Error::invalid(
+                "mirrors",
+                "None",
+                format!(
+                    "the {} drives M4 and M5 separately: give mirror dynamics (EltM4M5)",
+                    controller.name()
+                ),
+            ));
+        }
+        let topology = match controller {
+            Controller::DoubleStage { .. } => Topology::DoubleStage,
+            Controller::Cascaded { variant, gamma, .. } => {
+                let extra_frames = if variant == 3 {
+                    // the second real-time computer adds the loop's latency (d − 1 frames)
+                    let x = delay_frames - 1.0;
+                    if (x - x.round()).abs() > 1e-9 {
+                        return Err(Error::invalid(
+                            "delay_frames",
+                            delay_frames,
+                            "cascaded handover 3 repeats the latency (d − 1 frames) in the telescope's \
+                             computer: d must be a whole number of frames",
+                        ));
+                    }
+                    x.round() as usize
+                } else {
+                    0
+                };
+                Topology::Cascaded {
+                    variant,
+                    gamma,
+                    extra_frames,
+                }
+            }
+            _ => Topology::Single,
+        };
+        let tf = ss.to_tf();
+        let stage_tf = stages.iter().map(|o| o.to_tf()).collect();
+        Ok(Loop {
+            controller,
+            ss,
+            stages,
+            tf,
+            stage_tf,
+            topology,
+            frame_rate_hz,
+            delay_frames,
+            mirrors,
+        })
+    }
+
+    pub(super) fn period(&self) -> f64 {
+        1.0 / self.frame_rate_hz
+    }
+
+    /// (h_ol, h_wfs) at frequency f (Hz).
+    pub(super) fn responses(&self, f: f64) -> (c64, c64) {
+        let fac = PlantFactors::at(f, self.frame_rate_hz, self.delay_frames, self.mirrors);
+        (self.open_loop_at(&fac), fac.wfs)
+    }
+
+    /// h_ol from precomputed plant factors (Horner on the controllers' transfer functions).
+    pub(super) fn open_loop_at(&self, fac: &PlantFactors) -> c64 {
+        let w = fac.z.inv();
+        let mut st = [c64::new(0.0, 0.0); 2];
+        for (v, tf) in st.iter_mut().zip(&self.stage_tf) {
+            *v = horner_ratio(tf, w);
+        }
+        fac.open_loop(self.topology, horner_ratio(&self.tf, w), &st)
+    }
+
+    pub fn open_loop(&self, f: f64) -> c64 {
+        self.responses(f).0
+    }
+
+    /// Rejection transfer function 1/(1 + h_ol) (complex).
+    pub fn rtf(&self, f: f64) -> c64 {
+        c64::new(1.0, 0.0) / (c64::new(1.0, 0.0) + self.open_loop(f))
+    }
+
+    /// Noise transfer function (h_ol/h_wfs)/(1 + h_ol) (complex).
+    pub fn ntf(&self, f: f64) -> c64 {
+        let (h, wfs) = self.responses(f);
+        (h / wfs) / (c64::new(1.0, 0.0) + h)
+    }
+
+    /// 2T ∫_0^{1/2T} |NTF|² dν by 32-point Gauss–Legendre on 256 panels (the integrand is
+    /// smooth for stable loops; accuracy ~1e-12 against the closed forms).
+    pub fn noise_propagation(&self) -> Result<f64> {
+        self.require_stable()?;
+        let fs = self.frame_rate_hz;
+        let (gx, gw) = crate::special::gauss_legendre(32);
+        let panels = 256;
+        let h = 0.5 * fs / panels as f64;
+        let mut acc = 0.0;
+        for p in 0..panels {
+            let a = p as f64 * h;
+            for (u, w) in gx.iter().zip(&gw) {
+                let f = a + 0.5 * h * (u + 1.0);
+                acc += 0.5 * h * w * self.ntf(f).norm_sqr();
+            }
+        }
+        Ok(2.0 / fs * acc)
+    }
+
+    /// ∫ |RTF|² PSD dν over the PSD's grid (trapezoid).
+    pub fn residual_variance(&self, f_hz: &[f64], psd: &[f64]) -> Result<f64> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        self.require_stable()?;
+        let w: Vec<f64> = f_hz
+            .iter()
+            .zip(psd)
+            .map(|(&f, &p)| p * self.rtf(f).norm_sqr())
+            .collect();
+        Ok(crate::psd::integrate(f_hz, &w))
+    }
+
+    /// ∫ |1 − e^{i2πνΔ} T|² PSD dν, T = 1 − RTF, over the PSD's grid (trapezoid): the
+    /// residual when the loop's input is the disturbance predicted Δ = `advance_frames` frames
+    /// ahead (a feed-forward advance of the pseudo-open-loop signal; the loop itself — delay,
+    /// controller, mirrors — is unchanged). Δ = 0 is [`Loop::residual_variance`]; Δ < 0 is a
+    /// horizon in the past (a loop whose correction leads, e.g. a double integrator). Temporal
+    /// prediction of the atmospheric tilt: docs/system.md §Temporal prediction.
+    pub fn residual_variance_advanced(&self, f_hz: &[f64], psd: &[f64], advance_frames: f64) -> Result<f64> {
+        if advance_frames == 0.0 {
+            return self.residual_variance(f_hz, psd);
+        }
+        if !advance_frames.is_finite() {
+            return Err(Error::invalid(
+                "advance_frames",
+                advance_frames,
+                "a finite horizon in frames (negative for a loop that leads)",
+            ));
+        }
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        self.require_stable()?;
+        let t = self.correction(f_hz);
+        let mut buf = vec![0.0; f_hz.len()];
+        Ok(self.advanced_integral(f_hz, psd, &t, advance_frames, &mut buf))
+    }
+
+    /// T = 1 − RTF on `f_hz`.
+    pub(super) fn correction(&self, f_hz: &[f64]) -> Vec<c64> {
+        f_hz.iter().map(|&f| c64::new(1.0, 0.0) - self.rtf(f)).collect()
+    }
+
+    /// ∫ |1 − e^{i2πντ}T|² PSD dν (τ in frames) from T on the PSD's grid; `buf` holds the
+    /// integrand.
+    pub(super) fn advanced_integral(
+        &self,
+        f_hz: &[f64],
+        psd: &[f64],
+        t: &[c64],
+        tau: f64,
+        buf: &mut [f64],
+    ) -> f64 {
+        let w = 2.0 * PI * tau / self.frame_rate_hz;
+        for (b, ((&f, &p), &ti)) in buf.iter_mut().zip(f_hz.iter().zip(psd).zip(t)) {
+            *b = p * (c64::new(1.0, 0.0) - c64::new(0.0, w * f).exp() * ti).norm_sqr();
+        }
+        crate::psd::integrate(f_hz, buf)
+    }
+
+    /// Low-frequency group delay of the correction, in frames: T = 1 − RTF ≈ e^{−i2πν τ_g}
+    /// as ν → 0, τ_g = −arg T(ν₀)/(2πν₀T) at ν₀ = 10⁻⁵ f_s. An integrator of gain g has
+    /// τ_g = 1/g frames whatever the delay (closed form in docs/controllers.md; tested); a type-2 loop
+    /// (double integrator) has τ_g → 0. The budget assesses the tomography at this horizon
+    /// (docs/system.md §Loop horizon), where the anisoplanatism–lag cross term vanishes to
+    /// first order.
+    pub fn lag_frames(&self) -> Result<f64> {
+        self.require_stable()?;
+        let f0 = 1e-5 * self.frame_rate_hz;
+        let t = c64::new(1.0, 0.0) - self.rtf(f0);
+        Ok(-t.im.atan2(t.re) / (2.0 * PI * 1e-5))
+    }
+
+    /// Loop horizon against a disturbance: the pure delay τ (frames, in [−cap, cap]) that best
+    /// fits the correction, τ* = argmin_τ ∫|1 − e^{i2πντ}T|²·PSD dν (T = 1 − RTF), and that
+    /// minimum. Booking the tomography at τ* and the temporal error as this minimum moves the
+    /// delay-like part of the lag into the spatio-temporal covariance, where frozen flow makes
+    /// it exact; the cross term the budget drops is at most 2√(residual × tomography)
+    /// (Cauchy–Schwarz), so the smallest residual is the best horizon. For a type-1 loop τ* → τ_g
+    /// ([`Loop::lag_frames`]; an integrator: 1/g). docs/system.md §Loop horizon.
+    pub fn horizon_frames(&self, f_hz: &[f64], psd: &[f64], cap: f64) -> Result<(f64, f64)> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        self.require_stable()?;
+        if !(cap.is_finite() && cap >= 0.0) {
+            return Err(Error::invalid("cap", cap, "a horizon bound ≥ 0 frames"));
+        }
+        let t = self.correction(f_hz);
+        let mut buf = vec![0.0; f_hz.len()];
+        let mut cost = |tau: f64| self.advanced_integral(f_hz, psd, &t, tau, &mut buf);
+        // coarse scan (¼ frame), then golden-section refinement around the best node
+        let n = (4.0 * 2.0 * cap).ceil().max(1.0) as usize;
+        let grid: Vec<f64> = (0..=n).map(|i| -cap + 2.0 * cap * i as f64 / n as f64).collect();
+        let (mut ib, mut cb) = (0, f64::INFINITY);
+        for (i, &g) in grid.iter().enumerate() {
+            let c = cost(g);
+            if c < cb {
+                (ib, cb) = (i, c);
+            }
+        }
+        let (mut a, mut b) = (grid[ib.saturating_sub(1)], grid[(ib + 1).min(n)]);
+        let r = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
+        let (mut f1, mut f2) = (cost(x1), cost(x2));
+        for _ in 0..40 {
+            if f1 < f2 {
+                b = x2;
+                (x2, f2) = (x1, f1);
+                x1 = b - r * (b - a);
+                f1 = cost(x1);
+            } else {
+                a = x1;
+                (x1, f1) = (x2, f2);
+                x2 = a + r * (b - a);
+                f2 = cost(x2);
+            }
+        }
+        let (x, fx) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
+        Ok(if fx < cb { (x, fx) } else { (grid[ib], cb) })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn integrator(g: f64, d: f64) -> Loop {
+        Loop::new(Controller::Integrator { gain: g, leak: 0.0 }, 500.0, d, None).unwrap()
+    }
+
+    #[test]
+    fn integrator_noise_propagation_closed_forms() {
+        for g in [0.1, 0.3, 0.5, 0.8] {
+            let npc = integrator(g, 2.0).noise_propagation().unwrap();
+            let expect = g * (1.0 + g) / ((1.0 - g) * (2.0 + g));
+            assert!((npc / expect - 1.0).abs() < 1e-9, "g={g}: {npc} vs {expect}");
+        }
+        for g in [0.2, 0.9, 1.5] {
+            let npc = integrator(g, 1.0).noise_propagation().unwrap();
+            assert!((npc / (g / (2.0 - g)) - 1.0).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn integrator_lag_is_one_over_gain() {
+        // Closed form: T = g z^{-d}/(1 − z^{-1} + g z^{-d}) has phase −ω/g + O(ω³) whatever d
+        // (expand z = e^{iω}); 1e-6 covers the O(ω²) of the numerical derivative at 1e-5 f_s.
+        for (g, d) in [(0.5, 2.0), (0.2, 2.0), (0.9, 1.0), (0.3, 3.0)] {
+            let tau = integrator(g, d).lag_frames().unwrap();
+            assert!((tau * g - 1.0).abs() < 1e-6, "g={g} d={d}: τ = {tau}");
+        }
+    }
+
+    #[test]
+    fn advanced_residual_limits() {
+        // Δ = 0 is the plain residual (identical code path up to the phase factor: 1e-12);
+        // g = 1, d = 1 gives T = z^{-1}, so advancing the input by one frame corrects it
+        // exactly: the advanced residual vanishes (to rounding, 1e-20 of the PSD's variance).
+        let f: Vec<f64> = (1..2000).map(|i| i as f64 * 0.1).collect();
+        // a tilt-like spectrum: flat below 1 Hz, f^{-17/3} above (Conan et al. 1995)
+        let psd: Vec<f64> = f.iter().map(|&x| (1.0 + x * x).powf(-17.0 / 6.0)).collect();
+        let lp = integrator(0.4, 2.0);
+        let a = lp.residual_variance(&f, &psd).unwrap();
+        let b = lp.residual_variance_advanced(&f, &psd, 0.0).unwrap();
+        assert!((a - b).abs() <= 1e-12 * a);
+        let c = lp.residual_variance_advanced(&f, &psd, 1e-9).unwrap();
+        assert!((a - c).abs() <= 1e-6 * a, "{a} vs {c}");
+        let var = crate::psd::integrate(&f, &psd);
+        let exact = integrator(1.0, 1.0)
+            .residual_variance_advanced(&f, &psd, 1.0)
+            .unwrap();
+        assert!(exact.abs() < 1e-20 * var, "{exact}");
+        // the best-fitting horizon of an integrator is its lag 1/g (first order in ν/f_s: 1 %
+        // for a spectrum concentrated below a few Hz), its residual is the advanced residual there and
+        // is below the residual at horizons a frame either side
+        let (tau, best) = lp.horizon_frames(&f, &psd, 10.0).unwrap();
+        assert!((tau * 0.4 - 1.0).abs() < 1e-2, "τ* = {tau}");
+        let at = |k: f64| lp.residual_variance_advanced(&f, &psd, k).unwrap();
+        assert!((best - at(tau)).abs() <= 1e-12 * best);
+        assert!(best < at(tau - 1.0) && best < at(tau + 1.0) && best < a);
+        assert!(lp.residual_variance_advanced(&f, &psd, f64::NAN).is_err());
+    }
+
+    #[test]
+    fn integrator_stability_limits() {
+        assert!(integrator(0.99, 2.0).is_stable().unwrap());
+        assert!(!integrator(1.01, 2.0).is_stable().unwrap());
+        assert!(integrator(1.99, 1.0).is_stable().unwrap());
+        assert!(!integrator(2.01, 1.0).is_stable().unwrap());
+        assert!(integrator(1.5, 2.0).noise_propagation().is_err());
+    }
+}

@@ -1,0 +1,584 @@
+//! Prepared controller tables: per frame rate, the tuned controller's residual and noise
+//! propagation on a grid of noise levels, for the sky-coverage engine's per-asterism look-ups.
+
+use super::tuning::{tune, Evaluator, TuneProblem};
+use super::{ArModel, Controller, Loop, Mirrors};
+use crate::error::{positive, Error, Result};
+use rayon::prelude::*;
+
+/// Prepared controller tables for the sky-coverage engine: for each candidate frame rate, the
+/// tuned controller's residual and noise propagation over a log grid of measurement-noise
+/// variances, so that a per-asterism look-up costs a few nanoseconds.
+///
+/// Built from one-parameter controller families (integrator gain; LQG with the AR model
+/// identified at that frame rate and its noise variance R as the parameter): each family is
+/// evaluated once per frame rate — residual r(θ), noise propagation p(θ), feasibility under the
+/// margins — and for every noise level σ² the optimum of r(θ) + σ² p(θ) is located on the
+/// family grid and refined by a parabola in log θ; the node then stores the exact residual and
+/// noise propagation of that controller. A look-up at σ² takes the better of the two
+/// neighbouring nodes' controllers evaluated at σ², so every returned budget is achieved by an
+/// actual controller (an upper bound of the direct tuning, exact at the nodes; measured error
+/// in docs/performance.md). Controllers with several free parameters (double integrator + lead,
+/// double stage, cascaded handover) are tuned directly at every node with [`tune`] (in
+/// parallel): slower to build (a few seconds), the same look-up.
+#[derive(Clone, Debug)]
+pub struct ControllerTable {
+    pub frame_rates_hz: Vec<f64>,
+    /// ln σ² of the nodes (uniform)
+    ln_noise0: f64,
+    d_ln_noise: f64,
+    pub n_noise: usize,
+    /// per (rate, node): residual variance, noise propagation, controller (None: infeasible)
+    residual: Vec<f64>,
+    npc: Vec<f64>,
+    controllers: Vec<Option<Controller>>,
+    /// Optional split of each node's residual over disturbance components (atmosphere, wind
+    /// shake, vibrations…): components[node · n_components + c].
+    components: Vec<f64>,
+    pub n_components: usize,
+    /// Per rate: the smallest residual over the feasible nodes (a lower bound of any budget
+    /// at that rate, for pruning).
+    min_residual: Vec<f64>,
+    /// Per node: the loop horizon τ_g in frames (empty without
+    /// [`ControllerTable::with_turbulence_horizon`]).
+    horizon_frames: Vec<f64>,
+}
+
+/// Loop horizons are searched within ±10 frames (very sluggish loops at the noisiest nodes hit
+/// the bound): the split of the residual into tomography at a horizon and the advanced
+/// temporal term is an identity for any horizon; away from the best one only the cancellation
+/// of the cross term the budget neglects weakens.
+pub const HORIZON_CAP_FRAMES: f64 = 10.0;
+
+/// Per rate: the smallest finite residual over its `n_noise` nodes (∞ if none).
+fn min_per_rate(residual: &[f64], n_noise: usize) -> Vec<f64> {
+    residual
+        .chunks(n_noise)
+        .map(|c| {
+            c.iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect()
+}
+
+/// One frame rate's column of a table: residuals, noise propagations, controllers per node.
+type RateColumn = (Vec<f64>, Vec<f64>, Vec<Option<Controller>>);
+
+/// Family of a table: which parameter varies.
+fn family_member(template: &Controller, model_at_rate: Option<&ArModel>, ln_theta: f64) -> Controller {
+    match template {
+        Controller::Integrator { leak, .. } => Controller::Integrator {
+            gain: ln_theta.exp(),
+            leak: *leak,
+        },
+        Controller::Lqg { model, .. } => Controller::Lqg {
+            model: model_at_rate.unwrap_or(model).clone(),
+            noise_var: ln_theta.exp(),
+        },
+        _ => unreachable!("checked by build"),
+    }
+}
+
+/// The noise levels of a table: ln σ²_k = ln0 + k·d_ln, k < n (uniform in ln σ²).
+#[derive(Clone, Copy, Debug)]
+struct NoiseGrid {
+    ln0: f64,
+    d_ln: f64,
+    n: usize,
+}
+
+impl NoiseGrid {
+    fn var(&self, k: usize) -> f64 {
+        (self.ln0 + self.d_ln * k as f64).exp()
+    }
+}
+
+/// What every node of a table shares: the controller kind, the disturbance, the loop and the
+/// margins.
+struct TableSpec<'a> {
+    template: &'a Controller,
+    f_hz: &'a [f64],
+    psd: &'a [f64],
+    delay_frames: f64,
+    mirrors: Option<Mirrors>,
+    min_gain_margin_db: f64,
+    min_phase_margin_deg: f64,
+}
+
+/// Members of a one-parameter family scanned per rate (uniform in ln θ).
+const N_FAMILY: usize = 64;
+
+impl TableSpec<'_> {
+    fn problem(&self, frame_rate_hz: f64, noise_var: f64) -> TuneProblem<'_> {
+        TuneProblem {
+            f_hz: self.f_hz,
+            psd: self.psd,
+            noise_var,
+            frame_rate_hz,
+            delay_frames: self.delay_frames,
+            mirrors: self.mirrors,
+            min_gain_margin_db: self.min_gain_margin_db,
+            min_phase_margin_deg: self.min_phase_margin_deg,
+        }
+    }
+
+    /// Multi-parameter controllers: [`tune`] at every (rate, noise) node, in parallel.
+    fn tuned_nodes(&self, frame_rates_hz: &[f64], grid: NoiseGrid) -> Result<ControllerTable> {
+        let template = self.template;
+        // a template that cannot form a loop (e.g. a double stage without mirrors) is an
+        // input error, not a table of infeasible nodes
+        Loop::new(
+            template.clone(),
+            frame_rates_hz[0],
+            self.delay_frames,
+            self.mirrors,
+        )?;
+        let n_noise = grid.n;
+        let nodes: Vec<(f64, f64, Option<Controller>)> = (0..frame_rates_hz.len() * n_noise)
+            .into_par_iter()
+            .map(|j| {
+                let problem = self.problem(frame_rates_hz[j / n_noise], grid.var(j % n_noise));
+                match tune(template, &problem) {
+                    Ok(t) => (t.residual_var, t.noise_propagation, Some(t.controller)),
+                    Err(_) => (f64::NAN, f64::NAN, None),
+                }
+            })
+            .collect();
+        if nodes.iter().all(|n| n.2.is_none()) {
+            return Err(Error::invalid(
+                "controller",
+                template.name(),
+                format!(
+                    "no setting meets GM ≥ {} dB and PM ≥ {}° at any table node",
+                    self.min_gain_margin_db, self.min_phase_margin_deg
+                ),
+            ));
+        }
+        let (mut residual, mut npc, mut controllers) = (Vec::new(), Vec::new(), Vec::new());
+        for (r, p, c) in nodes {
+            residual.push(r);
+            npc.push(p);
+            controllers.push(c);
+        }
+        Ok(ControllerTable::from_nodes(
+            frame_rates_hz,
+            grid,
+            residual,
+            npc,
+            controllers,
+        ))
+    }
+
+    /// One rate's column of a one-parameter family over ln θ ∈ [ln_lo, ln_hi]: scan the
+    /// family once, locate its margin cuts, then per noise level choose the best member and
+    /// store that controller's exact budget.
+    fn family_column(&self, rate: f64, grid: NoiseGrid, ln_lo: f64, ln_hi: f64) -> Result<RateColumn> {
+        let template = self.template;
+        let model = match template {
+            Controller::Lqg { model, .. } => {
+                Some(ArModel::fit(self.f_hz, self.psd, 1.0 / rate, model.coefs.len())?)
+            }
+            _ => None,
+        };
+        let problem = self.problem(rate, 0.0);
+        let ev = Evaluator::new(&problem);
+        let member = |x: f64| family_member(template, model.as_ref(), x);
+        let eval = |x: f64| ev.cost(&member(x)).map(|c| (c.1, c.2));
+        let xs: Vec<f64> = (0..N_FAMILY)
+            .map(|i| ln_lo + (ln_hi - ln_lo) * i as f64 / (N_FAMILY - 1) as f64)
+            .collect();
+        let fam: Vec<Option<(f64, f64)>> = xs.iter().map(|&x| eval(x)).collect();
+        let edges = margin_cuts(&eval, &xs, &fam);
+        let n_noise = grid.n;
+        let mut res = vec![f64::NAN; n_noise];
+        let mut npc = vec![f64::NAN; n_noise];
+        let mut ctl = vec![None; n_noise];
+        for k in 0..n_noise {
+            let s2 = grid.var(k);
+            let Some(best) = best_member(&eval, &xs, &fam, &edges, s2) else {
+                continue;
+            };
+            // the table stores the exact budget of the chosen controller
+            let chosen = member(best.2);
+            let exact = Loop::new(chosen.clone(), rate, self.delay_frames, self.mirrors).and_then(|lp| {
+                Ok((
+                    lp.residual_variance(self.f_hz, self.psd)?,
+                    lp.noise_propagation()?,
+                ))
+            });
+            let (r, p) = exact.unwrap_or(best.1);
+            res[k] = r;
+            npc[k] = p;
+            ctl[k] = Some(chosen);
+        }
+        Ok((res, npc, ctl))
+    }
+}
+
+/// The margins cut the family into feasible intervals; the optimum often sits on a cut, which
+/// is the same for every noise level: locate each cut by 12 bisections once and keep its
+/// feasible side (ln θ, (residual, noise propagation)) as an extra member.
+fn margin_cuts(
+    eval: &dyn Fn(f64) -> Option<(f64, f64)>,
+    xs: &[f64],
+    fam: &[Option<(f64, f64)>],
+) -> Vec<(f64, (f64, f64))> {
+    let mut edges = Vec::new();
+    for j in 0..xs.len() - 1 {
+        if fam[j].is_some() != fam[j + 1].is_some() {
+            let (mut good, mut bad) = if fam[j].is_some() {
+                (xs[j], xs[j + 1])
+            } else {
+                (xs[j + 1], xs[j])
+            };
+            let mut val = fam[if fam[j].is_some() { j } else { j + 1 }].expect("feasible side");
+            for _ in 0..12 {
+                let mid = 0.5 * (good + bad);
+                match eval(mid) {
+                    Some(v) => {
+                        good = mid;
+                        val = v;
+                    }
+                    None => bad = mid,
+                }
+            }
+            edges.push((good, val));
+        }
+    }
+    edges
+}
+
+/// The family member minimising r + σ² p at noise level `s2`: the best scanned member,
+/// refined by a parabola through its neighbours in ln θ (kept only if feasible and better),
+/// or a margin cut if better still. (total, (r, p), ln θ); None if no member is feasible.
+fn best_member(
+    eval: &dyn Fn(f64) -> Option<(f64, f64)>,
+    xs: &[f64],
+    fam: &[Option<(f64, f64)>],
+    edges: &[(f64, (f64, f64))],
+    s2: f64,
+) -> Option<(f64, (f64, f64), f64)> {
+    let n = xs.len();
+    let tot = |j: usize| fam[j].map(|(r, p)| r + s2 * p).unwrap_or(f64::INFINITY);
+    let jbest = (0..n)
+        .filter(|&j| tot(j).is_finite())
+        .min_by(|&a, &b| tot(a).partial_cmp(&tot(b)).unwrap_or(std::cmp::Ordering::Equal))?;
+    let mut best = (tot(jbest), fam[jbest].expect("feasible"), xs[jbest]);
+    if jbest > 0 && jbest + 1 < n {
+        let (y0, y1, y2) = (tot(jbest - 1), tot(jbest), tot(jbest + 1));
+        if y0.is_finite() && y2.is_finite() {
+            let den = y0 - 2.0 * y1 + y2;
+            if den > 0.0 {
+                let h = xs[1] - xs[0];
+                let x = xs[jbest] + 0.5 * h * (y0 - y2) / den;
+                if let Some((r, p)) = eval(x) {
+                    let t = r + s2 * p;
+                    if t < best.0 {
+                        best = (t, (r, p), x);
+                    }
+                }
+            }
+        }
+    }
+    for &(x, (r, p)) in edges {
+        let t = r + s2 * p;
+        if t < best.0 {
+            best = (t, (r, p), x);
+        }
+    }
+    Some(best)
+}
+
+impl ControllerTable {
+    /// Build the table. `template` is an integrator or an LQG (its AR order is kept; the model
+    /// is re-identified from the PSD at each frame rate) — one-parameter families scanned once
+    /// per rate ([`TableSpec::family_column`]) — or another controller, tuned at every node.
+    /// Noise variances are per frame, in the PSD's signal units², log-spaced over
+    /// [noise_min, noise_max].
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        template: &Controller,
+        f_hz: &[f64],
+        psd: &[f64],
+        frame_rates_hz: &[f64],
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+        min_gain_margin_db: f64,
+        min_phase_margin_deg: f64,
+        noise_min: f64,
+        noise_max: f64,
+        n_noise: usize,
+    ) -> Result<Self> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        // the parameter range of a one-parameter family (ln θ)
+        let family = match template {
+            Controller::Integrator { .. } => Some(((1e-3f64).ln(), (2.0f64).ln())),
+            Controller::Lqg { .. } => Some(((noise_min * 1e-3).ln(), (noise_max * 1e3).ln())),
+            _ => None,
+        };
+        if frame_rates_hz.is_empty() {
+            return Err(Error::invalid(
+                "frame_rates_hz",
+                "[]",
+                "at least one candidate frame rate",
+            ));
+        }
+        for (i, &r) in frame_rates_hz.iter().enumerate() {
+            positive(&format!("frame_rates_hz[{i}]"), r)?;
+        }
+        positive("noise_min", noise_min)?;
+        positive("noise_max", noise_max)?;
+        if noise_max <= noise_min || n_noise < 2 {
+            return Err(Error::invalid(
+                "noise_max",
+                noise_max,
+                format!("need noise_max > noise_min ({noise_min}) and n_noise ≥ 2 (got {n_noise})"),
+            ));
+        }
+        let ln0 = noise_min.ln();
+        let grid = NoiseGrid {
+            ln0,
+            d_ln: (noise_max.ln() - ln0) / (n_noise - 1) as f64,
+            n: n_noise,
+        };
+        let spec = TableSpec {
+            template,
+            f_hz,
+            psd,
+            delay_frames,
+            mirrors,
+            min_gain_margin_db,
+            min_phase_margin_deg,
+        };
+        let Some((ln_lo, ln_hi)) = family else {
+            return spec.tuned_nodes(frame_rates_hz, grid);
+        };
+        let per_rate: Vec<Result<RateColumn>> = frame_rates_hz
+            .par_iter()
+            .map(|&rate| spec.family_column(rate, grid, ln_lo, ln_hi))
+            .collect();
+        let mut residual = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        let mut npcs = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        let mut controllers = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        for r in per_rate {
+            let (a, b, c) = r?;
+            residual.extend(a);
+            npcs.extend(b);
+            controllers.extend(c);
+        }
+        Ok(Self::from_nodes(
+            frame_rates_hz,
+            grid,
+            residual,
+            npcs,
+            controllers,
+        ))
+    }
+
+    fn from_nodes(
+        frame_rates_hz: &[f64],
+        grid: NoiseGrid,
+        residual: Vec<f64>,
+        npcs: Vec<f64>,
+        controllers: Vec<Option<Controller>>,
+    ) -> Self {
+        let min_residual = min_per_rate(&residual, grid.n);
+        ControllerTable {
+            frame_rates_hz: frame_rates_hz.to_vec(),
+            ln_noise0: grid.ln0,
+            d_ln_noise: grid.d_ln,
+            n_noise: grid.n,
+            residual,
+            npc: npcs,
+            controllers,
+            components: Vec::new(),
+            n_components: 0,
+            min_residual,
+            horizon_frames: Vec::new(),
+        }
+    }
+
+    /// Split every node's residual over the disturbance `components` (PSDs on `f_hz`, summing
+    /// to the table's PSD): ∫|RTF|²·PSD_c of the node's controller, for the budget's separate
+    /// atmosphere / wind-shake / vibration terms.
+    pub fn with_components(
+        mut self,
+        f_hz: &[f64],
+        components: &[Vec<f64>],
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Result<Self> {
+        let parts = self.split_components(f_hz, components, None, delay_frames, mirrors)?;
+        self.n_components = components.len();
+        self.components = parts.into_iter().flat_map(|p| p.1).collect();
+        self.horizon_frames.clear();
+        Ok(self)
+    }
+
+    /// [`ControllerTable::with_components`] where component `turbulence` is the frozen-flow
+    /// atmosphere: every node gets its loop horizon τ* ([`Loop::horizon_frames`] on that
+    /// component, within ±[`HORIZON_CAP_FRAMES`]) and that component's residual is the one
+    /// left once the delay-like lag is booked in the tomography at τ*: ∫|1 − e^{i2πντ*}T|²·PSD.
+    /// Each node's residual (which the node choice and the rate pruning use) becomes the sum
+    /// of its components. docs/system.md §Loop horizon.
+    pub fn with_turbulence_horizon(
+        mut self,
+        f_hz: &[f64],
+        components: &[Vec<f64>],
+        turbulence: usize,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Result<Self> {
+        if turbulence >= components.len() {
+            return Err(Error::invalid(
+                "turbulence",
+                turbulence,
+                format!(
+                    "the index of the atmosphere among the {} components",
+                    components.len()
+                ),
+            ));
+        }
+        let parts = self.split_components(f_hz, components, Some(turbulence), delay_frames, mirrors)?;
+        for (node, (_, p)) in parts.iter().enumerate() {
+            if self.controllers[node].is_some() {
+                self.residual[node] = p.iter().sum();
+            }
+        }
+        self.min_residual = min_per_rate(&self.residual, self.n_noise);
+        self.horizon_frames = parts.iter().map(|p| p.0).collect();
+        self.n_components = components.len();
+        self.components = parts.into_iter().flat_map(|p| p.1).collect();
+        Ok(self)
+    }
+
+    /// Per node: (horizon in frames, residual per component); the `turbulence` component (if
+    /// any) at the node's horizon, the others through the plain RTF (NaN where infeasible).
+    fn split_components(
+        &self,
+        f_hz: &[f64],
+        components: &[Vec<f64>],
+        turbulence: Option<usize>,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Result<Vec<(f64, Vec<f64>)>> {
+        for (i, c) in components.iter().enumerate() {
+            crate::psd::check_psd(&format!("components[{i}]"), f_hz, c)?;
+        }
+        let n_noise = self.n_noise;
+        let rates = &self.frame_rates_hz;
+        Ok(self
+            .controllers
+            .par_iter()
+            .enumerate()
+            .map(|(node, ctl)| {
+                let rate = rates[node / n_noise];
+                let lp = ctl
+                    .as_ref()
+                    .and_then(|c| Loop::new(c.clone(), rate, delay_frames, mirrors).ok());
+                let best = turbulence.and_then(|t| {
+                    lp.as_ref()
+                        .and_then(|l| l.horizon_frames(f_hz, &components[t], HORIZON_CAP_FRAMES).ok())
+                });
+                let comps = components
+                    .iter()
+                    .enumerate()
+                    .map(|(c, psd)| match (Some(c) == turbulence, best) {
+                        (true, Some(b)) => b.1,
+                        (true, None) => f64::NAN,
+                        (false, _) => lp
+                            .as_ref()
+                            .and_then(|l| l.residual_variance(f_hz, psd).ok())
+                            .unwrap_or(f64::NAN),
+                    })
+                    .collect();
+                (best.map_or(f64::NAN, |b| b.0), comps)
+            })
+            .collect())
+    }
+
+    /// Loop horizon τ_g of node `node` in frames (0 without
+    /// [`ControllerTable::with_turbulence_horizon`], NaN when infeasible).
+    #[inline]
+    pub fn horizon_frames(&self, node: usize) -> f64 {
+        self.horizon_frames.get(node).copied().unwrap_or(0.0)
+    }
+
+    /// Smallest and largest loop horizon over the feasible nodes, in seconds ((0, 0) without
+    /// horizons).
+    pub fn horizon_range_s(&self) -> (f64, f64) {
+        let mut lo: f64 = 0.0;
+        let mut hi: f64 = 0.0;
+        for (node, &h) in self.horizon_frames.iter().enumerate() {
+            if h.is_finite() {
+                let s = h / self.frame_rates_hz[node / self.n_noise];
+                lo = lo.min(s);
+                hi = hi.max(s);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Node chosen at (rate index, σ²): the better of the two neighbouring nodes' controllers
+    /// evaluated at σ² (an index into the node arrays; its residual is NaN when infeasible).
+    #[inline]
+    pub fn select(&self, rate: usize, noise_var: f64) -> usize {
+        let base = rate * self.n_noise;
+        let u = ((noise_var.ln() - self.ln_noise0) / self.d_ln_noise).clamp(0.0, (self.n_noise - 1) as f64);
+        let i = (u as usize).min(self.n_noise - 2);
+        let t = |j: usize| self.residual[base + j] + noise_var * self.npc[base + j];
+        // NaN (infeasible) compares false: prefer the finite one
+        if t(i + 1) < t(i) || t(i).is_nan() {
+            base + i + 1
+        } else {
+            base + i
+        }
+    }
+
+    /// Smallest residual of any feasible controller at rate index `rate` (∞ if none).
+    #[inline]
+    pub fn min_residual(&self, rate: usize) -> f64 {
+        self.min_residual[rate]
+    }
+
+    /// (residual, noise propagation) of node `node`.
+    #[inline]
+    pub fn node(&self, node: usize) -> (f64, f64) {
+        (self.residual[node], self.npc[node])
+    }
+
+    /// Residual of node `node` on component `c` (NaN without [`ControllerTable::with_components`]).
+    #[inline]
+    pub fn component(&self, node: usize, c: usize) -> f64 {
+        self.components
+            .get(node * self.n_components + c)
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+
+    /// (total, residual, noise propagation) at frame-rate index `rate` and per-frame noise
+    /// variance σ² (the better of the two neighbouring nodes' controllers at σ²; beyond the
+    /// grid, the end node's controller). NaN when no controller is feasible there.
+    #[inline]
+    pub fn lookup(&self, rate: usize, noise_var: f64) -> (f64, f64, f64) {
+        let (r, p) = self.node(self.select(rate, noise_var));
+        (r + noise_var * p, r, p)
+    }
+
+    /// The controller chosen at (rate, σ²) by [`ControllerTable::lookup`].
+    pub fn controller(&self, rate: usize, noise_var: f64) -> Option<&Controller> {
+        self.controllers[self.select(rate, noise_var)].as_ref()
+    }
+
+    /// The controller of node `node`.
+    pub fn node_controller(&self, node: usize) -> Option<&Controller> {
+        self.controllers[node].as_ref()
+    }
+
+    /// Noise variance of node k.
+    pub fn noise_node(&self, k: usize) -> f64 {
+        (self.ln_noise0 + self.d_ln_noise * k as f64).exp()
+    }
+}
