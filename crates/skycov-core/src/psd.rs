@@ -250,6 +250,22 @@ pub fn integrate(f_hz: &[f64], psd: &[f64]) -> f64 {
         .sum()
 }
 
+/// Largest time series the core generates or simulates: 2^27 samples (1 GiB of f64; 46 h at
+/// 800 Hz), far beyond any loop study, so that a mistyped duration is an error, not an abort.
+pub const MAX_SAMPLES: usize = 1 << 27;
+
+/// Refuse a sample count above [`MAX_SAMPLES`] before anything is allocated.
+pub fn check_samples(name: &str, n: usize, what: &str) -> Result<()> {
+    if n > MAX_SAMPLES {
+        return Err(Error::invalid(
+            name,
+            n,
+            format!("{what} must be ≤ {MAX_SAMPLES} (2^27) samples"),
+        ));
+    }
+    Ok(())
+}
+
 /// Gaussian time series with a given one-sided PSD (spectral synthesis): the spectrum is
 /// sampled at ν_k = k f_s/n, each bin gets a complex Gaussian amplitude of variance
 /// S(ν_k) Δν, and an inverse FFT returns n samples at `frame_rate_hz` whose variance is
@@ -266,6 +282,7 @@ pub fn timeseries(
 ) -> Result<Vec<f64>> {
     check_psd("psd", f_hz, psd)?;
     positive("frame_rate_hz", frame_rate_hz)?;
+    check_samples("n", n, "the number of samples")?;
     if n < 2 || !n.is_power_of_two() {
         return Err(Error::invalid(
             "n",
@@ -320,5 +337,16 @@ mod tests {
         let x = timeseries(&f, &p, 500.0, 1 << 16, 7, false).unwrap();
         let var = x.iter().map(|v| v * v).sum::<f64>() / x.len() as f64;
         assert!((var / 500.0 - 1.0).abs() < 0.02, "{var}");
+    }
+
+    #[test]
+    fn timeseries_length_is_bounded_before_allocation() {
+        let err = timeseries(&[0.0, 250.0], &[2.0, 2.0], 500.0, 1 << 40, 7, false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("invalid n = 1099511627776") && err.contains("≤ 134217728"),
+            "{err}"
+        );
     }
 }

@@ -149,8 +149,41 @@ fn factorial(k: u32) -> f64 {
     (1..=k).fold(1.0, |a, b| a * b as f64)
 }
 
+/// Largest pupil grid side: 8192 pixels (an ELT pupil at 5 mm).
+pub const MAX_GRID_PIX: usize = 8192;
+/// Largest grid output, n_modes × n_pix²: 2^28 values (2 GiB of f64).
+pub const MAX_GRID_VALUES: usize = 1 << 28;
+
+/// [`eval_grid`] with its inputs checked before anything is allocated: 1 ≤ n_pix ≤
+/// [`MAX_GRID_PIX`], n_modes · n_pix² ≤ [`MAX_GRID_VALUES`], obstruction in [0, 1).
+pub fn grid(modes: &[Mode], n_pix: usize, obstruction: f64) -> Result<Vec<f64>> {
+    if !(1..=MAX_GRID_PIX).contains(&n_pix) {
+        return Err(Error::invalid(
+            "n_pix",
+            n_pix,
+            format!("the grid side must be 1 … {MAX_GRID_PIX} pixels"),
+        ));
+    }
+    let values = modes.len() * n_pix * n_pix;
+    if values > MAX_GRID_VALUES {
+        return Err(Error::invalid(
+            "n_pix",
+            n_pix,
+            format!(
+                "{} modes × {n_pix}² = {values} values: at most {MAX_GRID_VALUES} (2^28)",
+                modes.len()
+            ),
+        ));
+    }
+    if !(obstruction.is_finite() && (0.0..1.0).contains(&obstruction)) {
+        return Err(Error::invalid("obstruction", obstruction, "must be in [0, 1)"));
+    }
+    Ok(eval_grid(modes, n_pix, obstruction))
+}
+
 /// Evaluate modes on an n×n grid spanning [−1, 1]² (pixel centres); values outside the unit
 /// disk (or inside the central obstruction ε) are 0. Output is mode-major, row-major (y, x).
+/// Unchecked: inputs from users go through [`grid`].
 pub fn eval_grid(modes: &[Mode], n_pix: usize, obstruction: f64) -> Vec<f64> {
     let mut out = vec![0.0; modes.len() * n_pix * n_pix];
     let step = 2.0 / n_pix as f64;
@@ -257,6 +290,21 @@ mod tests {
         assert!((z3.eval(0.3, -0.4) + 0.8).abs() < 1e-15);
         let z4 = Mode::from_noll(4).unwrap();
         assert!((z4.eval(0.6, 0.0) - 3f64.sqrt() * (2.0 * 0.36 - 1.0)).abs() < 1e-14);
+    }
+
+    #[test]
+    fn grid_size_is_bounded_before_allocation() {
+        let z2 = [Mode::from_noll(2).unwrap()];
+        let err = grid(&z2, 1_000_000, 0.0).unwrap_err().to_string();
+        assert!(
+            err.contains("invalid n_pix = 1000000") && err.contains("8192"),
+            "{err}"
+        );
+        let all: Vec<Mode> = (1..=66).map(|j| Mode::from_noll(j).unwrap()).collect();
+        let err = grid(&all, 4096, 0.0).unwrap_err().to_string();
+        assert!(err.contains("n_pix = 4096") && err.contains("66 modes"), "{err}");
+        assert!(grid(&z2, 0, 0.0).is_err() && grid(&z2, 8, 1.0).is_err());
+        assert_eq!(grid(&z2, 8, 0.0).unwrap(), eval_grid(&z2, 8, 0.0));
     }
 
     /// Orthonormality over the unit disk by Gauss–Legendre in ρ (exact for polynomials) and

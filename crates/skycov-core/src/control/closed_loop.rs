@@ -252,6 +252,7 @@ impl Loop {
     /// measurement noise η_k (same length). Returns (residual r_k = φ̄_k − correction_k,
     /// command u_k). The loop starts at rest.
     pub fn simulate(&self, disturbance: &[f64], noise: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        crate::psd::check_samples("disturbance", disturbance.len(), "the simulated length")?;
         if disturbance.len() != noise.len() {
             return Err(Error::invalid(
                 "noise",

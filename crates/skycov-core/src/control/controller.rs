@@ -79,7 +79,17 @@ impl Controller {
                 StateSpace::from_tf(&[gain * n0, gain * n1], &den)
             }
             Controller::Lqg { ref model, noise_var } => {
-                let d = integer_delay(delay_frames)?;
+                // the Kalman predictor forecasts the disturbance a whole number of frames ahead
+                // (u_k = C A^d x̂): a fractional delay has no such predictor, refuse it by name
+                let d = integer_delay(delay_frames).map_err(|_| {
+                    Error::invalid(
+                        "delay_frames",
+                        delay_frames,
+                        "the LQG controller predicts a whole number of frames ahead: use a whole \
+                         number ≥ 1 (fractional delays work with the integrator, double integrator + \
+                         lead, double stage and cascaded handovers 1–2)",
+                    )
+                })?;
                 lqg_state_space(model, noise_var, d)
             }
             Controller::DoubleStage { g4, .. } => {

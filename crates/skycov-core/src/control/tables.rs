@@ -124,6 +124,19 @@ impl TableSpec<'_> {
         }
     }
 
+    /// A one-parameter family that cannot form a loop at all (e.g. an LQG with a fractional
+    /// delay) is an input error, not a table of infeasible nodes: form one member's loop.
+    fn check_forms_loop(&self, rate: f64, ln_theta: f64) -> Result<()> {
+        let model = match self.template {
+            Controller::Lqg { model, .. } => {
+                Some(ArModel::fit(self.f_hz, self.psd, 1.0 / rate, model.coefs.len())?)
+            }
+            _ => None,
+        };
+        let member = family_member(self.template, model.as_ref(), ln_theta);
+        Loop::new(member, rate, self.delay_frames, self.mirrors).map(|_| ())
+    }
+
     /// Multi-parameter controllers: [`tune`] at every (rate, noise) node, in parallel.
     fn tuned_nodes(&self, frame_rates_hz: &[f64], grid: NoiseGrid) -> Result<ControllerTable> {
         let template = self.template;
@@ -353,8 +366,9 @@ impl ControllerTable {
             min_phase_margin_deg,
         };
         let Some((ln_lo, ln_hi)) = family else {
-            return spec.tuned_nodes(frame_rates_hz, grid);
+            return spec.tuned_nodes(frame_rates_hz, grid)?.require_loops(&spec);
         };
+        spec.check_forms_loop(frame_rates_hz[0], 0.5 * (ln_lo + ln_hi))?;
         let per_rate: Vec<Result<RateColumn>> = frame_rates_hz
             .par_iter()
             .map(|&rate| spec.family_column(rate, grid, ln_lo, ln_hi))
@@ -368,13 +382,46 @@ impl ControllerTable {
             npcs.extend(b);
             controllers.extend(c);
         }
-        Ok(Self::from_nodes(
-            frame_rates_hz,
-            grid,
-            residual,
-            npcs,
-            controllers,
-        ))
+        Self::from_nodes(frame_rates_hz, grid, residual, npcs, controllers).require_loops(&spec)
+    }
+
+    /// A table where a user expects a loop holds no silent failure: some rate must have a
+    /// feasible controller (a rate without one is a legitimate "no loop at this rate", which the
+    /// budget skips), and every feasible node a finite budget.
+    fn require_loops(self, spec: &TableSpec) -> Result<Self> {
+        if self.controllers.iter().all(|c| c.is_none()) {
+            return Err(Error::invalid(
+                "controller",
+                spec.template.name(),
+                format!(
+                    "no setting meets GM ≥ {} dB and PM ≥ {}° at any frame rate ({:?} Hz) with {} frames of \
+                     delay",
+                    spec.min_gain_margin_db,
+                    spec.min_phase_margin_deg,
+                    self.frame_rates_hz,
+                    spec.delay_frames
+                ),
+            ));
+        }
+        for (node, c) in self.controllers.iter().enumerate() {
+            let (r, p) = (self.residual[node], self.npc[node]);
+            if c.is_some() && !(r.is_finite() && p.is_finite()) {
+                return Err(self.bad_node(node, format!("residual {r}, noise propagation {p}")));
+            }
+        }
+        Ok(self)
+    }
+
+    /// The error of a feasible node whose budget is not finite.
+    fn bad_node(&self, node: usize, what: String) -> Error {
+        Error::invalid(
+            "frame_rate_hz",
+            self.frame_rates_hz[node / self.n_noise],
+            format!(
+                "the controller table's node at noise variance {:e} has a non-finite budget ({what})",
+                self.noise_node(node % self.n_noise)
+            ),
+        )
     }
 
     fn from_nodes(
@@ -469,7 +516,7 @@ impl ControllerTable {
         }
         let n_noise = self.n_noise;
         let rates = &self.frame_rates_hz;
-        Ok(self
+        let parts: Vec<(f64, Vec<f64>)> = self
             .controllers
             .par_iter()
             .enumerate()
@@ -496,7 +543,19 @@ impl ControllerTable {
                     .collect();
                 (best.map_or(f64::NAN, |b| b.0), comps)
             })
-            .collect())
+            .collect();
+        // a feasible node's split must be finite (NaN only where no controller exists)
+        for (node, (h, comps)) in parts.iter().enumerate() {
+            if self.controllers[node].is_some() {
+                if let Some(c) = comps.iter().position(|v| !v.is_finite()) {
+                    return Err(self.bad_node(node, format!("component {c} residual {}", comps[c])));
+                }
+                if turbulence.is_some() && !h.is_finite() {
+                    return Err(self.bad_node(node, format!("loop horizon {h}")));
+                }
+            }
+        }
+        Ok(parts)
     }
 
     /// Loop horizon τ_g of node `node` in frames (0 without
@@ -580,5 +639,68 @@ impl ControllerTable {
     /// Noise variance of node k.
     pub fn noise_node(&self, k: usize) -> f64 {
         (self.ln_noise0 + self.d_ln_noise * k as f64).exp()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A tilt-like spectrum: flat below 1 Hz, f^{-17/3} above (Conan et al. 1995).
+    fn tilt_psd() -> (Vec<f64>, Vec<f64>) {
+        let f: Vec<f64> = (1..2000).map(|i| i as f64 * 0.1).collect();
+        let psd = f
+            .iter()
+            .map(|&x| 100.0 * (1.0 + x * x).powf(-17.0 / 6.0))
+            .collect();
+        (f, psd)
+    }
+
+    fn table(template: &Controller, delay_frames: f64, min_gain_margin_db: f64) -> Result<ControllerTable> {
+        let (f, psd) = tilt_psd();
+        ControllerTable::build(
+            template,
+            &f,
+            &psd,
+            &[200.0, 500.0],
+            delay_frames,
+            Some(Mirrors::elt(10.0)),
+            min_gain_margin_db,
+            30.0,
+            1e-2,
+            1e2,
+            4,
+        )
+    }
+
+    #[test]
+    fn lqg_with_a_fractional_delay_is_refused_by_name() {
+        let (f, psd) = tilt_psd();
+        let lqg = Controller::Lqg {
+            model: ArModel::fit(&f, &psd, 1.0 / 200.0, 2).unwrap(),
+            noise_var: 1.0,
+        };
+        let err = table(&lqg, 1.5, 6.0).unwrap_err().to_string();
+        assert!(
+            err.contains("invalid delay_frames = 1.5") && err.contains("LQG"),
+            "{err}"
+        );
+        // whole frames: every node a loop
+        let t = table(&lqg, 2.0, 6.0).unwrap();
+        assert!((0..8).all(|n| t.node_controller(n).is_some() && t.node(n).0.is_finite()));
+        // the integrator supports the fractional delay of the hybrid loop
+        let integ = Controller::Integrator { gain: 0.3, leak: 0.0 };
+        let t = table(&integ, 1.5, 6.0).unwrap();
+        assert!((0..8).all(|n| t.node(n).0.is_finite() && t.node(n).1.is_finite()));
+    }
+
+    #[test]
+    fn a_table_without_any_loop_is_an_error() {
+        let integ = Controller::Integrator { gain: 0.3, leak: 0.0 };
+        let err = table(&integ, 2.0, 80.0).unwrap_err().to_string();
+        assert!(
+            err.contains("GM ≥ 80 dB") && err.contains("at any frame rate"),
+            "{err}"
+        );
     }
 }

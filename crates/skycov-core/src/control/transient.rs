@@ -16,6 +16,7 @@ pub fn offload_transient(
     period_s: f64,
     start_s: f64,
 ) -> Result<Vec<f64>> {
+    crate::psd::check_samples("n", n, "the number of samples (duration × frame rate)")?;
     positive("frame_rate_hz", frame_rate_hz)?;
     positive("rise_s", rise_s)?;
     positive("period_s", period_s)?;
@@ -49,4 +50,27 @@ pub fn offload_transient(
             from + (to - from) * 0.5 * (1.0 - (PI * x).cos())
         })
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn transient_length_is_bounded_before_allocation() {
+        // 1e7 s at 800 Hz (the CLI's --transient-duration 1e7): 8e9 samples, 64 GB
+        let err = offload_transient(8_000_000_000, 800.0, 400.0, 0.5, 300.0, 0.5)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("invalid n = 8000000000") && err.contains("duration × frame rate"),
+            "{err}"
+        );
+        assert_eq!(
+            offload_transient(10, 800.0, 400.0, 0.5, 300.0, 0.5)
+                .unwrap()
+                .len(),
+            10
+        );
+    }
 }
