@@ -4,6 +4,8 @@
 
 use faer::linalg::solvers::{DenseSolveCore, Solve};
 use faer::{c64, Mat};
+use skycov_core::control::{Controller, Loop, Mirrors};
+use skycov_core::math::expm::expm;
 use skycov_core::math::linalg::{invert, matmul, solve_complex};
 use std::hint::black_box;
 use std::time::Instant;
@@ -65,4 +67,21 @@ fn main() {
              complex solve {t_cs:7.0} vs faer LU {t_cs_f:7.0}"
         );
     }
+    // the share of the products in a stability check of the hybrid loop (expm of the 6×6
+    // augmented split plant, twice, then faer's eigenvalues)
+    let m6: Vec<f64> = (0..36).map(|i| ((i * 5 + 1) % 7) as f64 * 0.05).collect();
+    let t_expm = per_call(2000, || {
+        black_box(expm(black_box(&m6), 6));
+    });
+    let lp = Loop::new(
+        Controller::Integrator { gain: 0.4, leak: 0.0 },
+        500.0,
+        2.0,
+        Some(Mirrors::elt(10.0)),
+    )
+    .unwrap();
+    let t_stable = per_call(200, || {
+        black_box(lp.is_stable().unwrap());
+    });
+    println!("expm 6×6 {t_expm:.0} ns; Loop::is_stable (hybrid integrator) {t_stable:.0} ns");
 }

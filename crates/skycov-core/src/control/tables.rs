@@ -307,7 +307,7 @@ fn best_member(
 impl ControllerTable {
     /// Build the table. `template` is an integrator or an LQG (its AR order is kept; the model
     /// is re-identified from the PSD at each frame rate) — one-parameter families scanned once
-    /// per rate ([`TableSpec::family_column`]) — or another controller, tuned at every node.
+    /// per rate (`TableSpec::family_column`) — or another controller, tuned at every node.
     /// Noise variances are per frame, in the PSD's signal units², log-spaced over
     /// [noise_min, noise_max].
     #[allow(clippy::too_many_arguments)]

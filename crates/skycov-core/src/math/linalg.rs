@@ -2,16 +2,17 @@
 //! solves of the n ≤ 20 matrices of the control core (controllers, Kalman filters, closed
 //! loops), plus eigenvalues through faer.
 //!
-//! The products and eliminations stay hand-written: at these sizes faer's dispatch and
-//! allocation dominate (measured with `cargo bench -p skycov-core --bench linalg`, numbers in
-//! each function's comment), and they run millions of times in a controller-table build. Larger
-//! problems (Cholesky of the tomography, eigenvalues) belong on faer.
+//! The products and eliminations stay hand-written: at the controllers' sizes (n ≤ 4) faer's
+//! dispatch and allocation dominate or tie (`cargo bench -p skycov-core --bench linalg`,
+//! numbers in each function's comment), and keeping them keeps every controller table
+//! bit-identical. Larger problems (Cholesky of the tomography, eigenvalues) belong on faer.
 
 use crate::error::{Error, Result};
 use faer::c64;
 
 /// C = A B with A n×k and B k×m (row-major).
-// Hand-written: 4×4 25 ns vs faer 0.24 250 ns, 16×16 0.9 µs vs 1.4 µs (benches/linalg.rs).
+// Measured vs faer 0.24 (benches/linalg.rs, ns): 2×2 28 vs 691, 4×4 94 vs 86 (tie), 8×8 433 vs 114.
+// faer wins from n = 8 (expm's 6–8 augmented mirror systems); kept for bit-identical closed loops.
 pub fn matmul(a: &[f64], b: &[f64], n: usize, k: usize, m: usize) -> Vec<f64> {
     let mut c = vec![0.0; n * m];
     for i in 0..n {
@@ -44,7 +45,7 @@ pub fn identity(n: usize) -> Vec<f64> {
 }
 
 /// Inverse of a small dense matrix by Gauss–Jordan with partial pivoting.
-// Hand-written: 2×2 40 ns vs faer 0.24 LU inverse 600 ns (benches/linalg.rs).
+// Hand-written: 2×2 (the Riccati sizes) 378 ns vs faer 0.24 LU inverse 3 314 ns (benches/linalg.rs).
 pub fn invert(a: &[f64], n: usize) -> Result<Vec<f64>> {
     let mut m = a.to_vec();
     let mut inv = identity(n);
@@ -89,7 +90,7 @@ pub fn invert(a: &[f64], n: usize) -> Result<Vec<f64>> {
 /// Solve M x = b in place (x holds b on entry) by Gaussian elimination with partial pivoting;
 /// allocation-free, for the resolvent (zI − A)⁻¹B evaluated at every frequency of every
 /// tuning candidate.
-// Hand-written: 4×4 complex 60 ns vs faer 0.24 partial-pivot LU 700 ns (benches/linalg.rs).
+// Hand-written: 4×4 2 304 ns vs faer 0.24 partial-pivot LU 5 552 ns (benches/linalg.rs; faer from n = 16).
 pub fn solve_complex(m: &mut [c64], x: &mut [c64], n: usize) {
     for col in 0..n {
         let mut p = col;
