@@ -31,9 +31,11 @@
 //! * [`sampled`] — the exact sampled hybrid loop and the MIMO controller builder;
 //! * [`tuning`] — tuning a controller under margin constraints;
 //! * [`tables`] — prepared controller tables for the sky-coverage engine;
+//! * [`components`] — a table's residuals per disturbance component and its loop horizons;
 //! * [`transient`] — the M1-3 off-load transient.
 
 pub mod closed_loop;
+pub mod components;
 pub mod controller;
 pub mod loops;
 pub mod lqg;

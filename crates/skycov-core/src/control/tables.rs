@@ -29,19 +29,19 @@ pub struct ControllerTable {
     d_ln_noise: f64,
     pub n_noise: usize,
     /// per (rate, node): residual variance, noise propagation, controller (None: infeasible)
-    residual: Vec<f64>,
-    npc: Vec<f64>,
-    controllers: Vec<Option<Controller>>,
+    pub(super) residual: Vec<f64>,
+    pub(super) npc: Vec<f64>,
+    pub(super) controllers: Vec<Option<Controller>>,
     /// Optional split of each node's residual over disturbance components (atmosphere, wind
     /// shake, vibrations…): components[node · n_components + c].
-    components: Vec<f64>,
+    pub(super) components: Vec<f64>,
     pub n_components: usize,
     /// Per rate: the smallest residual over the feasible nodes (a lower bound of any budget
     /// at that rate, for pruning).
-    min_residual: Vec<f64>,
+    pub(super) min_residual: Vec<f64>,
     /// Per node: the loop horizon τ_g in frames (empty without
     /// [`ControllerTable::with_turbulence_horizon`]).
-    horizon_frames: Vec<f64>,
+    pub(super) horizon_frames: Vec<f64>,
 }
 
 /// Loop horizons are searched within ±10 frames (very sluggish loops at the noisiest nodes hit
@@ -51,7 +51,7 @@ pub struct ControllerTable {
 pub const HORIZON_CAP_FRAMES: f64 = 10.0;
 
 /// Per rate: the smallest finite residual over its `n_noise` nodes (∞ if none).
-fn min_per_rate(residual: &[f64], n_noise: usize) -> Vec<f64> {
+pub(super) fn min_per_rate(residual: &[f64], n_noise: usize) -> Vec<f64> {
     residual
         .chunks(n_noise)
         .map(|c| {
@@ -413,7 +413,7 @@ impl ControllerTable {
     }
 
     /// The error of a feasible node whose budget is not finite.
-    fn bad_node(&self, node: usize, what: String) -> Error {
+    pub(super) fn bad_node(&self, node: usize, what: String) -> Error {
         Error::invalid(
             "frame_rate_hz",
             self.frame_rates_hz[node / self.n_noise],
@@ -445,117 +445,6 @@ impl ControllerTable {
             min_residual,
             horizon_frames: Vec::new(),
         }
-    }
-
-    /// Split every node's residual over the disturbance `components` (PSDs on `f_hz`, summing
-    /// to the table's PSD): ∫|RTF|²·PSD_c of the node's controller, for the budget's separate
-    /// atmosphere / wind-shake / vibration terms.
-    pub fn with_components(
-        mut self,
-        f_hz: &[f64],
-        components: &[Vec<f64>],
-        delay_frames: f64,
-        mirrors: Option<Mirrors>,
-    ) -> Result<Self> {
-        let parts = self.split_components(f_hz, components, None, delay_frames, mirrors)?;
-        self.n_components = components.len();
-        self.components = parts.into_iter().flat_map(|p| p.1).collect();
-        self.horizon_frames.clear();
-        Ok(self)
-    }
-
-    /// [`ControllerTable::with_components`] where component `turbulence` is the frozen-flow
-    /// atmosphere: every node gets its loop horizon τ* ([`Loop::horizon_frames`] on that
-    /// component, within ±[`HORIZON_CAP_FRAMES`]) and that component's residual is the one
-    /// left once the delay-like lag is booked in the tomography at τ*: ∫|1 − e^{i2πντ*}T|²·PSD.
-    /// Each node's residual (which the node choice and the rate pruning use) becomes the sum
-    /// of its components. docs/system.md §Loop horizon.
-    pub fn with_turbulence_horizon(
-        mut self,
-        f_hz: &[f64],
-        components: &[Vec<f64>],
-        turbulence: usize,
-        delay_frames: f64,
-        mirrors: Option<Mirrors>,
-    ) -> Result<Self> {
-        if turbulence >= components.len() {
-            return Err(Error::invalid(
-                "turbulence",
-                turbulence,
-                format!(
-                    "the index of the atmosphere among the {} components",
-                    components.len()
-                ),
-            ));
-        }
-        let parts = self.split_components(f_hz, components, Some(turbulence), delay_frames, mirrors)?;
-        for (node, (_, p)) in parts.iter().enumerate() {
-            if self.controllers[node].is_some() {
-                self.residual[node] = p.iter().sum();
-            }
-        }
-        self.min_residual = min_per_rate(&self.residual, self.n_noise);
-        self.horizon_frames = parts.iter().map(|p| p.0).collect();
-        self.n_components = components.len();
-        self.components = parts.into_iter().flat_map(|p| p.1).collect();
-        Ok(self)
-    }
-
-    /// Per node: (horizon in frames, residual per component); the `turbulence` component (if
-    /// any) at the node's horizon, the others through the plain RTF (NaN where infeasible).
-    fn split_components(
-        &self,
-        f_hz: &[f64],
-        components: &[Vec<f64>],
-        turbulence: Option<usize>,
-        delay_frames: f64,
-        mirrors: Option<Mirrors>,
-    ) -> Result<Vec<(f64, Vec<f64>)>> {
-        for (i, c) in components.iter().enumerate() {
-            crate::psd::check_psd(&format!("components[{i}]"), f_hz, c)?;
-        }
-        let n_noise = self.n_noise;
-        let rates = &self.frame_rates_hz;
-        let parts: Vec<(f64, Vec<f64>)> = self
-            .controllers
-            .par_iter()
-            .enumerate()
-            .map(|(node, ctl)| {
-                let rate = rates[node / n_noise];
-                let lp = ctl
-                    .as_ref()
-                    .and_then(|c| Loop::new(c.clone(), rate, delay_frames, mirrors).ok());
-                let best = turbulence.and_then(|t| {
-                    lp.as_ref()
-                        .and_then(|l| l.horizon_frames(f_hz, &components[t], HORIZON_CAP_FRAMES).ok())
-                });
-                let comps = components
-                    .iter()
-                    .enumerate()
-                    .map(|(c, psd)| match (Some(c) == turbulence, best) {
-                        (true, Some(b)) => b.1,
-                        (true, None) => f64::NAN,
-                        (false, _) => lp
-                            .as_ref()
-                            .and_then(|l| l.residual_variance(f_hz, psd).ok())
-                            .unwrap_or(f64::NAN),
-                    })
-                    .collect();
-                (best.map_or(f64::NAN, |b| b.0), comps)
-            })
-            .collect();
-        // a feasible node's split must be finite (NaN only where no controller exists)
-        for (node, (h, comps)) in parts.iter().enumerate() {
-            if self.controllers[node].is_some() {
-                if let Some(c) = comps.iter().position(|v| !v.is_finite()) {
-                    return Err(self.bad_node(node, format!("component {c} residual {}", comps[c])));
-                }
-                if turbulence.is_some() && !h.is_finite() {
-                    return Err(self.bad_node(node, format!("loop horizon {h}")));
-                }
-            }
-        }
-        Ok(parts)
     }
 
     /// Loop horizon τ_g of node `node` in frames (0 without
