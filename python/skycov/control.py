@@ -37,8 +37,8 @@ class Integrator:
     gain: float
     leak: float = 0.0
 
-    def _spec(self):
-        return "integrator", [float(self.gain), float(self.leak)]
+    def _to_core(self) -> _core.Controller:
+        return _core.Controller.integrator(float(self.gain), float(self.leak))
 
 
 @dataclass(frozen=True)
@@ -50,8 +50,8 @@ class DoubleIntegratorLead:
     nu0_hz: float
     a: float
 
-    def _spec(self):
-        return "di_lead", [float(self.gain), float(self.nu0_hz), float(self.a)]
+    def _to_core(self) -> _core.Controller:
+        return _core.Controller.double_integrator_lead(float(self.gain), float(self.nu0_hz), float(self.a))
 
 
 @dataclass(frozen=True)
@@ -86,8 +86,9 @@ class LQG:
         """LQG with an AR2 model identified (Yule–Walker) from the disturbance PSD."""
         return cls.fit(2, f_hz, psd, frame_rate_hz, noise_var)
 
-    def _spec(self):
-        return "lqg", [float(self.noise_var), float(self.innovation_var), *map(float, self.ar_coefs)]
+    def _to_core(self) -> _core.Controller:
+        return _core.Controller.lqg([float(c) for c in self.ar_coefs], float(self.innovation_var),
+                                    float(self.noise_var))
 
 
 @dataclass(frozen=True)
@@ -106,8 +107,8 @@ class DoubleStage:
         we get 15.2 dB @ 78 Hz, 45.3° @ 9.3 Hz): ESO's own gains are not public."""
         return cls(0.175, 0.093)
 
-    def _spec(self):
-        return "double_stage", [float(self.g4), float(self.g5)]
+    def _to_core(self) -> _core.Controller:
+        return _core.Controller.double_stage(float(self.g4), float(self.g5))
 
 
 @dataclass(frozen=True)
@@ -143,9 +144,9 @@ class CascadedHandover:
         if not isinstance(self.instrument, (Integrator, DoubleIntegratorLead, LQG)):
             raise ValueError(f"invalid instrument = {self.instrument!r}: an Integrator, DoubleIntegratorLead or LQG")
 
-    def _spec(self):
-        kind, params = self.instrument._spec()
-        return f"cascaded:{kind}", [float(self.variant), float(self.gamma), float(self.g4), float(self.g5), *params]
+    def _to_core(self) -> _core.Controller:
+        return _core.Controller.cascaded(self.variant, self.instrument._to_core(), float(self.gamma), float(self.g4),
+                                         float(self.g5))
 
 
 @dataclass(frozen=True)
@@ -159,7 +160,11 @@ class EltM4M5:
     m4_damping: float = 0.35
     m5_hz: float = 10.0
 
+    def _to_core(self) -> _core.Mirrors:
+        return _core.Mirrors(float(self.low_pass_hz), float(self.m4_hz), float(self.m4_damping), float(self.m5_hz))
+
     def _spec(self):
+        # the legacy tuple skycov.system still passes to _core.ControllerTable.with_components
         return (float(self.low_pass_hz), float(self.m4_hz), float(self.m4_damping), float(self.m5_hz))
 
 
@@ -171,6 +176,10 @@ class Margins:
     phase_hz: float
     modulus: float
     modulus_hz: float
+
+    @classmethod
+    def _from_core(cls, m: _core.Margins) -> Margins:
+        return cls(m.gain_db, m.gain_hz, m.phase_deg, m.phase_hz, m.modulus, m.modulus_hz)
 
     def __str__(self) -> str:
         return (f"GM {self.gain_db:.1f} dB @ {self.gain_hz:.1f} Hz, PM {self.phase_deg:.1f} deg @ "
@@ -199,11 +208,9 @@ class Loop:
             if not (math.isfinite(latency_s) and latency_s >= 0):
                 raise ValueError(f"invalid latency_s = {latency_s}: a latency ≥ 0 s")
             delay_frames = 1.0 + float(latency_s) * float(frame_rate_hz)
-        kind, params = controller._spec()
         self.controller = controller
         self.mirrors = mirrors
-        self._core = _core.Loop(kind, params, float(frame_rate_hz), float(delay_frames),
-                                None if mirrors is None else mirrors._spec())
+        self._core = _core.Loop(controller._to_core(), float(frame_rate_hz), float(delay_frames), _mirrors(mirrors))
         self.frame_rate_hz = float(frame_rate_hz)
         self.delay_frames = float(delay_frames)
 
@@ -252,7 +259,7 @@ class Loop:
 
     def margins(self) -> Margins:
         """Gain margin (dB @ Hz), phase margin (deg @ Hz) and modulus margin min |1 + h_ol|."""
-        return Margins(*self._core.margins())
+        return Margins._from_core(self._core.margins())
 
     def closed_loop_poles(self) -> np.ndarray:
         """Poles of the sampled closed loop (z-plane); for the hybrid loop from the exact
@@ -287,7 +294,31 @@ class Loop:
         return f"Loop({self.controller!r}, {self.frame_rate_hz:g} Hz, delay {self.delay_frames:g} frames, {m})"
 
 
+def _mirrors(mirrors) -> _core.Mirrors | None:
+    return None if mirrors is None else mirrors._to_core()
+
+
+def _from_core(c: _core.Controller, template=None):
+    """The dataclass of a core controller; ``template`` (the controller it was tuned from)
+    keeps what the core does not carry (an LQG's ``identified_from``)."""
+    if c.kind == "integrator":
+        return Integrator(c.gain, c.leak)
+    if c.kind == "double_integrator_lead":
+        return DoubleIntegratorLead(c.gain, c.nu0_hz, c.a)
+    if c.kind == "lqg":
+        return LQG(tuple(c.ar_coefs), c.innovation_var, c.noise_var,
+                   identified_from=getattr(template, "identified_from", "given"))
+    if c.kind == "double_stage":
+        return DoubleStage(c.g4, c.g5)
+    if c.kind == "cascaded":
+        inner = _from_core(c.instrument, getattr(template, "instrument", None))
+        return CascadedHandover(c.variant, inner, c.gamma, c.g4, c.g5)
+    raise AssertionError(f"unreachable: core controller kind {c.kind!r}")
+
+
 def _controller_from_spec(kind: str, params, template):
+    # legacy (kind, params) of _core.PreparedSystem.node_controller, read by skycov.asterism;
+    # goes once asterism reads _from_core(prep.core.controller_at_node(axis, node))
     if kind.startswith("cascaded:"):
         inner = _controller_from_spec(kind.split(":", 1)[1], params[4:], getattr(template, "instrument", None))
         return CascadedHandover(int(params[0]), inner, params[1], params[2], params[3])
@@ -320,13 +351,12 @@ def tune(controller, f_hz, psd, noise_var: float, frame_rate_hz: float = 500.0, 
     measurement-noise scale; double stage (g4, g5); cascaded handover: the instrument
     controller's parameters with g4 and g5 jointly, at the given γ. Raises ValueError when no
     setting is feasible."""
-    kind, params = controller._spec()
-    m = None if mirrors is None else mirrors._spec()
-    (k2, p2), (res, npc, tot), marg = _core.tune(
-        kind, params, _f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float), float(noise_var),
-        float(frame_rate_hz), float(delay_frames), m, float(min_gain_margin_db), float(min_phase_margin_deg))
-    c = _controller_from_spec(k2, p2, controller)
-    return Tuned(c, Loop(c, frame_rate_hz, delay_frames, mirrors), res, npc, tot, Margins(*marg))
+    t = _core.tune(controller._to_core(), _f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float),
+                   float(noise_var), float(frame_rate_hz), float(delay_frames), _mirrors(mirrors),
+                   float(min_gain_margin_db), float(min_phase_margin_deg))
+    c = _from_core(t.controller, controller)
+    return Tuned(c, Loop(c, frame_rate_hz, delay_frames, mirrors), t.residual_var, t.noise_propagation, t.total_var,
+                 Margins._from_core(t.margins))
 
 
 class ControllerTable:
@@ -348,16 +378,15 @@ class ControllerTable:
     def __init__(self, controller, f_hz, psd, frame_rates_hz, noise_var_range=(1e-4, 1e4), n_noise: int = 64,
                  delay_frames: float = 2.0, mirrors=None, min_gain_margin_db: float = 6.0,
                  min_phase_margin_deg: float = 30.0):
-        kind, params = controller._spec()
         lo, hi = map(float, noise_var_range)
         self.controller_kind = type(controller).__name__
         self._template = controller
         self.delay_frames = float(delay_frames)
         self.mirrors = mirrors
         self._core = _core.ControllerTable(
-            kind, params, _f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float),
+            controller._to_core(), _f(f_hz), np.ascontiguousarray(np.ravel(psd), dtype=float),
             [float(r) for r in np.ravel(frame_rates_hz)], self.delay_frames,
-            None if mirrors is None else mirrors._spec(), float(min_gain_margin_db), float(min_phase_margin_deg),
+            _mirrors(mirrors), float(min_gain_margin_db), float(min_phase_margin_deg),
             lo, hi, int(n_noise))
 
     @property
@@ -381,8 +410,8 @@ class ControllerTable:
 
     def controller(self, rate_index: int, noise_var: float):
         """The controller the table uses at (rate, noise), or None if infeasible."""
-        spec = self._core.controller(int(rate_index), float(noise_var))
-        return None if spec is None else _controller_from_spec(spec[0], spec[1], self._template)
+        c = self._core.controller(int(rate_index), float(noise_var))
+        return None if c is None else _from_core(c, self._template)
 
 
 def solve_dare(a, b, q, r) -> np.ndarray:

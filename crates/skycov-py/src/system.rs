@@ -1,0 +1,349 @@
+//! The asterism kernel's prepared system (core `budget::System`): one asterism, batches of
+//! asterisms, and the best-asterism search per field, each as budget columns.
+
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyReadonlyArray1};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use skycov_core as core;
+
+use crate::controller::{legacy_spec, PyController};
+use crate::convert::{chunked, count, integer, offsets, MAX_ELEMENTS};
+use crate::covariance::PyCovarianceTable;
+use crate::error::{invalid, Result};
+use crate::noise::centroider;
+use crate::tuning::PyControllerTable;
+
+/// The asterism kernel's prepared system (see skycov.System for the documented API).
+#[pyclass(name = "PreparedSystem", module = "skycov._core", frozen)]
+struct PyPreparedSystem {
+    inner: core::budget::System,
+}
+
+/// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad).
+type StarArrays<'py> = (
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+    PyReadonlyArray1<'py, f64>,
+);
+
+fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> {
+    let (x, y, flux, strehl, core_fwhm, halo) = (
+        a.0.as_slice()?,
+        a.1.as_slice()?,
+        a.2.as_slice()?,
+        a.3.as_slice()?,
+        a.4.as_slice()?,
+        a.5.as_slice()?,
+    );
+    let n = x.len();
+    for (name, v) in [
+        ("y", y),
+        ("flux", flux),
+        ("strehl", strehl),
+        ("core_fwhm", core_fwhm),
+        ("halo_fwhm", halo),
+    ] {
+        if v.len() != n {
+            return Err(invalid(
+                name,
+                format!("{} values", v.len()),
+                format!("expected {n} (one per star)"),
+            ));
+        }
+    }
+    Ok((0..n)
+        .map(|i| core::budget::Star {
+            x: x[i],
+            y: y[i],
+            flux_e_per_s: flux[i],
+            spot: core::noise::Spot {
+                strehl: strehl[i],
+                core_fwhm: core_fwhm[i],
+                halo_fwhm: halo[i],
+            },
+        })
+        .collect())
+}
+
+/// One per-asterism number of a [`core::budget::Budget`].
+type BudgetField<'a> = dyn Fn(&core::budget::Budget) -> f64 + 'a;
+
+/// Budget columns (one array per field of [`core::budget::Budget`], per axis x/y).
+fn budget_dict<'py>(py: Python<'py>, b: &[core::budget::Budget]) -> Result<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let col = |f: &BudgetField<'_>| -> Vec<f64> { b.iter().map(f).collect() };
+    let icol =
+        |f: &dyn Fn(&core::budget::Budget) -> usize| -> Vec<i64> { b.iter().map(|x| f(x) as i64).collect() };
+    d.set_item(
+        "valid",
+        b.iter().map(|x| x.valid).collect::<Vec<bool>>().into_pyarray(py),
+    )?;
+    d.set_item("rate_index", icol(&|x| x.rate).into_pyarray(py))?;
+    d.set_item("n_used", icol(&|x| x.n_used).into_pyarray(py))?;
+    for (a, ax) in ["x", "y"].iter().enumerate() {
+        d.set_item(format!("node_{ax}"), icol(&|x| x.nodes[a]).into_pyarray(py))?;
+        let terms: [(&str, &BudgetField<'_>); 6] = [
+            ("tomography", &|x| x.tomography[a]),
+            ("noise", &|x| x.noise[a]),
+            ("atmosphere", &|x| x.atmosphere[a]),
+            ("windshake", &|x| x.windshake[a]),
+            ("vibration", &|x| x.vibration[a]),
+            ("horizon_s", &|x| x.horizon_s[a]),
+        ];
+        for (name, f) in terms {
+            d.set_item(format!("{name}_{ax}"), col(f).into_pyarray(py))?;
+        }
+    }
+    Ok(d)
+}
+
+type StarReport = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<bool>);
+
+#[pymethods]
+impl PyPreparedSystem {
+    #[new]
+    #[pyo3(signature = (diameter_m, covariance, table_x, table_y, centroider, window_px, pixel_scale_rad, read_noise_e, excess_noise, aliasing_var, slope_matrix, background_e_per_s, snr_min, reconstructor, vdm_altitude_m, open_loop, wind=None, predict=false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        diameter_m: f64,
+        covariance: &PyCovarianceTable,
+        table_x: &PyControllerTable,
+        table_y: &PyControllerTable,
+        centroider: &str,
+        window_px: u32,
+        pixel_scale_rad: f64,
+        read_noise_e: f64,
+        excess_noise: f64,
+        aliasing_var: f64,
+        slope_matrix: Vec<f64>,
+        background_e_per_s: f64,
+        snr_min: f64,
+        reconstructor: &str,
+        vdm_altitude_m: f64,
+        open_loop: [[f64; 3]; 2],
+        wind: Option<Vec<(f64, f64)>>,
+        predict: bool,
+    ) -> Result<Self> {
+        use core::tomography::Reconstructor;
+        let centroider = self::centroider(centroider, window_px)?;
+        let reconstructor = match reconstructor {
+            "mmse" => Reconstructor::Mmse,
+            "glao" => Reconstructor::GlaoAverage,
+            "virtual_dm" => Reconstructor::VirtualDm {
+                altitude_m: vdm_altitude_m,
+            },
+            other => {
+                return Err(invalid(
+                    "reconstructor",
+                    format!("{other:?}"),
+                    "'mmse', 'glao' or 'virtual_dm'",
+                ))
+            }
+        };
+        let detector = core::noise::Detector {
+            centroider,
+            pixel_scale: pixel_scale_rad,
+            read_noise_e,
+            excess_noise,
+            aliasing_var,
+        };
+        let n_modes = covariance.modes.len();
+        let (sensor, tilt) = core::budget::Sensor::new(
+            detector,
+            &slope_matrix,
+            n_modes,
+            diameter_m,
+            background_e_per_s,
+            snr_min,
+        )?;
+        // loop-horizon bookkeeping (and temporal prediction): the science–star covariances
+        // over the horizons of the tables' nodes, from the wind (vx, vy) per profile layer
+        let horizon = match wind {
+            None => None,
+            Some(wind) => {
+                let model = covariance.inner.model();
+                let smax = covariance.inner.max_separation();
+                let (ax, bx) = table_x.inner.horizon_range_s();
+                let (ay, by) = table_y.inner.horizon_range_s();
+                Some(py.detach(|| model.predicted_cross_table(&wind, ax.min(ay), bx.max(by), smax, None))?)
+            }
+        };
+        let inner = core::budget::System {
+            diameter_m,
+            covariance: covariance.inner.clone(),
+            sensor,
+            tables: [table_x.inner.clone(), table_y.inner.clone()],
+            reconstructor,
+            tilt,
+            open_loop,
+            horizon,
+            predict,
+        };
+        inner.check()?;
+        Ok(PyPreparedSystem { inner })
+    }
+    #[getter]
+    fn frame_rates_hz(&self) -> Vec<f64> {
+        self.inner.frame_rates_hz().to_vec()
+    }
+    /// One asterism: (budget dict of length-1 arrays, per-star (photons, snr, sigma_rad, usable)).
+    fn evaluate<'py>(
+        &self,
+        py: Python<'py>,
+        stars: StarArrays<'py>,
+        science: (f64, f64),
+    ) -> Result<(Bound<'py, PyDict>, StarReport)> {
+        let st = stars_from(&stars)?;
+        let mut reports = Vec::new();
+        let b = py.detach(|| {
+            let mut sc = core::budget::Scratch::default();
+            self.inner.evaluate(&st, science, &mut sc, Some(&mut reports))
+        })?;
+        let rep = (
+            reports.iter().map(|r| r.photons_per_subap_frame).collect(),
+            reports.iter().map(|r| r.snr).collect(),
+            reports.iter().map(|r| r.sigma_rad).collect(),
+            reports.iter().map(|r| r.usable).collect(),
+        );
+        Ok((budget_dict(py, &[b])?, rep))
+    }
+    /// Many asterisms (CSR: offsets, star indices), one science direction or one per asterism;
+    /// evaluated in chunks of asterisms with the GIL released (Ctrl-C is seen between chunks).
+    fn evaluate_batch<'py>(
+        &self,
+        py: Python<'py>,
+        stars: StarArrays<'py>,
+        offsets: PyReadonlyArray1<'py, i64>,
+        indices: PyReadonlyArray1<'py, i64>,
+        science_x: PyReadonlyArray1<'py, f64>,
+        science_y: PyReadonlyArray1<'py, f64>,
+    ) -> Result<Bound<'py, PyDict>> {
+        let st = stars_from(&stars)?;
+        let idx = indices.as_slice()?;
+        if let Some(bad) = idx.iter().find(|&&v| v < 0 || v > u32::MAX as i64) {
+            return Err(invalid("indices", bad, "values must be in [0, 2³²)"));
+        }
+        let idx: Vec<u32> = idx.iter().map(|&v| v as u32).collect();
+        let off = self::offsets(offsets.as_slice()?, idx.len(), "len(indices)")?;
+        let (sx, sy) = (science_x.as_slice()?, science_y.as_slice()?);
+        if sx.len() != sy.len() {
+            return Err(invalid(
+                "science_y",
+                format!("{} values", sy.len()),
+                format!("must have the length of science_x ({})", sx.len()),
+            ));
+        }
+        let sci: Vec<(f64, f64)> = sx.iter().zip(sy).map(|(&a, &b)| (a, b)).collect();
+        let n = off.len() - 1;
+        if !(sci.len() == 1 || sci.len() == n) {
+            return Err(invalid(
+                "science",
+                format!("{} directions", sci.len()),
+                format!("give one direction or one per asterism ({n})"),
+            ));
+        }
+        // a chunk of asterisms reads its own slice of indices, offsets rebased to it
+        let out = chunked(py, n, |r| {
+            let (a, b) = (off[r.start], off[r.end]);
+            let local: Vec<usize> = off[r.start..=r.end].iter().map(|&o| o - a).collect();
+            let sci_r = if sci.len() == 1 { &sci[..] } else { &sci[r] };
+            self.inner.evaluate_batch(&st, &local, &idx[a..b], sci_r)
+        })?;
+        budget_dict(py, &out)
+    }
+    /// Best asterism per field (CSR offsets over the stars): budget columns plus best_stars
+    /// (n_fields × 4, −1 pads), n_ngs, n_stars (after keep-out merging), n_usable. Fields are
+    /// searched in chunks with the GIL released (Ctrl-C is seen between chunks).
+    #[allow(clippy::too_many_arguments)]
+    fn search_fields<'py>(
+        &self,
+        py: Python<'py>,
+        stars: StarArrays<'py>,
+        offsets: PyReadonlyArray1<'py, i64>,
+        science: (f64, f64),
+        keepout_rad: f64,
+        max_stars: Bound<'py, PyAny>,
+        max_ngs: Bound<'py, PyAny>,
+    ) -> Result<Bound<'py, PyDict>> {
+        let st = stars_from(&stars)?;
+        let off = self::offsets(offsets.as_slice()?, st.len(), "the number of stars")?;
+        let cfg = core::search::SearchConfig {
+            keepout: keepout_rad,
+            max_stars: count("max_stars", &max_stars, MAX_ELEMENTS)?,
+            max_ngs: count("max_ngs", &max_ngs, MAX_ELEMENTS)?,
+        };
+        // a chunk of fields reads its own stars; offsets rebased to them (results index the
+        // field's own stars, so they do not depend on the chunking)
+        let out = chunked(py, off.len() - 1, |r| {
+            let base = off[r.start];
+            let local: Vec<usize> = off[r.start..=r.end].iter().map(|&o| o - base).collect();
+            self.inner
+                .search_fields(&st[base..off[r.end]], &local, science, &cfg)
+        })?;
+        let budgets: Vec<core::budget::Budget> = out.iter().map(|f| f.budget).collect();
+        let d = budget_dict(py, &budgets)?;
+        let n = out.len();
+        let mut best = Vec::with_capacity(4 * n);
+        for f in &out {
+            best.extend(f.stars.iter().map(|&i| if i == u32::MAX { -1 } else { i as i64 }));
+        }
+        let best = Array2::from_shape_vec((n, 4), best).expect("n × 4");
+        d.set_item("best_stars", best.into_pyarray(py))?;
+        let ints = |g: &dyn Fn(&core::search::FieldResult) -> usize| -> Vec<i64> {
+            out.iter().map(|f| g(f) as i64).collect()
+        };
+        d.set_item("n_ngs", ints(&|f| f.n_ngs).into_pyarray(py))?;
+        d.set_item("n_stars", ints(&|f| f.n_stars).into_pyarray(py))?;
+        d.set_item("n_usable", ints(&|f| f.n_usable).into_pyarray(py))?;
+        Ok(d)
+    }
+    /// Legacy (kind, params) of a table node's controller for axis 0 (tip) or 1 (tilt);
+    /// see [`Self::controller_at_node`] (typed), which replaces it after the merge.
+    fn node_controller(
+        &self,
+        axis: Bound<'_, PyAny>,
+        node: Bound<'_, PyAny>,
+    ) -> Result<Option<(&'static str, Vec<f64>)>> {
+        Ok(self.node(&axis, &node)?.map(legacy_spec))
+    }
+    /// The controller of a table node for axis 0 (tip) or 1 (tilt), or None if infeasible.
+    fn controller_at_node(
+        &self,
+        axis: Bound<'_, PyAny>,
+        node: Bound<'_, PyAny>,
+    ) -> Result<Option<PyController>> {
+        Ok(self
+            .node(&axis, &node)?
+            .map(|c| PyController { inner: c.clone() }))
+    }
+}
+
+impl PyPreparedSystem {
+    fn node(
+        &self,
+        axis: &Bound<'_, PyAny>,
+        node: &Bound<'_, PyAny>,
+    ) -> Result<Option<&core::control::Controller>> {
+        let a = integer("axis", axis)?;
+        let t = usize::try_from(a)
+            .ok()
+            .and_then(|a| self.inner.tables.get(a))
+            .ok_or_else(|| invalid("axis", a, "0 (tip) or 1 (tilt)"))?;
+        let n_nodes = t.frame_rates_hz.len() * t.n_noise;
+        let k = integer("node", node)?;
+        match usize::try_from(k) {
+            Ok(k) if k < n_nodes => Ok(t.node_controller(k)),
+            _ => Err(invalid("node", k, format!("a node index in [0, {n_nodes})"))),
+        }
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyPreparedSystem>()?;
+    Ok(())
+}
