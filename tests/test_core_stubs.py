@@ -3,6 +3,7 @@ controller classes are typed (no unknown kind can exist; a bad parameter is name
 Python integers are refused by name before anything is allocated, and long calls are chunked
 without changing a number and stop on Ctrl-C."""
 
+import itertools
 import math
 import os
 import re
@@ -18,7 +19,7 @@ import numpy as np
 import pytest
 
 import skycov
-from skycov import _core, control, covariance, coverage, psd, starfield, zernike
+from skycov import _core, asterism, control, covariance, coverage, psd, starfield, zernike
 
 STUB = Path(__file__).resolve().parents[1] / "python" / "skycov" / "_core.pyi"
 
@@ -182,6 +183,20 @@ def test_field_search_chunking_changes_no_number(harmoni):
         for c in whole.column_names:
             a, b = whole[c][k].as_py(), one[c][0].as_py()
             assert a == b or (a != a and b != b), (c, k, a, b)
+
+
+def test_batch_evaluation_chunking_changes_no_number(harmoni):
+    rng = np.random.default_rng(2)
+    stars = [(float(x), float(y), {"H": float(h), "J": float(h) + 0.5, "K": float(h) - 0.2})
+             for x, y, h in zip(rng.uniform(-40, 40, 9), rng.uniform(-40, 40, 9), rng.uniform(12, 19, 9), strict=True)]
+    asts = [list(c) for k in (1, 2, 3) for c in itertools.combinations(range(9), k)]  # 129: several chunks
+    whole = asterism.evaluate_asterisms(harmoni, stars, asts)
+    for k in (0, 50, 128):
+        one = asterism.evaluate_asterisms(harmoni, stars, [asts[k]])
+        for c in whole.column_names:
+            if c != "asterism_id":
+                a, b = whole[c][k].as_py(), one[c][0].as_py()
+                assert a == b or (a != a and b != b), (c, k, a, b)
 
 
 def test_ctrl_c_stops_the_field_search_within_a_second(harmoni, tmp_path):
