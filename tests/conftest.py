@@ -14,3 +14,11 @@ def eso():
 @pytest.fixture(scope="session")
 def elt():
     return skycov.Telescope.elt()
+
+
+@pytest.fixture(scope="session")
+def harmoni():
+    """The HARMONI LTAO preset, prepared once for the whole session (seconds); read-only."""
+    s = skycov.System.harmoni_ltao()
+    s.prepared()
+    return s

@@ -10,14 +10,7 @@ import pytest
 
 import skycov
 from skycov import _core, tomography
-from skycov.atmosphere import RAD_TO_ARCSEC, RAD_TO_MAS
-
-
-@pytest.fixture(scope="module")
-def harmoni():
-    s = skycov.System.harmoni_ltao()
-    s.prepared()
-    return s
+from skycov.units import RAD_TO_ARCSEC, RAD_TO_MAS
 
 
 def _mmse_numpy(cxx, cyx, cyy, noise):
@@ -199,18 +192,6 @@ def test_double_integrator_lead_budget_with_the_harmoni_rates():
     assert all(abs(h) * 1e-3 * r.frame_rate_hz < 0.1 for h in r.horizon_ms.values())
 
 
-def test_prediction_needs_the_mmse_and_round_trips(tmp_path):
-    with pytest.raises(ValueError, match="reconstruction.prediction"):
-        skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(kind="glao", prediction=True))
-    with pytest.raises(ValueError, match="reconstruction.prediction"):
-        skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(prediction="yes"))
-    s = skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(prediction=True))
-    p = tmp_path / "pred.toml"
-    s.to_toml(p)
-    assert "prediction = true" in p.read_text()
-    assert skycov.System.from_toml(p).reconstruction.prediction is True
-
-
 def test_faint_star_is_unusable_and_gives_the_open_loop_jitter(harmoni):
     """A star far below the SNR threshold is reported unusable; the field is invalid and its
     jitter is the uncorrected disturbance (atmosphere + wind shake), not a silent number."""
@@ -243,50 +224,6 @@ def test_batch_equals_single_and_accepts_tables(harmoni):
         assert out["var_noise_x"][i].as_py() == pytest.approx(r.terms_x["noise"], rel=1e-12, abs=1e-300)
     out2 = skycov.evaluate_asterisms(harmoni, Table(tbl.to_pydict()), asts)
     assert out2["jitter_mas"].to_pylist() == out["jitter_mas"].to_pylist()
-
-
-def test_preset_round_trips_through_toml(tmp_path, harmoni):
-    """System → TOML → System gives the same TOML content (numbers to 1e-12: the profile's
-    weights are renormalised on reading) and the same jitter (1e-12)."""
-    import tomllib
-
-    p = tmp_path / "harmoni.toml"
-    text = harmoni.to_toml(p)
-    back = skycov.System.from_toml(p)
-
-    def same(a, b):
-        if isinstance(a, dict):
-            assert a.keys() == b.keys()
-            for k in a:
-                same(a[k], b[k])
-        elif isinstance(a, list):
-            assert len(a) == len(b)
-            for x, y in zip(a, b, strict=True):
-                same(x, y)
-        elif isinstance(a, float):
-            assert a == pytest.approx(b, rel=1e-12)
-        else:
-            assert a == b
-
-    same(tomllib.loads(back.to_toml()), tomllib.loads(text))
-    stars = [(20.0, 5.0, {"H": 16.0})]
-    assert skycov.evaluate_asterism(back, stars).jitter_mas == pytest.approx(
-        skycov.evaluate_asterism(harmoni, stars).jitter_mas, rel=1e-12)
-
-
-def test_system_errors_name_the_key(tmp_path):
-    with pytest.raises(ValueError, match="lowfs.band"):
-        skycov.System(lowfs=skycov.LowOrderWFS(band="Z"))
-    with pytest.raises(ValueError, match="lowfs.excess_noise"):
-        skycov.System(lowfs=skycov.LowOrderWFS(excess_noise=0.5))
-    with pytest.raises(ValueError, match="loop.controller"):
-        skycov.System(loop=skycov.LoopConfig(controller="pid"))
-    with pytest.raises(ValueError, match="lowfs.frame_rates_hz"):
-        skycov.System(lowfs=skycov.LowOrderWFS(frame_rates_hz=(500.0, 100.0)))
-    p = tmp_path / "bad.toml"
-    p.write_text('[lowfs]\nbandd = "H"\n')
-    with pytest.raises(ValueError, match="lowfs.bandd"):
-        skycov.System.from_toml(p)
 
 
 @pytest.mark.parametrize("stars, match", [

@@ -26,7 +26,7 @@ def test_eso_median_matches_published_summary(eso):
     assert eso.weights.sum() == pytest.approx(1.0, abs=1e-12)
     assert eso.theta0_arcsec() == pytest.approx(2.304, abs=2e-3)
     assert eso.tau0_s() * 1e3 == pytest.approx(5.63, abs=1e-2)
-    assert eso.mean_height_m == pytest.approx(4414, abs=2)
+    assert eso.mean_range_m == pytest.approx(4414, abs=2)
     assert eso.mean_wind_mps == pytest.approx(8.76, abs=1e-2)
     # seeing 0.9759 λ/r0 = 0.641″ (the summary's 0.644 uses 0.98)
     expect = 0.9759 * 500e-9 / 0.157 * math.degrees(1) * 3600
@@ -107,3 +107,45 @@ def test_kolmogorov_ztilt_closed_form(elt):
     var_rad2 = 0.448879 * (39 / 0.157) ** (5 / 3)
     a = math.sqrt(var_rad2) * 500e-9 / (2 * math.pi)
     assert atm.ztilt_rms_mas(elt) == pytest.approx(4 * a / 39 * math.degrees(1) * 3.6e6, rel=2e-6)
+
+
+INF = float("inf")
+GOOD = dict(heights_m=[0, 1e4], weights=[0.5, 0.5], wind_speed_mps=[5, 20], wind_dir_deg=[0, 90], r0_m=0.15,
+            L0_m=25.0, zenith_deg=0.0)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("r0_m", -0.1),
+        ("r0_m", math.nan),
+        ("r0_m", 0.0),
+        ("L0_m", -5.0),
+        ("L0_m", math.nan),
+        ("heights_m", [0, -10]),
+        ("heights_m", [0, math.nan]),
+        ("weights", [0, 0]),
+        ("weights", [0.5, math.nan]),
+        ("weights", [1.0]),
+        ("wind_speed_mps", [5, -1]),
+        ("zenith_deg", 95.0),
+        ("heights_m", "abc"),
+    ],
+)
+def test_atmosphere_rejects(field, value):
+    kw = dict(GOOD, **{field: value})
+    with pytest.raises(ValueError, match=field):
+        skycov.Atmosphere(**kw)
+
+
+def test_infinite_outer_scale_is_allowed():
+    assert math.isinf(skycov.Atmosphere(**dict(GOOD, L0_m=INF)).L0_m)
+
+
+def test_bundled_profile_names():
+    with pytest.raises(ValueError, match="q"):
+        skycov.Atmosphere.eso_quartile(5)
+    with pytest.raises(ValueError, match="profile"):
+        skycov.Atmosphere.harmoni("JQ2")
+    with pytest.raises(ValueError, match="profile"):
+        skycov.Atmosphere.named("mauna-kea")

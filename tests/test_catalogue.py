@@ -6,15 +6,7 @@ import numpy as np
 import pytest
 from astropy.table import Table
 
-import skycov
 from skycov import Catalogue, coverage
-
-
-@pytest.fixture(scope="module")
-def harmoni():
-    s = skycov.System.harmoni_ltao()
-    s.prepared()
-    return s
 
 
 def _twomass(n=40, seed=0, ra0=150.0, dec0=2.0):

@@ -28,13 +28,6 @@ def same_table(a: pa.Table, b: pa.Table) -> bool:
     return True
 
 
-@pytest.fixture(scope="module")
-def harmoni():
-    s = skycov.System.harmoni_ltao()
-    s.prepared()
-    return s
-
-
 def test_sampler_counts_match_the_tables():
     """Mean number of stars per field brighter than m equals N(≤ m)·area from the tables,
     within 4 standard errors of the Poisson mean (20 000 fields)."""
@@ -235,3 +228,32 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(harmoni, tmp_path):
     f0 = resumed.fields.slice(0, 1).to_pylist()[0]
     mine = stars.filter(pa.array(stars["field_id"].to_numpy() == f0["field_id"]))
     assert set(f0["best_star_ids"]) <= set(mine["star_id"].to_pylist())
+
+
+def test_dataset_reads_in_pandas_polars_and_duckdb(tmp_path, harmoni):
+    """The parquet dataset of a run is one table for pandas, polars and DuckDB (test extras)."""
+    coverage.run_coverage(harmoni, n_fields=1500, chunk_size=500, out_dir=tmp_path)
+    pd = pytest.importorskip("pandas")
+    assert len(pd.read_parquet(tmp_path / "fields")) == 1500
+    pl = pytest.importorskip("polars")
+    assert pl.read_parquet(str(tmp_path / "fields" / "*.parquet")).height == 1500
+    duckdb = pytest.importorskip("duckdb")
+    n = duckdb.sql(f"SELECT count(*) FROM '{tmp_path}/fields/*.parquet' WHERE jitter_mas > 0").fetchall()[0][0]
+    assert n == 1500
+
+
+def test_out_dir_at_a_file_is_a_named_error(harmoni, tmp_path):
+    f = tmp_path / "x"
+    f.write_text("")
+    with pytest.raises(ValueError, match=r"invalid out_dir = '.*x': an existing file; give a directory"):
+        coverage.run_coverage(harmoni, n_fields=10, out_dir=f)
+    with pytest.raises(ValueError, match=r"invalid out_dir = '.*x/y': cannot create the directory"):
+        coverage.run_coverage(harmoni, n_fields=10, out_dir=f / "y")
+
+
+@pytest.mark.parametrize("pointing", [(1.0,), (1.0, 2.0, 3.0), "ab"])
+def test_api_pointings_must_be_pairs(harmoni, pointing):
+    cat = skycov.Catalogue([150.0], [2.0], {"H": [15.0]})
+    with pytest.raises(ValueError, match=r"invalid pointings\[0\] = .*: \(lon, lat\) in degrees"):
+        coverage.run_coverage(harmoni, catalogue=cat, pointings=[pointing])
+

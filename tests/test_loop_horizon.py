@@ -22,7 +22,7 @@ from scipy.special import jv
 
 import skycov
 from skycov import _core, control, psd
-from skycov.atmosphere import RAD_TO_ARCSEC, RAD_TO_MAS
+from skycov.units import RAD_TO_ARCSEC, RAD_TO_MAS
 
 
 @pytest.fixture(scope="module")

@@ -22,8 +22,9 @@ import numpy as np
 import pyarrow as pa
 
 from . import photometry
-from .atmosphere import RAD_TO_ARCSEC
 from .control import _controller_from_spec
+from .system.physics import star_arrays
+from .units import RAD_TO_ARCSEC
 
 TERMS = ("tomography", "noise", "temporal", "windshake", "vibration")
 _KERNEL = {"tomography": "tomography", "noise": "noise", "temporal": "atmosphere", "windshake": "windshake",
@@ -83,7 +84,7 @@ def _stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
         mags = {}
         for c in cols:
             if c.startswith("mag_"):
-                mags[photometry._band(c[4:])] = col(c)
+                mags[photometry.band_name(c[4:])] = col(c)
         return col("x_arcsec"), col("y_arcsec"), mags
     rows = list(stars)
     xs, ys, bands = [], [], set()
@@ -96,11 +97,11 @@ def _stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
             raise ValueError(f"invalid stars[{i}] magnitudes = {m!r}: a {{band: magnitude}} dict")
         xs.append(float(x))
         ys.append(float(y))
-        bands.update(photometry._band(b) for b in m)
+        bands.update(photometry.band_name(b) for b in m)
     mags = {b: np.full(len(rows), np.nan) for b in bands}
     for i, (_, _, m) in enumerate(rows):
         for b, v in m.items():
-            mags[photometry._band(b)][i] = float(v)
+            mags[photometry.band_name(b)][i] = float(v)
     return np.array(xs), np.array(ys), mags
 
 
@@ -128,11 +129,7 @@ def _kernel_stars(system, x, y, mags):
         if nan.any():
             i = int(np.argmax(nan))
             raise ValueError(f"invalid stars[{i}] mag_{b} = {m[i]}: a finite magnitude (drop the star or give it)")
-    flux = np.asarray(system.star_flux(mags), dtype=float) * np.ones(n)
-    strehl, core, halo = system.spot_at(r, mags)
-    return (np.ascontiguousarray(x / RAD_TO_ARCSEC), np.ascontiguousarray(y / RAD_TO_ARCSEC),
-            np.ascontiguousarray(flux), np.ascontiguousarray(strehl), np.ascontiguousarray(core),
-            np.ascontiguousarray(halo))
+    return star_arrays(system, x, y, system.star_flux(mags), mags)
 
 
 def _check_duplicates(x, y, idx, where="stars"):

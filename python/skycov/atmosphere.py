@@ -13,59 +13,24 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import tomli_w
 import tomllib
 
 from . import _core
 from ._data import data_path, read_table
+from ._validate import floats, scalar
+from .covariance import zernike_covariance
+from .telescope import Telescope
+from .units import LAMBDA_REF_M, RAD_TO_ARCSEC, RAD_TO_MAS, tilt_rms_mas
 
-LAMBDA_REF_M = 500e-9
-RAD_TO_ARCSEC = 180.0 / math.pi * 3600.0
-RAD_TO_MAS = RAD_TO_ARCSEC * 1e3
+# Telescope and the units were defined here before skycov.telescope / skycov.units: still importable
+__all__ = ["LAMBDA_REF_M", "RAD_TO_ARCSEC", "RAD_TO_MAS", "Atmosphere", "Telescope"]
 
 _ESO_FILE = "eso_elt_35layer_cn2.csv"
 _ESO_SUMMARY = "eso_elt_profile_summary.csv"
 _HARMONI_FILE = "harmoni_tiptop_10layer_profiles.csv"
-
-
-def _floats(name: str, values) -> list[float]:
-    try:
-        arr = np.asarray(values, dtype=float).ravel()
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"invalid {name}: expected a sequence of numbers ({exc})") from None
-    return arr.tolist()
-
-
-def _scalar(name: str, value) -> float:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"invalid {name} = {value!r}: expected a number") from None
-
-
-class Telescope:
-    """Telescope pupil: outer diameter (m) and linear central-obstruction ratio."""
-
-    def __init__(self, diameter_m: float = 39.0, obstruction: float = 0.28):
-        self._core = _core.Telescope(_scalar("diameter_m", diameter_m), _scalar("obstruction", obstruction))
-
-    @classmethod
-    def elt(cls) -> Telescope:
-        """ELT: D = 39 m, obstruction 0.28 (data/elt_harmoni_parameters.csv: ESO public pages, TIPTOP)."""
-        return cls(39.0, 0.28)
-
-    @property
-    def diameter_m(self) -> float:
-        return self._core.diameter_m
-
-    @property
-    def obstruction(self) -> float:
-        return self._core.obstruction
-
-    def __reduce__(self):
-        return (Telescope, (self.diameter_m, self.obstruction))
-
-    def __repr__(self) -> str:
-        return f"Telescope(diameter_m={self.diameter_m}, obstruction={self.obstruction})"
+_PROFILE_KEYS = ("name", "r0_m", "L0_m", "zenith_deg", "layers")
+_LAYER_KEYS = ("heights_m", "weights", "wind_speed_mps", "wind_dir_deg")
 
 
 class Atmosphere:
@@ -94,13 +59,13 @@ class Atmosphere:
         zenith_deg: float = 0.0,
         name: str | None = None,
     ):
-        h = _floats("heights_m", heights_m)
+        h = floats("heights_m", heights_m)
         n = len(h)
-        w = _floats("weights", weights)
-        v = _floats("wind_speed_mps", wind_speed_mps) if wind_speed_mps is not None else [10.0] * n
-        d = _floats("wind_dir_deg", wind_dir_deg) if wind_dir_deg is not None else [0.0] * n
+        w = floats("weights", weights)
+        v = floats("wind_speed_mps", wind_speed_mps) if wind_speed_mps is not None else [10.0] * n
+        d = floats("wind_dir_deg", wind_dir_deg) if wind_dir_deg is not None else [0.0] * n
         self._core = _core.Atmosphere(
-            h, w, v, d, _scalar("r0_m", r0_m), _scalar("L0_m", L0_m), _scalar("zenith_deg", zenith_deg)
+            h, w, v, d, scalar("r0_m", r0_m), scalar("L0_m", L0_m), scalar("zenith_deg", zenith_deg)
         )
         self.name = name or "custom"
         total = self._core.renormalised_from
@@ -196,15 +161,14 @@ class Atmosphere:
         comment lines ``# r0_m = 0.157`` / ``# L0_m = 25`` (arguments win)."""
         path = Path(path)
         meta: dict[str, float] = {}
-        with open(path, encoding="utf-8") as fh:
-            for line in fh:
-                s = line.strip()
-                if s.startswith("#") and "=" in s:
-                    k, _, val = s.lstrip("# ").partition("=")
-                    try:
-                        meta[k.strip()] = float(val)
-                    except ValueError:
-                        pass
+        for line in _read_text(path).splitlines():
+            s = line.strip()
+            if s.startswith("#") and "=" in s:
+                k, _, val = s.lstrip("# ").partition("=")
+                try:
+                    meta[k.strip()] = float(val)
+                except ValueError:
+                    pass
         rows = read_table(path)
         if not rows:
             raise ValueError(f"invalid profile file {path}: no layer rows")
@@ -233,17 +197,25 @@ class Atmosphere:
         table with arrays ``heights_m``, ``weights``, ``wind_speed_mps``, ``wind_dir_deg``.
         ``L0_m = inf`` is valid TOML."""
         path = Path(path)
-        with open(path, "rb") as fh:
-            doc = tomllib.load(fh)
+        try:
+            doc = tomllib.loads(_read_text(path))
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"invalid profile file {path}: not valid TOML ({exc})") from None
         return cls.from_dict(doc.get("atmosphere", doc), source=f"profile file {path}", name=path.stem,
                              **overrides)
 
     @classmethod
     def from_dict(cls, doc: dict, *, source: str = "atmosphere", name: str = "custom", **overrides) -> Atmosphere:
         """Profile from a parsed TOML table (the layout of :meth:`from_toml`)."""
+        for k in doc:
+            if k not in _PROFILE_KEYS:
+                raise ValueError(f"invalid {source}: unknown key {k} = {doc[k]!r}; allowed: {', '.join(_PROFILE_KEYS)}")
         layers = doc.get("layers")
         if not isinstance(layers, dict):
             raise ValueError(f"invalid {source}: missing [layers] table")
+        for k in layers:
+            if k not in _LAYER_KEYS:
+                raise ValueError(f"invalid {source}: unknown key layers.{k}; allowed: {', '.join(_LAYER_KEYS)}")
         for key in ("heights_m", "weights"):
             if key not in layers:
                 raise ValueError(f"invalid {source}: [layers] needs {key}")
@@ -263,21 +235,16 @@ class Atmosphere:
             return cls.from_toml(p, **kw)
         return cls.from_csv(p, **kw)
 
+    def to_dict(self) -> dict:
+        """The TOML document of :meth:`from_dict` (plain Python values)."""
+        return {"name": self.name, "r0_m": float(self.r0_m), "L0_m": float(self.L0_m),
+                "zenith_deg": float(self.zenith_deg),
+                "layers": {"heights_m": self.heights_m.tolist(), "weights": self.weights.tolist(),
+                           "wind_speed_mps": self.wind_speed_mps.tolist(), "wind_dir_deg": self.wind_dir_deg.tolist()}}
+
     def to_toml(self) -> str:
         """TOML text that :meth:`from_toml` reads back to the same profile."""
-
-        def arr(xs):
-            return "[" + ", ".join(repr(float(x)) for x in xs) + "]"
-
-        def num(x):
-            return "inf" if math.isinf(x) else repr(float(x))
-
-        return (
-            f'name = "{self.name}"\nr0_m = {num(self.r0_m)}\nL0_m = {num(self.L0_m)}\n'
-            f"zenith_deg = {num(self.zenith_deg)}\n\n[layers]\n"
-            f"heights_m = {arr(self.heights_m)}\nweights = {arr(self.weights)}\n"
-            f"wind_speed_mps = {arr(self.wind_speed_mps)}\nwind_dir_deg = {arr(self.wind_dir_deg)}\n"
-        )
+        return tomli_w.dumps(self.to_dict())
 
     def with_(self, *, L0_m: float | None = None, zenith_deg: float | None = None,  # noqa: N803
               r0_m: float | None = None) -> Atmosphere:
@@ -323,8 +290,9 @@ class Atmosphere:
         return self._core.tau0_s(wavelength_m)
 
     @property
-    def mean_height_m(self) -> float:
-        """h̄ along the line of sight."""
+    def mean_range_m(self) -> float:
+        """Turbulence-weighted mean range along the line of sight, (Σ w (h/cos z)^{5/3})^{3/5} (m);
+        the mean height above the site is ``mean_range_m · cos z``."""
         return self._core.mean_range_m()
 
     @property
@@ -337,13 +305,11 @@ class Atmosphere:
 
     def ztilt_variance_m2(self, telescope: Telescope) -> float:
         """Variance of one Zernike tilt coefficient (Z2 or Z3), m² of OPD."""
-        from .covariance import zernike_covariance
-
         return float(zernike_covariance(self, telescope, [2], [(0.0, 0.0)], [(0.0, 0.0)])[0, 0])
 
     def ztilt_rms_mas(self, telescope: Telescope) -> float:
         """Z-tilt rms per axis (mas): angle = 4a/D."""
-        return 4.0 * math.sqrt(self.ztilt_variance_m2(telescope)) / telescope.diameter_m * RAD_TO_MAS
+        return tilt_rms_mas(self.ztilt_variance_m2(telescope), telescope.diameter_m)
 
     def __reduce__(self):
         # rebuilt from its parameters (the Rust object does not pickle): for Dask workers
@@ -358,3 +324,12 @@ class Atmosphere:
 
 def _rebuild_atmosphere(heights, weights, speeds, dirs, r0, l0, zenith, name):
     return Atmosphere(heights, weights, speeds, dirs, r0, l0, zenith, name=name)
+
+
+def _read_text(path: Path) -> str:
+    """A profile file's text; a file that is not UTF-8 is refused naming the file."""
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"invalid profile file {path}: not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                         "save it as UTF-8") from None

@@ -92,7 +92,7 @@ class Catalogue:
                  source: str = "user", report: dict | None = None):
         self.lon_deg = None if lon_deg is None else np.asarray(lon_deg, dtype=float)
         self.lat_deg = None if lat_deg is None else np.asarray(lat_deg, dtype=float)
-        self.mags = {photometry._band(b): np.asarray(v, dtype=float) for b, v in mags.items()}
+        self.mags = {photometry.band_name(b): np.asarray(v, dtype=float) for b, v in mags.items()}
         self.frame = frame
         self.area_deg2 = area_deg2
         self.source = source

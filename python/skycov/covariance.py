@@ -15,27 +15,19 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from . import _core
-from .atmosphere import RAD_TO_ARCSEC, RAD_TO_MAS, Atmosphere, Telescope
+from ._validate import noll_modes
+from .units import RAD_TO_ARCSEC, tilt_mas_per_m
+
+if TYPE_CHECKING:  # the atmosphere uses this module for its Z-tilt: no import at run time
+    from .atmosphere import Atmosphere
+    from .telescope import Telescope
 
 INF = float("inf")
-
-
-def _modes(modes: Iterable[int]) -> list[int]:
-    out = []
-    for j in modes:
-        if isinstance(j, bool) or not float(j).is_integer():
-            raise ValueError(f"invalid modes entry {j!r}: Noll indices are integers ≥ 1")
-        j = int(j)
-        if j < 1:
-            raise ValueError(f"invalid modes entry {j}: Noll indices start at 1 (piston)")
-        out.append(j)
-    if not out:
-        raise ValueError("invalid modes = []: at least one Noll index is needed")
-    return out
 
 
 def _directions(name: str, dirs) -> list[float]:
@@ -74,7 +66,7 @@ def zernike_covariance(
     ``"exact"`` (quadrature) or ``"table"`` (builds a :class:`CovarianceTable` spanning the
     largest separation asked for).
     """
-    modes = _modes(modes)
+    modes = noll_modes(modes)
     da = _directions("directions_a", directions_a)
     db = _directions("directions_b", directions_b)
     ha = _height("source_height_m", source_height_m)
@@ -109,7 +101,7 @@ class CovarianceTable:
         source_height_b_m: float | None = None,
         n_nodes: int | None = None,
     ):
-        self.modes = _modes(modes)
+        self.modes = noll_modes(modes)
         ha = _height("source_height_m", source_height_m)
         hb = ha if source_height_b_m is None else _height("source_height_b_m", source_height_b_m)
         smax = float(max_separation_arcsec)
@@ -151,7 +143,7 @@ def tilt_anisoplanatism_mas(atm: Atmosphere, tel: Telescope, separation_arcsec: 
     s = float(separation_arcsec)
     c0 = zernike_covariance(atm, tel, [2, 3], [(0.0, 0.0)], [(0.0, 0.0)])
     cs = zernike_covariance(atm, tel, [2, 3], [(0.0, 0.0)], [(s, 0.0)])
-    scale = 4.0 / tel.diameter_m * RAD_TO_MAS
+    scale = tilt_mas_per_m(tel.diameter_m)
     par = math.sqrt(max(2.0 * (c0[0, 0] - cs[0, 0]), 0.0)) * scale
     perp = math.sqrt(max(2.0 * (c0[1, 1] - cs[1, 1]), 0.0)) * scale
     return par, perp

@@ -67,7 +67,7 @@ def _table() -> dict[str, dict[str, float]]:
     return {b: {c: float(rows[_FILE_BAND.get(b, b)][c]) for c in cols} for b in BANDS}
 
 
-def _band(band) -> str:
+def band_name(band) -> str:
     """Canonical band name ("Ks" → "K"), or ValueError."""
     if isinstance(band, str) and band in _ALIASES:
         return _ALIASES[band]
@@ -75,7 +75,7 @@ def _band(band) -> str:
 
 
 def _single_band(band) -> str:
-    b = _band(band)
+    b = band_name(band)
     if b == WIDE_BAND:
         raise ValueError(f"invalid band = {band!r}: this function needs a single band (V, R, I, J, H, K, Ks), not IK")
     return b
@@ -97,7 +97,7 @@ def zero_point(band: str, mag_system: str = "vega") -> float:
 
     ``mag_system`` is "vega" (column ``SYN_Vega_ph_s_m2``) or "ab" (``SYN_AB_ph_s_m2``). For
     "IK" the zero point is the sum over I, J, H and K (a source of 0 mag in all four)."""
-    b, col = _band(band), f"SYN_{'Vega' if _mag_system(mag_system) == 'vega' else 'AB'}_ph_s_m2"
+    b, col = band_name(band), f"SYN_{'Vega' if _mag_system(mag_system) == 'vega' else 'AB'}_ph_s_m2"
     return math.fsum(_table()[m][col] for m in _members(b))
 
 
@@ -107,7 +107,7 @@ def band_wavelength_m(band: str) -> float:
     For "IK": the mean of the I, J, H, K pivots weighted by the photons each band receives from
     a source of 0 Vega magnitude in all four bands (weights = the Vega zero points), i.e. the
     photon-weighted wavelength of a Vega-coloured (zero-colour) star."""
-    b = _band(band)
+    b = band_name(band)
     t = _table()
     if b != WIDE_BAND:
         return t[b]["SYN_lambda_pivot_um"] / 1e6
@@ -163,7 +163,7 @@ def _per_band(name: str, value, band: str):
     """``value`` itself, or ``value[band]`` when it is a per-band dict (keys may say "Ks")."""
     if not isinstance(value, Mapping):
         return value
-    found = [v for k, v in value.items() if _band(k) == band]
+    found = [v for k, v in value.items() if band_name(k) == band]
     if len(found) != 1:
         have = ", ".join(map(str, value)) or "none"
         raise ValueError(f"invalid {name}: needs exactly one entry for band {band!r} (given: {have})")
@@ -213,10 +213,10 @@ def _mags_by_band(name: str, mag, band: str) -> dict[str, np.ndarray]:
     if not isinstance(mag, Mapping):
         raise ValueError(f"invalid {name} = {mag!r}: band IK needs a dict of magnitudes for I, J, H and K (Ks)")
     for k in mag:
-        _band(k)  # unknown keys are an error, not silently ignored
+        band_name(k)  # unknown keys are an error, not silently ignored
     out = {}
     for m in WIDE_BAND_MEMBERS:
-        given = [k for k in mag if _band(k) == m]
+        given = [k for k in mag if band_name(k) == m]
         if len(given) != 1:
             raise ValueError(f"invalid {name}: band IK needs magnitudes for I, J, H and K; band {m!r} is "
                              f"{'missing' if not given else 'given twice'} (given: {', '.join(map(str, mag))})")
@@ -252,7 +252,7 @@ def photons_per_second(mag, band: str, *, area_m2, throughput=1.0, qe=1.0, airma
     ``throughput``, ``qe`` and ``extinction_mag_per_airmass`` may then be dicts per band.
     ``area_m2`` is the collecting area (m², or an astropy Quantity in any area unit).
     """
-    b, system = _band(band), _mag_system(mag_system)
+    b, system = band_name(band), _mag_system(mag_system)
     area = _quantity_value("area_m2", area_m2, "m2", "an area, e.g. in m2")
     x = _airmass(airmass)
     mags = _mags_by_band("mag", mag, b)
@@ -286,7 +286,7 @@ def sky_photons_per_second(sky_mag_per_arcsec2, band: str, *, pixel_area_arcsec2
     sky surface brightness in mag arcsec⁻² as measured at the site (hence no extinction).
     ``pixel_area_arcsec2`` may be an astropy Quantity in any solid-angle unit. Vectorised over
     μ; "IK" takes a dict of μ for I, J, H, K like :func:`photons_per_second`."""
-    b, system = _band(band), _mag_system(mag_system)
+    b, system = band_name(band), _mag_system(mag_system)
     omega = _quantity_value("pixel_area_arcsec2", pixel_area_arcsec2, "arcsec2", "a solid angle, e.g. in arcsec2")
     area = _quantity_value("area_m2", area_m2, "m2", "an area, e.g. in m2")
     mus = _mags_by_band("sky_mag_per_arcsec2", sky_mag_per_arcsec2, b)

@@ -17,19 +17,14 @@ import numpy as np
 
 from . import _core
 from ._data import data_path, read_table
-from .atmosphere import Atmosphere, Telescope
+from ._validate import frequencies
+from .atmosphere import Atmosphere
+from .telescope import Telescope
+from .units import RAD_TO_MAS
 
-RAD_TO_MAS = 180.0 / math.pi * 3600e3
 _WINDSHAKE_FILE = "elt_windshake_psd_morfeo_8ms_2022.csv"
 #: Diameter used to convert the wind-shake file's Zernike nm to angle (its header: D = 38.5 m).
 WINDSHAKE_FILE_DIAMETER_M = 38.5
-
-
-def _freqs(f_hz) -> np.ndarray:
-    f = np.ascontiguousarray(np.ravel(f_hz), dtype=float)
-    if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ValueError("invalid f_hz: frequencies must be finite and > 0 Hz")
-    return f
 
 
 def turbulence_tilt(atm: Atmosphere, tel: Telescope, f_hz) -> tuple[np.ndarray, np.ndarray]:
@@ -37,7 +32,7 @@ def turbulence_tilt(atm: Atmosphere, tel: Telescope, f_hz) -> tuple[np.ndarray, 
 
     The axes differ when the winds are not isotropic. Layers without wind add a static tilt
     that has no temporal spectrum (:func:`turbulence_static_variance`)."""
-    (tip, tilt), _ = _core.turbulence_tilt(atm._core, tel._core, _freqs(f_hz))
+    (tip, tilt), _ = _core.turbulence_tilt(atm._core, tel._core, frequencies("f_hz", f_hz))
     return tip, tilt
 
 
@@ -65,7 +60,7 @@ def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tupl
     factor so that the rms of ``axis`` ("x", "y", "max": the larger axis, or "total":
     √(σx² + σy²)) over the bundled band equals it — e.g. 270 mas to match the seed's figure.
     """
-    f = _freqs(f_hz)
+    f = frequencies("f_hz", f_hz)
     rows = read_table(data_path(_WINDSHAKE_FILE))
     f0 = np.array([float(r["freq_Hz"]) for r in rows])
     k = (4.0 / WINDSHAKE_FILE_DIAMETER_M * 1e-9 * RAD_TO_MAS) ** 2  # nm² of Zernike → mas²
@@ -126,13 +121,13 @@ def load_psd(path: str | Path, f_hz=None) -> tuple[np.ndarray, np.ndarray, np.nd
         _core.check_psd(f"{path.name}:{name}", f, v)
     if f_hz is None:
         return f, x, y
-    fq = _freqs(f_hz)
+    fq = frequencies("f_hz", f_hz)
     return fq, _interp_loglog(fq, f, x), _interp_loglog(fq, f, y)
 
 
 def vibration(f_hz, f0_hz: float, rms_mas: float, damping: float = 0.05) -> np.ndarray:
     """PSD (mas²/Hz) of a damped vibration: ∝ 1/((f0² − f²)² + (2ξf0f)²), ∫_0^∞ = rms²."""
-    return _core.vibration(_freqs(f_hz), float(f0_hz), float(rms_mas), float(damping))
+    return _core.vibration(frequencies("f_hz", f_hz), float(f0_hz), float(rms_mas), float(damping))
 
 
 def rms(f_hz, psd) -> float:

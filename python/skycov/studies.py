@@ -21,9 +21,10 @@ import math
 import numpy as np
 
 from . import _core, control
-from .atmosphere import RAD_TO_ARCSEC, RAD_TO_MAS
 from .system import System
+from .system.physics import star_arrays
 from .tomography import open_loop_error
+from .units import RAD_TO_ARCSEC, RAD_TO_MAS, tilt_mas_per_m
 
 PDE_GRID = (10.0, 30.0, 100.0, 300.0, 1e3, 3e3, 1e4, 1e5, 1e6)
 ANGLES = (0.0, 15.0, 30.0, 60.0)
@@ -52,9 +53,7 @@ def _kernel_arrays(system: System, positions, pde):
     rate = float(prep.frame_rates_hz[0])
     flux = np.broadcast_to(np.asarray(pde, dtype=float), (p.shape[0],)) * rate * prep.n_valid
     zero = {b: np.zeros(p.shape[0]) for b in system.lowfs.sensed_bands}
-    s, c, h = system.spot_at(np.hypot(p[:, 0], p[:, 1]), zero)
-    return tuple(np.ascontiguousarray(v, dtype=float) for v in
-                 (p[:, 0] / RAD_TO_ARCSEC, p[:, 1] / RAD_TO_ARCSEC, flux, s, c, h))
+    return star_arrays(system, p[:, 0], p[:, 1], flux, zero)
 
 
 def _tilt_noise(system: System, arrays):
@@ -106,7 +105,7 @@ def _lead_jitter(system: System, positions, pde, science=(0.0, 0.0)) -> float:
     rate = float(prep.frame_rates_hz[0])
     noise, _ = _tilt_noise(system, arrays)
     (aniso, nz), _ = _core.tomography_terms(cxx, cyx, cyy, noise)
-    m2 = (4.0 / tel.diameter_m * RAD_TO_MAS) ** 2
+    m2 = tilt_mas_per_m(tel.diameter_m) ** 2
     f = prep.f_hz
     dist = prep.disturbance
     total = 0.0
@@ -171,7 +170,7 @@ def reconstructors_vs_distance(system: System | None = None, distances=(0.0, 10.
     noise, blocks = _tilt_noise(system, arrays)
     tilt_noise = [[float(v) for v in blk.ravel()] for blk in blocks]
     cxx = zernike_covariance(atm, tel, [2, 3], stars, stars)
-    m2 = (4.0 / tel.diameter_m * RAD_TO_MAS) ** 2
+    m2 = tilt_mas_per_m(tel.diameter_m) ** 2
     dirs = [(x / RAD_TO_ARCSEC, y / RAD_TO_ARCSEC) for x, y in stars]
     out = {"mmse": [], "glao": [], "virtual_dm": []}
     for d in distances:
@@ -182,7 +181,7 @@ def reconstructors_vs_distance(system: System | None = None, distances=(0.0, 10.
         out["mmse"].append(math.sqrt(0.5 * (sum(a) + sum(n)) * m2))
         for kind in ("glao", "virtual_dm"):
             r = _core.tilt_reconstructor(kind, dirs, tilt_noise, (sci[0] / RAD_TO_ARCSEC, 0.0),
-                                         0.5 * tel.diameter_m, prep.vdm_altitude_m)
+                                         0.5 * tel.diameter_m, prep.vdm_range_m)
             (a, n), _ = _core.tomography_terms(cxx, cyx, cyy, noise, None, r)
             out[kind].append(math.sqrt(0.5 * (sum(a) + sum(n)) * m2))
     return {"distances": np.asarray(distances), "stars": stars, "pde": pde,

@@ -16,8 +16,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _core
-from .atmosphere import RAD_TO_ARCSEC, RAD_TO_MAS
 from .covariance import zernike_covariance
+from .units import RAD_TO_ARCSEC, RAD_TO_MAS, tilt_mas_per_m
 from .wfs import slope_matrix
 
 
@@ -142,7 +142,7 @@ def open_loop_error(system, stars_arcsec, science=(0.0, 0.0), *, n_subapertures:
         raise ValueError(f"invalid reconstructor = {reconstructor!r}: 'mmse' or 'glao'")
     (aniso, noise_t), rec = _core.tomography_terms(np.ascontiguousarray(cxx), cyx, cyy, noise,
                                                    np.ascontiguousarray(h), np.ascontiguousarray(r))
-    m2 = (4.0 / d * RAD_TO_MAS) ** 2
+    m2 = tilt_mas_per_m(d) ** 2
     return OpenLoopError(tuple(a * m2 for a in aniso), tuple(n * m2 for n in noise_t), rec)
 
 

@@ -15,8 +15,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from . import _core
-from .atmosphere import Telescope
-from .covariance import _modes
+from ._validate import noll_modes
+from .telescope import Telescope
 
 
 def _n_sub(n) -> int:
@@ -28,7 +28,7 @@ def _n_sub(n) -> int:
 def slope_matrix(tel: Telescope, n_subapertures: int, modes: Iterable[int] = (2, 3),
                  fill_threshold: float = 0.5) -> np.ndarray:
     """D, shape (2·n_valid, n_modes)."""
-    d, _ = _core.slope_matrix(_n_sub(n_subapertures), tel.obstruction, float(fill_threshold), _modes(modes))
+    d, _ = _core.slope_matrix(_n_sub(n_subapertures), tel.obstruction, float(fill_threshold), noll_modes(modes))
     return d
 
 

@@ -8,12 +8,12 @@ from collections.abc import Iterable
 import numpy as np
 
 from . import _core
-from .covariance import _modes
+from ._validate import noll_modes
 
 
 def noll_to_nm(j: int) -> tuple[int, int]:
     """(n, m) of Noll index j (m ≥ 0)."""
-    return _core.noll_to_nm(_modes([j])[0])
+    return _core.noll_to_nm(noll_modes([j])[0])
 
 
 def nm_to_noll(n: int, m: int, sine: bool = False) -> int:
@@ -33,7 +33,7 @@ def radial(n: int, m: int, rho) -> np.ndarray:
 def grid(modes: Iterable[int], n_pix: int, obstruction: float = 0.0) -> np.ndarray:
     """Modes sampled at pixel centres of an n_pix×n_pix grid over [−1, 1]², zero outside the
     annulus: array (n_modes, n_pix, n_pix), axis 1 = y, axis 2 = x."""
-    return _core.zernike_grid(_modes(modes), int(n_pix), float(obstruction))
+    return _core.zernike_grid(noll_modes(modes), int(n_pix), float(obstruction))
 
 
 def fourier_transform(j: int, f_per_m, phi_rad, diameter_m: float) -> np.ndarray:
@@ -41,4 +41,4 @@ def fourier_transform(j: int, f_per_m, phi_rad, diameter_m: float) -> np.ndarray
     a_j = ∫ φ̂(f) M_j*(f) d²f [Noll 1976, eq. 8]."""
     f = np.ascontiguousarray(np.ravel(f_per_m), dtype=float)
     p = np.ascontiguousarray(np.ravel(phi_rad), dtype=float)
-    return _core.zernike_ft(_modes([j])[0], f, p, float(diameter_m))
+    return _core.zernike_ft(noll_modes([j])[0], f, p, float(diameter_m))

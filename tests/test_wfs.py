@@ -90,3 +90,14 @@ def test_tilt_slopes_uniform_for_every_subaperture():
     np.testing.assert_allclose(d[:nv, 0], 2.0, atol=1e-12)
     np.testing.assert_allclose(d[nv:, 1], 2.0, atol=1e-12)
     np.testing.assert_allclose(d[:nv, 1], 0.0, atol=1e-12)
+
+
+def test_slope_matrix_rejects():
+    tel = skycov.Telescope.elt()
+    for n in (0, -2, 2.5):
+        with pytest.raises(ValueError, match="n_subapertures"):
+            skycov.slope_matrix(tel, n)
+    with pytest.raises(ValueError, match="fill_threshold"):
+        skycov.slope_matrix(tel, 4, fill_threshold=1.5)
+    with pytest.raises(ValueError, match="modes"):
+        skycov.slope_matrix(tel, 4, modes=[0])

@@ -1,0 +1,84 @@
+"""What the commands share: the one-line error form, output directories, the system and profile
+loaders, and CSV tables."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from .._validate import bad
+from ..atmosphere import Atmosphere
+
+PROFILES = "eso-median, eso-q1..eso-q4, harmoni-jq1, harmoni-jq4"
+BUNDLED_PROFILES = ("eso-median", "eso-q1", "eso-q2", "eso-q3", "eso-q4", "harmoni-jq1", "harmoni-jq4")
+ARCSEC = "''"
+
+
+def output_dir(option: str, path) -> Path:
+    """The directory an option writes into, created if missing; a file there, or a place that
+    cannot be written, is refused naming the option (checked before any computation)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise bad(option, str(path), "an existing file; give a directory (it is created if missing)")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise bad(option, str(path), f"cannot create the directory ({exc.strerror or exc})") from None
+    if not _writable(p):
+        raise bad(option, str(path), "a directory you cannot write into")
+    return p
+
+
+def _writable(p: Path) -> bool:
+    import os
+
+    return os.access(p, os.W_OK | os.X_OK)
+
+
+def bounded(option: str, value: float, lo: float, hi: float, unit: str) -> float:
+    """A finite option value in (lo, hi]."""
+    if not (math.isfinite(value) and lo < value <= hi):
+        raise bad(option, value, f"must be > {lo:g} and ≤ {hi:g} {unit}")
+    return value
+
+
+def load_profile(args) -> Atmosphere:
+    kw = {"zenith_deg": args.zenith}
+    if args.L0 is not None:
+        kw["L0_m"] = args.L0
+    name = args.profile
+    if name.lower() in BUNDLED_PROFILES:
+        atm = Atmosphere.named(name, **kw)
+        if args.r0 is not None:
+            atm = atm.with_(r0_m=args.r0)
+        return atm
+    if args.r0 is not None:
+        kw["r0_m"] = args.r0
+    return Atmosphere.from_file(name, **kw)
+
+
+def load_system(args):
+    from ..system import System
+
+    if args.system.lower() == "harmoni":
+        system = System.harmoni_ltao()
+    else:
+        p = Path(args.system)
+        if not p.is_file():
+            raise ValueError(f"invalid system = {args.system!r}: 'harmoni' or an existing TOML file")
+        system = System.from_toml(p)
+    if getattr(args, "windshake_rms", None) is not None:
+        import dataclasses
+
+        system = System(telescope=system.telescope, atmosphere=system.atmosphere, lowfs=system.lowfs,
+                        spot=system.spot, loop=dataclasses.replace(system.loop, windshake_rms_mas=args.windshake_rms),
+                        reconstruction=system.reconstruction, field_radius_arcsec=system.field_radius_arcsec,
+                        dm_pitch_m=system.dm_pitch_m, name=system.name)
+    return system
+
+
+def write_csv(path: Path, header: list[str], rows) -> None:
+    with open(path, "w") as fh:
+        fh.write(",".join(header) + "\n")
+        for r in rows:
+            fh.write(",".join(f"{v:.6g}" if isinstance(v, float) else str(v) for v in r) + "\n")

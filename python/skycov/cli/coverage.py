@@ -1,0 +1,154 @@
+"""``skycov coverage``: sky coverage of random star fields (or a catalogue): best asterism per
+field, statistics, the parquet dataset and coverage.png."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+from .. import __version__
+from .._validate import bad, pair
+from .common import load_system, output_dir
+
+#: how long to wait for a dask scheduler before giving up by name
+SCHEDULER_TIMEOUT_S = 10.0
+
+
+def add_parser(sub) -> argparse.ArgumentParser:
+    v = sub.add_parser(
+        "coverage",
+        help="sky coverage of random star fields: best asterism per field, statistics, parquet, plot",
+        description="Draw random star fields from the bundled Besançon star counts (galactic latitude --latitude, "
+        "field radius --radius), find the best asterism of each field (keep-out merging, the 8 brightest usable "
+        "stars, every asterism of 1 to 3 stars, frame rate and controller chosen per asterism), and print the "
+        "coverage: the fraction of fields whose tip/tilt jitter is below a threshold. With --out, writes a "
+        "resumable parquet dataset (one part per chunk, configuration in the schema metadata) and coverage.png. "
+        "With no arguments: HARMONI LTAO at the galactic pole, 100 000 fields.",
+        epilog="Examples:\n  skycov coverage\n  skycov coverage --fields 1000000 --out runs/ngp --threads 2\n"
+        "  skycov coverage --latitude 30 --seed 7 --system my_system.toml",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    v.add_argument("--system", default="harmoni", metavar="harmoni|FILE.toml", help="system (default: HARMONI LTAO)")
+    v.add_argument("--fields", type=int, default=100_000, metavar="N", help="number of random fields (default 100000)")
+    v.add_argument("--seed", type=int, default=0, metavar="S", help="random seed: field k of seed S is reproducible")
+    v.add_argument("--latitude", type=float, default=90.0, metavar="B",
+                   help="galactic latitude in degrees, |B| >= 30 (default 90: the pole)")
+    v.add_argument("--radius", type=float, default=None, metavar="ARCSEC",
+                   help="field radius (default: the system's technical field, 60'' for HARMONI)")
+    v.add_argument("--inner-radius", type=float, default=0.0, metavar="ARCSEC",
+                   help="inner radius of an annular field (default 0: a disk)")
+    v.add_argument("--catalogue", metavar="FILE",
+                   help="real star list (FITS, VOTable, ECSV, CSV, parquet): one field per --pointing, or random "
+                   "fields drawn from it when it has no positions (give --area)")
+    v.add_argument("--preset", choices=("2mass", "gaia", "besancon", "trilegal"),
+                   help="column conventions of the catalogue (docs/coverage.md)")
+    v.add_argument("--pointing", action="append", metavar="LON,LAT",
+                   help="field centre in degrees in the catalogue's frame (repeatable; default: its centre)")
+    v.add_argument("--area", type=float, default=None, metavar="DEG2",
+                   help="solid angle covered by a catalogue without positions (TRILEGAL, Besançon lists)")
+    v.add_argument("--stratify", type=int, default=None, metavar="N",
+                   help="stratified sampling: N fields for every number of stars, Poisson-weighted")
+    v.add_argument("--out", metavar="DIR", help="write the parquet dataset and coverage.png into DIR (resumable)")
+    v.add_argument("--details", action="store_true",
+                   help="with --out, also write the stars of every field (DIR/stars/)")
+    v.add_argument("--threads", type=int, default=None, metavar="T", help="worker threads (default: all cores)")
+    v.add_argument("--chunk", type=int, default=20_000, metavar="N", help="fields per chunk / parquet part")
+    v.add_argument("--scheduler", metavar="ADDRESS",
+                   help="dask.distributed scheduler address: spread the chunks over its workers (pip install "
+                   "'skycov[dask]'); the result is identical to a local run")
+    v.add_argument("--no-progress", action="store_true", help="no progress bar")
+    v.set_defaults(func=run)
+    return v
+
+def parse_pointing(text: str) -> tuple[float, float]:
+    """``LON,LAT`` (degrees) of one --pointing."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        return pair("--pointing", [float(v) for v in parts], "")
+    except ValueError:
+        raise bad("--pointing", text, "LON,LAT: two numbers in degrees, e.g. 150.0,2.0") from None
+
+
+def connect(address: str):
+    """A dask.distributed client of the scheduler at ``address``, or a named error after
+    SCHEDULER_TIMEOUT_S."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise ValueError("invalid --scheduler: dask.distributed is not installed "
+                         "(pip install 'skycov[dask]')") from None
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, ValueError, TypeError) as exc:
+        raise bad("--scheduler", address, f"no dask scheduler answered there within {SCHEDULER_TIMEOUT_S:g} s "
+                  f"({type(exc).__name__}); give the address a running scheduler prints, "
+                  "e.g. tcp://host:8786") from None
+
+
+def run(args) -> int:
+    # every option is checked before the preparation (seconds)
+    if args.threads is not None:
+        if args.threads < 1:
+            raise ValueError(f"invalid --threads = {args.threads}: at least 1")
+        # the Rust thread pool reads this once, at its first use in this process
+        os.environ["RAYON_NUM_THREADS"] = str(args.threads)
+    from ..coverage import run_coverage
+
+    pointings = [parse_pointing(p) for p in args.pointing] if args.pointing else None
+    if args.out:
+        output_dir("--out", args.out)
+    system = load_system(args)
+    catalogue = None
+    if args.catalogue:
+        from ..catalogue import Catalogue
+
+        catalogue = Catalogue.read(args.catalogue, preset=args.preset, area_deg2=args.area)
+    elif pointings is not None:
+        raise bad("--pointing", ",".join(args.pointing), "only with --catalogue (a star list with positions)")
+    client = connect(args.scheduler) if args.scheduler else None
+    try:
+        t0 = time.perf_counter()
+        print(f"skycov {__version__} — sky coverage, {system!r}")
+        system.prepared()
+        print(f"  prepared the system (PSDs, covariance and controller tables) in {time.perf_counter() - t0:.1f} s")
+        t0 = time.perf_counter()
+        print(f"  {args.fields:,} fields at b = {args.latitude:g} deg, radius "
+              f"{args.radius if args.radius is not None else system.field_radius_arcsec:g}'', seed {args.seed}")
+        if catalogue is not None:
+            rep = catalogue.report
+            print(f"  catalogue {catalogue.source}: {rep['rows']:,} rows, {rep['dropped_bad_position']:,} dropped for "
+                  f"a bad position; absent magnitudes {rep['absent_magnitudes']}")
+        res = run_coverage(system, n_fields=args.fields, seed=args.seed, latitude_deg=args.latitude,
+                           out_dir=args.out, radius_arcsec=args.radius, inner_radius_arcsec=args.inner_radius,
+                           chunk_size=args.chunk, progress=not args.no_progress, client=client,
+                           catalogue=catalogue, pointings=pointings, stratify=args.stratify,
+                           details=args.details)
+    finally:
+        if client is not None:
+            client.close()
+    dt = time.perf_counter() - t0
+    s = res.summary()
+    print(f"\n  {s['n_fields']:,} fields in {dt:.1f} s ({s['n_fields'] / dt:,.0f} fields/s)")
+    print(f"  fields with a usable star: {100 * s['fraction_valid']:.1f} %; "
+          f"median jitter {s['median_jitter_mas']:.2f} mas")
+    print("  coverage (jitter <= threshold, one axis), 95 % interval:")
+    for t, (c, lo, hi) in s["coverage"].items():
+        print(f"    <= {t:>4g} mas: {100 * c:5.1f} %  [{100 * lo:.1f}, {100 * hi:.1f}]")
+    if res.dropped and any(res.dropped.values()):
+        print(f"  stars dropped for lacking a sensed magnitude: {res.dropped}")
+    print("  asterism size of the best asterism: " + ", ".join(f"{k} NGS {100 * v:.1f} %"
+                                                             for k, v in s["by_n_ngs"].items()))
+    m = res.coverage_vs_magnitude([16.0, 17.0, 18.0, 19.0, 20.0])
+    print("  seed Fig. 11 style — fields whose best asterism's star has H <= m (Poisson P(>= 1 star)):")
+    for mh, c, p in zip(m["mag_H"].to_pylist(), m["coverage"].to_pylist(), m["p_at_least_one_star"].to_pylist(),
+                        strict=True):
+        print(f"    H <= {mh:g}: {100 * c:5.1f} %  ({100 * p:.1f} %)")
+    print("  seed: about 70 % at the galactic pole over 1' radius (its Fig. 11); see docs/coverage.md")
+    if args.out:
+        p = res.plot(Path(args.out) / "coverage.png")
+        print(f"\n  wrote the parquet dataset {args.out}/fields/ and {p}")
+    return 0

@@ -1,0 +1,20 @@
+"""The system description (seed §2–5) in four rooms: :mod:`.sections` (the validated
+dataclasses of each TOML section), :mod:`.schema` (:class:`System`), :mod:`.toml_io` (reading
+and writing TOML), :mod:`.physics` (star flux, NGS spot, background, aliasing, disturbance)
+and :mod:`.prepared` (the Rust kernel's preparation)."""
+
+from .prepared import Prepared, virtual_dm_layer
+from .schema import System
+from .sections import (
+    CENTROIDERS,
+    CONTROLLERS,
+    PARANAL_SKY_MAG,
+    RECONSTRUCTORS,
+    LoopConfig,
+    LowOrderWFS,
+    NgsSpot,
+    Reconstruction,
+)
+
+__all__ = ["CENTROIDERS", "CONTROLLERS", "PARANAL_SKY_MAG", "RECONSTRUCTORS", "LoopConfig", "LowOrderWFS", "NgsSpot",
+           "Prepared", "Reconstruction", "System", "virtual_dm_layer"]

@@ -1,0 +1,152 @@
+"""The physics of a system description that feeds the kernel: star flux, the NGS spot after LGS
+correction (seed §2.3), the sky + dark background, the aliasing floor of the slope noise, the
+per-axis disturbance PSDs, and the kernel's per-star arrays. Functions of a
+:class:`skycov.System` (the methods of the same names call them)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import photometry, psd
+from .._validate import bad
+from ..units import RAD_TO_ARCSEC, RAD_TO_MAS
+
+__all__ = ["aliasing_variance_rad2", "background_e_per_s", "disturbance", "spot_at", "spot_strehl_fwhm", "star_arrays",
+           "star_flux"]
+
+
+def spot_strehl_fwhm(spot, distance_arcsec, band: str, wavelength_m: float, core_fwhm_rad: float):
+    """(Strehl, core FWHM rad) arrays at the distances for one single band."""
+    d = np.asarray(distance_arcsec, dtype=float)
+    if spot.model == "ltao":
+        s2 = (spot.onaxis_residual_nm * 1e-9) ** 2 + (d / spot.iso_angle_arcsec) ** (5.0 / 3.0) * (
+            500e-9 / (2 * math.pi)) ** 2
+        return np.exp(-((2 * math.pi / wavelength_m) ** 2) * s2), np.full_like(d, core_fwhm_rad)
+    rows = sorted((r for r in spot.table if r["band"] == band), key=lambda r: r["distance_arcsec"])
+    if not rows:
+        raise bad("spot.table", f"band {band}", f"no rows for the sensed band {band}")
+    x = np.array([r["distance_arcsec"] for r in rows])
+    s = np.interp(d, x, [r["strehl"] for r in rows])
+    fw = np.interp(d, x, [r["fwhm_mas"] for r in rows]) / RAD_TO_MAS
+    return s, fw
+
+
+def star_flux(system, mags) -> np.ndarray:
+    """Photo-electrons per second over the pupil in the sensing band from ``mags``, a dict
+    {band: magnitude array}; raises ValueError naming a missing band or a NaN magnitude."""
+    w = system.lowfs
+    if w.band == photometry.WIDE_BAND:
+        missing = [b for b in photometry.WIDE_BAND_MEMBERS if b not in mags]
+        if missing:
+            raise ValueError(f"invalid star magnitudes: the wide band IK needs {', '.join(missing)} as well")
+        return photometry.photons_per_second({b: mags[b] for b in photometry.WIDE_BAND_MEMBERS}, "IK",
+                                             area_m2=system.collecting_area_m2, throughput=w.throughput, qe=w.qe,
+                                             airmass=system.airmass, mag_system=w.mag_system)
+    if w.band not in mags:
+        raise ValueError(f"invalid star magnitudes: the sensor works in {w.band}; give mag_{w.band}")
+    return photometry.photons_per_second(mags[w.band], w.band, area_m2=system.collecting_area_m2,
+                                         throughput=w.throughput[w.band], qe=w.qe[w.band], airmass=system.airmass,
+                                         mag_system=w.mag_system)
+
+
+def spot_at(system, distance_arcsec, mags=None):
+    """(Strehl, core FWHM rad, halo FWHM rad) arrays at off-axis distances. For the wide
+    band the three are photon-weighted over I–K with the star's colours (``mags``)."""
+    d = np.atleast_1d(np.asarray(distance_arcsec, dtype=float))
+    n = system.lowfs.n_subapertures
+    sub = system.subaperture_size_m()
+    bands = system.lowfs.sensed_bands
+    if len(bands) == 1:
+        weights = {bands[0]: np.ones_like(d)}
+    else:
+        w = system.lowfs
+        weights = {b: photometry.photons_per_second(mags[b], b, area_m2=1.0, throughput=w.throughput[b],
+                                                    qe=w.qe[b], airmass=system.airmass, mag_system=w.mag_system)
+                   for b in bands}
+    total = sum(weights.values())
+    s_acc = np.zeros_like(d)
+    core_acc = np.zeros_like(d)
+    halo_acc = np.zeros_like(d)
+    for b in bands:
+        lam = photometry.band_wavelength_m(b)
+        core = lam / sub
+        s, c = system.spot.strehl_fwhm(d, b, lam, core)
+        halo = system.atmosphere.seeing_arcsec(lam) / RAD_TO_ARCSEC
+        # a seeing halo can never be narrower than the sub-aperture's diffraction
+        halo = max(halo, core) if n > 1 else halo
+        s_acc += weights[b] * s
+        core_acc += weights[b] * c
+        halo_acc += weights[b] * halo
+    return s_acc / total, core_acc / total, halo_acc / total
+
+
+def background_e_per_s(system, n_valid: int) -> float:
+    """Sky + dark photo-electrons per pixel per second."""
+    w = system.lowfs
+    pix = w.pixel_scale_mas / 1e3
+    area = system.collecting_area_m2 / n_valid
+    sky = sum(photometry.sky_photons_per_second(w.sky_mag_per_arcsec2[b], b, pixel_area_arcsec2=pix * pix,
+                                                 area_m2=area, throughput=w.throughput[b], qe=w.qe[b])
+              for b in w.sensed_bands)
+    return float(sky) + w.dark_e_per_s
+
+
+def aliasing_variance_rad2(system) -> float:
+    """High-flux floor of the slope noise: per-axis variance (rad²) of a sub-aperture's
+    average slope due to the turbulence the LTAO loop leaves uncorrected — spatial
+    frequencies outside the DM's square |fx|, |fy| ≤ f_c = 1/(2·pitch) [the fitting-error
+    spectrum; Rigaut, Véran & Lai 1998]:
+    σ² = ∫∫_{max(|fx|,|fy|) > f_c} (2π fx)² W_OPD(f) sinc²(fx d) sinc²(fy d) d²f,
+    W_OPD = (λ0/2π)² W_φ(λ0) the OPD spectrum, sinc(u) = sin(πu)/(πu), d the sub-aperture.
+    Log-polar quadrature; where sinc² oscillates faster than the grid (|u| > 8) it is
+    replaced by its mean 1/(2π²u²)."""
+    d = system.subaperture_size_m()
+    fc = 1.0 / (2.0 * system.dm_pitch_m)
+    f = np.geomspace(fc, 2000.0 * fc, 1200)
+    th = (np.arange(720) + 0.5) * (2 * math.pi / 720)
+    fx = f[:, None] * np.cos(th)[None, :]
+    fy = f[:, None] * np.sin(th)[None, :]
+    outside = np.maximum(np.abs(fx), np.abs(fy)) > fc
+
+    def sinc2(u):
+        u = np.abs(u)
+        return np.where(u < 8.0, np.sinc(u) ** 2, 1.0 / (2 * math.pi**2 * np.maximum(u, 1e-300) ** 2))
+
+    w_opd = system.atmosphere.phase_psd(f) * (500e-9 / (2 * math.pi)) ** 2
+    integrand = (2 * math.pi * fx) ** 2 * w_opd[:, None] * sinc2(fx * d) * sinc2(fy * d) * outside
+    ring = integrand.sum(axis=1) * (2 * math.pi / th.size)  # ∫ dθ
+    return float(np.trapezoid(ring * f, f))  # ∫ f df
+
+# -- Rust preparation ----------------------------------------------------------------------
+
+
+def disturbance(system, f_hz):
+    """Per-axis disturbance PSDs (mas²/Hz) at ``f_hz``: {"x"/"y": (atmosphere, wind shake,
+    vibrations)}."""
+    tip, tilt = psd.turbulence_tilt(system.atmosphere, system.telescope, f_hz)
+    if system.loop.windshake:
+        wx, wy = psd.windshake_elt(f_hz, rms_mas=system.loop.windshake_rms_mas)
+    else:
+        wx = wy = np.zeros_like(f_hz)
+    vx, vy = np.zeros_like(f_hz), np.zeros_like(f_hz)
+    for v in system.loop.vibrations:
+        p = psd.vibration(f_hz, v["f0_hz"], v["rms_mas"], v["damping"])
+        if v["axis"] in ("x", "both"):
+            vx = vx + p
+        if v["axis"] in ("y", "both"):
+            vy = vy + p
+    return {"x": (tip, wx, vx), "y": (tilt, wy, vy)}
+
+
+def star_arrays(system, x_arcsec, y_arcsec, flux, mags) -> tuple[np.ndarray, ...]:
+    """The kernel's per-star arrays (x rad, y rad, e⁻/s over the pupil, Strehl, core FWHM rad,
+    halo FWHM rad) for stars at (x, y) arcsec with ``flux`` e⁻/s and magnitudes ``mags`` (the
+    wide band weights its spot with them): the one builder used by the coverage, the asterism
+    evaluation and the studies."""
+    x = np.asarray(x_arcsec, dtype=float)
+    y = np.asarray(y_arcsec, dtype=float)
+    flux = np.asarray(flux, dtype=float) * np.ones(x.size)
+    s, c, h = spot_at(system, np.hypot(x, y), mags)
+    return tuple(np.ascontiguousarray(v, dtype=float) for v in (x / RAD_TO_ARCSEC, y / RAD_TO_ARCSEC, flux, s, c, h))

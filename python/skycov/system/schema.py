@@ -1,0 +1,164 @@
+"""The system description an asterism evaluation needs (seed §2–5): telescope, atmosphere,
+low-order WFS, the NGS spot after LGS correction, the tip/tilt loop and the reconstructor.
+
+    import skycov
+    system = skycov.System.harmoni_ltao()
+    system.to_toml("harmoni.toml"); skycov.System.from_toml("harmoni.toml")
+
+Every value of :meth:`System.harmoni_ltao` is sourced in ``docs/system.md``; where no public
+number exists the preset says so and gives the value chosen. Construction validates every
+field and names the TOML key of a bad one. The Rust-side preparation (covariance table,
+controller tables per axis, noise model) is built once, lazily, by :meth:`System.prepared`.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from .. import photometry
+from .._validate import bad, number
+from ..atmosphere import Atmosphere
+from ..telescope import Telescope
+from ..wfs import slope_matrix
+from . import physics, toml_io
+from .prepared import Prepared
+from .sections import LoopConfig, LowOrderWFS, NgsSpot, Reconstruction
+
+
+class System:
+    """Everything an asterism evaluation needs; validated on construction.
+
+    Parameters: ``telescope`` (:class:`Telescope`), ``atmosphere`` (:class:`Atmosphere`, its
+    zenith angle sets the airmass), ``lowfs`` (:class:`LowOrderWFS`), ``spot``
+    (:class:`NgsSpot`), ``loop`` (:class:`LoopConfig`), ``reconstruction``
+    (:class:`Reconstruction`), ``field_radius_arcsec`` (technical field: stars beyond it are
+    refused), ``dm_pitch_m`` (LTAO DM actuator pitch on the pupil: frequencies above 1/(2·pitch)
+    are uncorrected and alias into the slopes — the high-flux noise floor), ``name``.
+    """
+
+    def __init__(self, telescope: Telescope | None = None, atmosphere: Atmosphere | None = None,
+                 lowfs: LowOrderWFS | None = None, spot: NgsSpot | None = None, loop: LoopConfig | None = None,
+                 reconstruction: Reconstruction | None = None, field_radius_arcsec: float = 60.0,
+                 dm_pitch_m: float = 0.5, name: str = "custom"):
+        self.telescope = telescope or Telescope.elt()
+        self.atmosphere = atmosphere or Atmosphere.eso_median()
+        self.lowfs = lowfs or LowOrderWFS()
+        self.spot = spot or NgsSpot()
+        self.loop = loop or LoopConfig()
+        self.reconstruction = reconstruction or Reconstruction()
+        self.field_radius_arcsec = number("field_radius_arcsec", field_radius_arcsec, lo=0.0, lo_open=True)
+        self.dm_pitch_m = number("dm_pitch_m", dm_pitch_m, lo=0.0, lo_open=True)
+        self.name = str(name)
+        self.lowfs.validate()
+        self.spot.validate()
+        self.loop.validate()
+        self.reconstruction.validate()
+        if self.spot.model == "table":
+            for b in self.lowfs.sensed_bands:
+                if not any(r["band"] == b for r in self.spot.table):
+                    raise bad("spot.table", f"band {b}", f"give rows for the sensed band {b}")
+        self._prepared = None
+
+    # -- presets and files ---------------------------------------------------------------------
+    @classmethod
+    def harmoni_ltao(cls, **overrides) -> System:
+        """HARMONI LTAO at the ELT (sources and assumptions: docs/system.md). ``overrides``
+        replace top-level arguments (e.g. ``atmosphere=Atmosphere.eso_median(L0_m=50)``)."""
+        kw = dict(
+            telescope=Telescope.elt(),
+            atmosphere=Atmosphere.eso_median(L0_m=25.0),
+            lowfs=LowOrderWFS(),
+            spot=NgsSpot(),
+            loop=LoopConfig(),
+            reconstruction=Reconstruction(),
+            field_radius_arcsec=60.0,
+            dm_pitch_m=0.5,
+            name="harmoni_ltao",
+        )
+        kw.update(overrides)
+        return cls(**kw)
+
+    def to_toml(self, path: str | Path | None = None) -> str:
+        """TOML text (written to ``path`` when given) that :meth:`from_toml` reads back."""
+        return toml_io.write(self, path)
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> System:
+        """Read a system written by :meth:`to_toml` (or by hand: missing sections take the
+        defaults of :meth:`harmoni_ltao`)."""
+        return cls(**toml_io.read(path))
+
+    @classmethod
+    def from_dict(cls, doc: dict) -> System:
+        """A system from a parsed TOML document (the layout of :meth:`to_toml`)."""
+        return cls(**toml_io.arguments(doc))
+
+    # -- derived quantities --------------------------------------------------------------------
+    @property
+    def collecting_area_m2(self) -> float:
+        d, e = self.telescope.diameter_m, self.telescope.obstruction
+        return math.pi / 4 * d * d * (1 - e * e)
+
+    @property
+    def airmass(self) -> float:
+        return 1.0 / math.cos(math.radians(self.atmosphere.zenith_deg))
+
+    @property
+    def wavelength_m(self) -> float:
+        return photometry.band_wavelength_m(self.lowfs.band)
+
+    def sensor_geometry(self) -> tuple[int, np.ndarray]:
+        """(number of valid sub-apertures, (D_uᵀD_u)⁻¹ of the tip/tilt columns)."""
+        d = slope_matrix(self.telescope, self.lowfs.n_subapertures, (2, 3), self.lowfs.fill_threshold)
+        return d.shape[0] // 2, np.linalg.inv(d.T @ d)
+
+    def subaperture_size_m(self) -> float:
+        return self.telescope.diameter_m / self.lowfs.n_subapertures
+
+    def star_flux(self, mags) -> np.ndarray:
+        """Photo-electrons per second over the pupil in the sensing band from ``mags``, a dict
+        {band: magnitude array}; raises ValueError naming a missing band or a NaN magnitude."""
+        return physics.star_flux(self, mags)
+
+    def spot_at(self, distance_arcsec, mags=None):
+        """(Strehl, core FWHM rad, halo FWHM rad) arrays at off-axis distances. For the wide
+        band the three are photon-weighted over I–K with the star's colours (``mags``)."""
+        return physics.spot_at(self, distance_arcsec, mags)
+
+    def background_e_per_s(self, n_valid: int) -> float:
+        """Sky + dark photo-electrons per pixel per second."""
+        return physics.background_e_per_s(self, n_valid)
+
+    def aliasing_variance_rad2(self) -> float:
+        """High-flux floor of the slope noise: per-axis variance (rad²) of a sub-aperture's
+        average slope from the turbulence the LTAO DM leaves uncorrected (skycov.system.physics)."""
+        return physics.aliasing_variance_rad2(self)
+
+    # -- Rust preparation ----------------------------------------------------------------------
+    def disturbance(self, f_hz):
+        """Per-axis disturbance PSDs (mas²/Hz) at ``f_hz``: {"x"/"y": (atmosphere, wind shake,
+        vibrations)}."""
+        return physics.disturbance(self, f_hz)
+
+    def prepared(self):
+        """The Rust kernel's prepared system (built once: ~ seconds)."""
+        if self._prepared is None:
+            self._prepared = Prepared(self)
+        return self._prepared
+
+    def __getstate__(self):
+        # the Rust preparation is rebuilt where the system is unpickled (Dask workers)
+        state = dict(self.__dict__)
+        state["_prepared"] = None
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+
+    def __repr__(self) -> str:
+        w = self.lowfs
+        return (f"System({self.name!r}: {self.telescope!r}, {self.atmosphere.name}, {w.n_subapertures}x"
+                f"{w.n_subapertures} SH in {w.band}, {self.loop.controller}, {self.reconstruction.kind})")

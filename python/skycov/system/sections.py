@@ -1,0 +1,261 @@
+"""The sections of a system description (seed §2–5), validated, each naming the TOML key of a bad
+value: the low-order WFS, the NGS spot after LGS correction, the tip/tilt loop and the
+tomographic reconstruction. Every default is sourced in ``docs/system.md``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import control, photometry
+from .._validate import bad, boolean, number, number_list, pair, table, table_list
+from . import physics
+
+# Dark-sky surface brightness at Paranal, mag/arcsec² (Vega), zenith, new moon: V, R, I from
+# Patat 2008 (A&A 481, 575, Table 2: 21.6, 20.9, 19.7); J, H, Ks from Cuby et al. 2000 (ISAAC
+# commissioning, Messenger 101: 16.5, 14.4, 13.0). Used for Armazones too; approximate.
+PARANAL_SKY_MAG = {"V": 21.6, "R": 20.9, "I": 19.7, "J": 16.5, "H": 14.4, "K": 13.0}
+
+CONTROLLERS = ("lqg_ar2", "lqg_ar1", "integrator", "di_lead", "double_stage", "cascaded_1", "cascaded_2",
+               "cascaded_3")
+RECONSTRUCTORS = ("mmse", "glao", "virtual_dm")
+CENTROIDERS = ("cog", "quad_cell")
+
+
+def band_table(key: str, value, bands) -> dict[str, float]:
+    """A per-band value: a number (all bands) or a {band: number} table."""
+    if isinstance(value, dict):
+        out = {}
+        for b, v in value.items():
+            name = photometry.band_name(b)
+            out[name] = number(f"{key}.{b}", v, lo=0.0, lo_open=True, hi=1.0)
+        missing = [b for b in bands if b not in out]
+        if missing:
+            raise bad(key, value, f"give a value for the sensed band(s) {', '.join(missing)}")
+        return out
+    v = number(key, value, lo=0.0, lo_open=True, hi=1.0)
+    return {b: v for b in photometry.BANDS}
+
+
+@dataclass
+class LowOrderWFS:
+    """Low-order (tip/tilt) Shack-Hartmann sensor of the NGS loop.
+
+    ``band``: V, R, I, J, H, K or "IK" (I to K summed with the star's colours);
+    ``n_subapertures``: N for N×N lenslets (1: full-aperture tilt sensor);
+    ``pixel_scale_mas``, ``window_px`` (CoG window, pixels per side), ``centroider``
+    ("cog" or "quad_cell"); detector ``read_noise_e`` (e⁻ rms/pixel/frame),
+    ``dark_e_per_s`` (per pixel), ``excess_noise`` (F, ≥ 1), ``qe`` and ``throughput`` (a number
+    or a per-band table, telescope + instrument); ``sky_mag_per_arcsec2`` per band;
+    ``frame_rates_hz`` the candidate rates; ``delay_frames`` the total loop delay;
+    ``snr_min`` the SNR below which a star is unusable; ``mag_system`` "vega" or "ab" for the
+    stars' magnitudes.
+    """
+
+    band: str = "H"
+    n_subapertures: int = 1
+    pixel_scale_mas: float = 5.0
+    window_px: int = 6
+    centroider: str = "cog"
+    read_noise_e: float = 1.0
+    dark_e_per_s: float = 30.0
+    excess_noise: float = 1.3
+    qe: float | dict = 0.8
+    throughput: float | dict = 0.3
+    sky_mag_per_arcsec2: dict = field(default_factory=lambda: dict(PARANAL_SKY_MAG))
+    frame_rates_hz: tuple = (50.0, 100.0, 150.0, 200.0, 300.0, 400.0, 500.0, 800.0)
+    delay_frames: float = 2.0
+    snr_min: float = 3.0
+    fill_threshold: float = 0.5
+    mag_system: str = "vega"
+
+    def validate(self, prefix: str = "lowfs") -> None:
+        try:
+            self.band = photometry.band_name(self.band)
+        except ValueError:
+            raise bad(f"{prefix}.band", self.band, "one of V, R, I, J, H, K, Ks, IK") from None
+        self.n_subapertures = number(f"{prefix}.n_subapertures", self.n_subapertures, lo=1, integer=True)
+        self.pixel_scale_mas = number(f"{prefix}.pixel_scale_mas", self.pixel_scale_mas, lo=0.0, lo_open=True)
+        self.window_px = number(f"{prefix}.window_px", self.window_px, lo=2, integer=True)
+        if self.centroider not in CENTROIDERS:
+            raise bad(f"{prefix}.centroider", self.centroider, "'cog' (windowed centre of gravity) or 'quad_cell'")
+        self.read_noise_e = number(f"{prefix}.read_noise_e", self.read_noise_e, lo=0.0)
+        self.dark_e_per_s = number(f"{prefix}.dark_e_per_s", self.dark_e_per_s, lo=0.0)
+        self.excess_noise = number(f"{prefix}.excess_noise", self.excess_noise, lo=1.0)
+        bands = self.sensed_bands
+        self.qe = band_table(f"{prefix}.qe", self.qe, bands)
+        self.throughput = band_table(f"{prefix}.throughput", self.throughput, bands)
+        table(f"{prefix}.sky_mag_per_arcsec2", self.sky_mag_per_arcsec2, "a {band: mag/arcsec²} table")
+        sky = {}
+        for b, v in self.sky_mag_per_arcsec2.items():
+            sky[photometry.band_name(b)] = number(f"{prefix}.sky_mag_per_arcsec2.{b}", v)
+        missing = [b for b in bands if b not in sky]
+        if missing:
+            raise bad(f"{prefix}.sky_mag_per_arcsec2", self.sky_mag_per_arcsec2,
+                       f"give the sky brightness of the sensed band(s) {', '.join(missing)}")
+        self.sky_mag_per_arcsec2 = sky
+        allowed_rates = "a non-empty, strictly increasing list of rates > 0 Hz"
+        rates = np.array(number_list(f"{prefix}.frame_rates_hz", self.frame_rates_hz), dtype=float)
+        if rates.size == 0 or np.any(rates <= 0) or np.any(np.diff(rates) <= 0):
+            raise bad(f"{prefix}.frame_rates_hz", rates.tolist(), allowed_rates)
+        self.frame_rates_hz = tuple(float(r) for r in rates)
+        self.delay_frames = number(f"{prefix}.delay_frames", self.delay_frames, lo=1.0)
+        self.snr_min = number(f"{prefix}.snr_min", self.snr_min, lo=0.0)
+        self.fill_threshold = number(f"{prefix}.fill_threshold", self.fill_threshold, lo=0.0, lo_open=True, hi=1.0)
+        if str(self.mag_system).lower() not in photometry.MAG_SYSTEMS:
+            raise bad(f"{prefix}.mag_system", self.mag_system, "'vega' or 'ab'")
+        self.mag_system = str(self.mag_system).lower()
+
+    @property
+    def sensed_bands(self) -> tuple[str, ...]:
+        return photometry.WIDE_BAND_MEMBERS if self.band == photometry.WIDE_BAND else (self.band,)
+
+
+@dataclass
+class NgsSpot:
+    """The NGS image after LGS correction (seed §2.3): Strehl and FWHM versus off-axis distance
+    and wavelength.
+
+    ``model="ltao"`` (default): residual wavefront σ²(θ) = σ0² + (θ/θ_iso)^{5/3} (λ0/2π)², λ0 =
+    500 nm — an on-axis LTAO residual ``onaxis_residual_nm`` plus an anisoplanatic growth with
+    the effective isoplanatic angle ``iso_angle_arcsec`` of the LTAO correction — giving
+    S = exp(−(2π σ/λ)²) (extended Maréchal); the core FWHM is the sub-aperture's diffraction
+    λ/d, the halo FWHM the seeing at λ (von Kármán). ``model="table"``: ``table`` lists rows
+    {distance_arcsec, band, strehl, fwhm_mas} (FWHM of the core), interpolated linearly in
+    distance (clamped at the ends).
+    """
+
+    model: str = "ltao"
+    onaxis_residual_nm: float = 250.0
+    iso_angle_arcsec: float = 15.0
+    table: list = field(default_factory=list)
+
+    def validate(self, prefix: str = "spot") -> None:
+        if self.model not in ("ltao", "table"):
+            raise bad(f"{prefix}.model", self.model, "'ltao' (parametric) or 'table'")
+        self.onaxis_residual_nm = number(f"{prefix}.onaxis_residual_nm", self.onaxis_residual_nm, lo=0.0)
+        self.iso_angle_arcsec = number(f"{prefix}.iso_angle_arcsec", self.iso_angle_arcsec, lo=0.0, lo_open=True)
+        if self.model == "table":
+            if not self.table:
+                raise bad(f"{prefix}.table", self.table, "rows {distance_arcsec, band, strehl, fwhm_mas}")
+            rows = []
+            for i, row in enumerate(table_list(f"{prefix}.table", self.table,
+                                               "{distance_arcsec, band, strehl, fwhm_mas}")):
+                k = f"{prefix}.table[{i}]"
+                try:
+                    rows.append({
+                        "distance_arcsec": number(f"{k}.distance_arcsec", row["distance_arcsec"], lo=0.0),
+                        "band": photometry.band_name(row["band"]),
+                        "strehl": number(f"{k}.strehl", row["strehl"], lo=0.0, hi=1.0),
+                        "fwhm_mas": number(f"{k}.fwhm_mas", row["fwhm_mas"], lo=0.0, lo_open=True),
+                    })
+                except KeyError as exc:
+                    raise bad(k, row, f"missing key {exc}") from None
+            self.table = rows
+
+    def strehl_fwhm(self, distance_arcsec, band: str, wavelength_m: float, core_fwhm_rad: float):
+        """(Strehl, core FWHM rad) arrays at the distances for one single band (skycov.system.physics)."""
+        return physics.spot_strehl_fwhm(self, distance_arcsec, band, wavelength_m, core_fwhm_rad)
+
+
+@dataclass
+class LoopConfig:
+    """Tip/tilt loop: ``controller`` ("lqg_ar2" as in seed §5, "lqg_ar1", "integrator",
+    "di_lead" — the optimised double integrator + lead —, "double_stage" — ESO's, gains
+    tuned —, "cascaded_1/2/3" — the seed §3.5 handover variants with weight
+    ``handover_gamma``, instrument controller the lead (1) or an integrator (2, 3) as in the
+    seed's Fig. 9; these are tuned at every table node: seconds to a minute per axis), ELT
+    M4/M5 dynamics with the low-pass split (``mirrors="elt"``) or the plain discrete loop
+    ("none"), the wind shake (public ELT PSD, optionally rescaled to ``windshake_rms_mas`` on
+    its larger axis), damped ``vibrations`` [{axis: "x"|"y"|"both", f0_hz, rms_mas, damping}],
+    margins, and the controller tables' noise grid (per-frame variance of the reconstructed
+    tilt, mas²)."""
+
+    controller: str = "lqg_ar2"
+    handover_gamma: float = 0.5
+    mirrors: str = "elt"
+    low_pass_hz: float = 10.0
+    windshake: bool = True
+    windshake_rms_mas: float | None = None
+    vibrations: list = field(default_factory=list)
+    min_gain_margin_db: float = 6.0
+    min_phase_margin_deg: float = 30.0
+    noise_var_range_mas2: tuple = (1e-4, 1e5)
+    n_noise: int = 64
+
+    def validate(self, prefix: str = "loop") -> None:
+        if self.controller not in CONTROLLERS:
+            raise bad(f"{prefix}.controller", self.controller, ", ".join(CONTROLLERS))
+        if self.mirrors not in ("elt", "none"):
+            raise bad(f"{prefix}.mirrors", self.mirrors, "'elt' (M4/M5 with low-pass split) or 'none'")
+        two_mirrors = self.controller == "double_stage" or self.controller.startswith("cascaded")
+        if two_mirrors and self.mirrors == "none":
+            raise bad(f"{prefix}.mirrors", self.mirrors,
+                       f"the {self.controller} controller drives M4 and M5: use 'elt'")
+        self.handover_gamma = number(f"{prefix}.handover_gamma", self.handover_gamma, lo=0.0, hi=1.0)
+        self.low_pass_hz = number(f"{prefix}.low_pass_hz", self.low_pass_hz, lo=0.0, lo_open=True)
+        self.windshake = boolean(f"{prefix}.windshake", self.windshake)
+        if self.windshake_rms_mas is not None:
+            self.windshake_rms_mas = number(f"{prefix}.windshake_rms_mas", self.windshake_rms_mas, lo=0.0)
+        vib = []
+        for i, v in enumerate(table_list(f"{prefix}.vibrations", self.vibrations,
+                                         "{axis, f0_hz, rms_mas, damping}")):
+            k = f"{prefix}.vibrations[{i}]"
+            axis = v.get("axis", "both")
+            if axis not in ("x", "y", "both"):
+                raise bad(f"{k}.axis", axis, "'x', 'y' or 'both'")
+            vib.append({"axis": axis, "f0_hz": number(f"{k}.f0_hz", v.get("f0_hz"), lo=0.0, lo_open=True),
+                        "rms_mas": number(f"{k}.rms_mas", v.get("rms_mas"), lo=0.0),
+                        "damping": number(f"{k}.damping", v.get("damping", 0.05), lo=0.0, lo_open=True)})
+        self.vibrations = vib
+        self.min_gain_margin_db = number(f"{prefix}.min_gain_margin_db", self.min_gain_margin_db)
+        self.min_phase_margin_deg = number(f"{prefix}.min_phase_margin_deg", self.min_phase_margin_deg)
+        key = f"{prefix}.noise_var_range_mas2"
+        lo, hi = pair(key, self.noise_var_range_mas2, "(low, high) per-frame noise variances in mas², 0 < low < high")
+        lo, hi = (number(key, v, lo=0.0, lo_open=True) for v in (lo, hi))
+        if hi <= lo:
+            raise bad(f"{prefix}.noise_var_range_mas2", self.noise_var_range_mas2, "(low, high) with high > low")
+        self.noise_var_range_mas2 = (lo, hi)
+        self.n_noise = number(f"{prefix}.n_noise", self.n_noise, lo=2, integer=True)
+
+    def mirror_model(self):
+        return None if self.mirrors == "none" else control.EltM4M5(low_pass_hz=self.low_pass_hz)
+
+
+@dataclass
+class Reconstruction:
+    """Tomographic tilt estimate (seed §4.2): ``kind`` "mmse" (spatio-angular, default),
+    "glao" (average of the stars' tilts) or "virtual_dm" (two-layer noise-weighted least
+    squares, the upper layer at ``vdm_altitude_m`` above the site, default the profile's
+    turbulence-weighted mean height h̄ = (Σ w h^{5/3})^{3/5}; the reconstructor places it at
+    the range h/cos z along the line of sight). ``n_modes``: the estimator models Noll modes 2 … n_modes at every star
+    (3: tip and tilt; more for N×N sensors, seed Fig. 8): each star's least-squares modal
+    estimate when its sensor resolves them, its slopes otherwise (a 1×1 sensor and coma).
+
+    ``prediction`` (MMSE only): estimate the science tilt at the loop's horizon instead of now
+    [seed §4.2, "adjusting the angles over which the correlations are computed"; Correia et
+    al. 2015]: the science–star covariances use the frozen-flow displacements h_l θ + v_l τ
+    per layer, τ the chosen controller's loop horizon (the pure delay best fitting its
+    correction; 1/g frames for an integrator of gain g). Every budget, predicting or not,
+    assesses its tomography at that horizon (docs/system.md §Loop horizon), so the
+    prediction's gain is the MMSE's own.
+    """
+
+    kind: str = "mmse"
+    vdm_altitude_m: float | None = None
+    n_modes: int = 3
+    prediction: bool = False
+
+    def validate(self, prefix: str = "reconstruction") -> None:
+        if self.kind not in RECONSTRUCTORS:
+            raise bad(f"{prefix}.kind", self.kind, ", ".join(RECONSTRUCTORS))
+        if self.vdm_altitude_m is not None:
+            self.vdm_altitude_m = number(f"{prefix}.vdm_altitude_m", self.vdm_altitude_m, lo=0.0)
+        self.n_modes = number(f"{prefix}.n_modes", self.n_modes, lo=3, integer=True)
+        if self.n_modes > 66:
+            raise bad(f"{prefix}.n_modes", self.n_modes, "at most 66 (radial order 10)")
+        self.prediction = boolean(f"{prefix}.prediction", self.prediction)
+        if self.prediction and self.kind != "mmse":
+            raise bad(f"{prefix}.prediction", self.prediction,
+                       f"false with kind = {self.kind!r}: temporal prediction needs the MMSE reconstructor")
