@@ -20,7 +20,7 @@ import numpy as np
 import pyarrow as pa
 
 import skycov
-from skycov.asterism import _kernel_stars, _stars_from
+from skycov.asterism import kernel_stars, stars_from
 
 
 def batch_rate(system, mags_range, n_ast=30000, seed=0):
@@ -29,8 +29,8 @@ def batch_rate(system, mags_range, n_ast=30000, seed=0):
     r = 60 * np.sqrt(rng.uniform(0, 1, n))
     th = rng.uniform(0, 2 * np.pi, n)
     tbl = pa.table({"x_arcsec": r * np.cos(th), "y_arcsec": r * np.sin(th), "mag_H": rng.uniform(*mags_range, n)})
-    x, y, m = _stars_from(tbl)
-    arrays = _kernel_stars(system, x, y, m)
+    x, y, m = stars_from(tbl)
+    arrays = kernel_stars(system, x, y, m)
     off = np.arange(0, n + 1, 3, dtype=np.int64)
     idx = np.arange(n, dtype=np.int64)
     core = system.prepared().core

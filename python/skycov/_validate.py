@@ -15,32 +15,35 @@ import numpy as np
 
 def bad(key: str, value, allowed: str) -> ValueError:
     """The ValueError naming the key, the value given and what is allowed."""
+    if isinstance(value, np.generic):  # show 1.5, not np.float64(1.5)
+        value = value.item()
     return ValueError(f"invalid {key} = {value!r}: {allowed}")
 
 
-def number(key: str, value, *, lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
+def number(key: str, value, *, lo=None, hi=None, lo_open=False, hi_open=False, integer=False, unit: str = ""):
     """A finite number (a bool is not one), optionally in [lo, hi] (open ends with ``lo_open`` /
-    ``hi_open``) and whole (returned as int)."""
+    ``hi_open``) and whole (returned as int); ``unit`` is named in the message."""
+    u = f" {unit}" if unit else ""
     if isinstance(value, bool):
         raise bad(key, value, "a number")
     try:
         v = float(value)
     except (TypeError, ValueError):
-        raise bad(key, value, "a number") from None
+        raise bad(key, value, f"a number{u}") from None
     if not math.isfinite(v):
-        raise bad(key, value, "a finite number")
+        raise bad(key, value, f"a finite number{u}")
     if integer and not v.is_integer():
         raise bad(key, value, "a whole number")
     if lo is not None and (v < lo or (lo_open and v == lo)):
-        raise bad(key, value, f"must be {'>' if lo_open else '≥'} {lo}")
+        raise bad(key, value, f"must be {'>' if lo_open else '≥'} {lo}{u}")
     if hi is not None and (v > hi or (hi_open and v == hi)):
-        raise bad(key, value, f"must be {'<' if hi_open else '≤'} {hi}")
+        raise bad(key, value, f"must be {'<' if hi_open else '≤'} {hi}{u}")
     return int(v) if integer else v
 
 
-def positive(key: str, value) -> float:
+def positive(key: str, value, unit: str = "") -> float:
     """A finite number > 0."""
-    return number(key, value, lo=0.0, lo_open=True)
+    return number(key, value, lo=0.0, lo_open=True, unit=unit)
 
 
 def scalar(key: str, value) -> float:

@@ -22,6 +22,7 @@ import numpy as np
 import pyarrow as pa
 
 from . import photometry
+from ._validate import pair
 from .control import _controller_from_spec
 from .system.physics import star_arrays
 from .units import RAD_TO_ARCSEC
@@ -67,7 +68,7 @@ class AsterismResult:
         return f"jitter {self.jitter_mas:.2f} mas (x {self.jitter_x_mas:.2f}, y {self.jitter_y_mas:.2f}); {state}; {t}"
 
 
-def _stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
+def stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
     """(x, y, {band: mags}) from a list of (x, y, {band: mag}), a pyarrow Table or an astropy
     Table with columns x_arcsec, y_arcsec, mag_<band>."""
     if isinstance(stars, pa.Table) or hasattr(stars, "colnames"):
@@ -105,7 +106,7 @@ def _stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
     return np.array(xs), np.array(ys), mags
 
 
-def _kernel_stars(system, x, y, mags):
+def kernel_stars(system, x, y, mags):
     """Arrays for the kernel (radians, e⁻/s, spot), with the checks that must never reach it."""
     n = x.size
     if n == 0:
@@ -143,13 +144,7 @@ def _check_duplicates(x, y, idx, where="stars"):
 
 
 def _science(science) -> tuple[float, float]:
-    try:
-        sx, sy = (float(v) for v in science)
-    except (TypeError, ValueError):
-        raise ValueError(f"invalid science = {science!r}: an (x, y) direction in arcsec") from None
-    if not (math.isfinite(sx) and math.isfinite(sy)):
-        raise ValueError(f"invalid science = {science!r}: finite arcsec")
-    return sx, sy
+    return pair("science", science, "an (x, y) direction in finite arcsec")
 
 
 def _controller(prep, axis: int, node: int):
@@ -164,9 +159,9 @@ def evaluate_asterism(system, stars, science=(0.0, 0.0)):
     a sensed band, outside the technical field or at the same position raise ValueError; stars
     below the SNR threshold are reported unusable and left out."""
     prep = system.prepared()
-    x, y, mags = _stars_from(stars)
+    x, y, mags = stars_from(stars)
     _check_duplicates(x, y, np.arange(x.size))
-    arrays = _kernel_stars(system, x, y, mags)
+    arrays = kernel_stars(system, x, y, mags)
     sci = np.asarray(science, dtype=float) if not isinstance(science, str) else None
     if sci is not None and sci.ndim == 2:
         return [_evaluate_one(prep, x, y, arrays, d) for d in sci]
@@ -200,8 +195,8 @@ def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], s
     jitter_x_mas, jitter_y_mas, var_<term> (mean of the axes, mas²) and var_<term>_x/_y,
     frame_rate_hz, horizon_ms_x/_y (the loop horizon of each axis's controller)."""
     prep = system.prepared()
-    x, y, mags = _stars_from(star_table)
-    arrays = _kernel_stars(system, x, y, mags)
+    x, y, mags = stars_from(star_table)
+    arrays = kernel_stars(system, x, y, mags)
     offsets = [0]
     indices = []
     for a, ast in enumerate(asterisms):

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from . import photometry
+from ._validate import bad, pair
 
 PRESETS = {
     "2mass": {"ra": ("ra", "RAJ2000", "RA"), "dec": ("dec", "DEJ2000", "DEC"),
@@ -205,9 +206,9 @@ class Catalogue:
         """(x_arcsec, y_arcsec, {band: mags}) of the stars within ``radius_arcsec`` of the
         pointing (lon, lat deg), gnomonic projection: x towards increasing longitude, y towards
         the pole."""
-        lon0, lat0 = (math.radians(float(v)) for v in pointing)
-        if not (math.isfinite(lon0) and math.isfinite(lat0) and abs(lat0) <= math.pi / 2):
-            raise ValueError(f"invalid pointing = {pointing!r}: (lon, lat) in degrees")
+        lon0, lat0 = (math.radians(v) for v in pair("pointing", pointing, "(lon, lat) in degrees"))
+        if abs(lat0) > math.pi / 2:
+            raise bad("pointing", pointing, "(lon, lat) in degrees, |lat| ≤ 90")
         lo, la = np.radians(self.lon_deg), np.radians(self.lat_deg)
         cosc = np.sin(lat0) * np.sin(la) + np.cos(lat0) * np.cos(la) * np.cos(lo - lon0)
         front = cosc > 0

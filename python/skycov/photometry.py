@@ -34,6 +34,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from ._data import data_path, read_table
+from ._validate import number, positive
 
 BANDS = ("V", "R", "I", "J", "H", "K")
 WIDE_BAND = "IK"
@@ -150,13 +151,7 @@ def _quantity_value(name: str, value, unit: str, what: str) -> float:
             value = value.to_value(u.Unit(unit))
         except u.UnitConversionError:
             raise ValueError(f"invalid {name} = {value!r}: expected {what}") from None
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"invalid {name} = {value!r}: expected a number ({unit}) or an astropy Quantity") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"invalid {name} = {v!r}: must be finite and > 0 ({unit})")
-    return v
+    return positive(name, value, unit=f"({unit}, or an astropy Quantity)")
 
 
 def _per_band(name: str, value, band: str):
@@ -171,23 +166,11 @@ def _per_band(name: str, value, band: str):
 
 
 def _fraction(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"invalid {name} = {value!r}: expected a number in (0, 1]") from None
-    if not (0.0 < v <= 1.0):
-        raise ValueError(f"invalid {name} = {v!r}: must be in (0, 1]")
-    return v
+    return number(name, value, lo=0.0, lo_open=True, hi=1.0)
 
 
 def _airmass(value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"invalid airmass = {value!r}: expected a number ≥ 1") from None
-    if not (math.isfinite(v) and v >= 1.0):
-        raise ValueError(f"invalid airmass = {v!r}: must be finite and ≥ 1 (1 = zenith)")
-    return v
+    return number("airmass", value, lo=1.0, unit="(1 = zenith)")
 
 
 def _extinction_of(value, band: str) -> float:
@@ -195,13 +178,7 @@ def _extinction_of(value, band: str) -> float:
     value = _per_band("extinction_mag_per_airmass", value, band)
     if value is None:
         return _EXTINCTION[band]
-    try:
-        k = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"invalid extinction_mag_per_airmass = {value!r}: expected a number ≥ 0") from None
-    if not (math.isfinite(k) and k >= 0):
-        raise ValueError(f"invalid extinction_mag_per_airmass = {k!r}: must be finite and ≥ 0 (mag per airmass)")
-    return k
+    return number("extinction_mag_per_airmass", value, lo=0.0, unit="mag per airmass")
 
 
 def _mags_by_band(name: str, mag, band: str) -> dict[str, np.ndarray]:

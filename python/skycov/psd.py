@@ -10,14 +10,13 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from . import _core
 from ._data import data_path, read_table
-from ._validate import frequencies
+from ._validate import frequencies, number, positive
 from .atmosphere import Atmosphere
 from .telescope import Telescope
 from .units import RAD_TO_MAS
@@ -71,14 +70,13 @@ def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tupl
     x = np.where(inside, np.interp(f, f0, px), 0.0)
     y = np.where(inside, np.interp(f, f0, py), 0.0)
     if rms_mas is not None:
-        scale = _rms_scale(f0, px, py, float(rms_mas), axis)
+        scale = _rms_scale(f0, px, py, rms_mas, axis)
         x, y = x * scale, y * scale
     return x, y
 
 
 def _rms_scale(f0, px, py, rms_mas: float, axis: str) -> float:
-    if not (math.isfinite(rms_mas) and rms_mas >= 0):
-        raise ValueError(f"invalid rms_mas = {rms_mas}: a finite rms ≥ 0 mas")
+    rms_mas = number("rms_mas", rms_mas, lo=0.0, unit="mas")
     vx, vy = np.trapezoid(px, f0), np.trapezoid(py, f0)
     ref = {"x": vx, "y": vy, "max": max(vx, vy), "total": vx + vy}.get(axis)
     if ref is None:
@@ -142,8 +140,7 @@ def offload_transient(duration_s: float, frame_rate_hz: float, amplitude_mas: fl
     no shape). Adopted shape: a step of ``amplitude_mas`` reached through a raised-cosine ramp
     of ``rise_s``, starting at ``start_s`` and repeated every ``period_s`` with alternating sign.
     Returns frame samples (mas) over ``duration_s``."""
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"invalid duration_s = {duration_s}: must be > 0")
+    duration_s = positive("duration_s", duration_s, unit="s")
     n = int(round(duration_s * frame_rate_hz))
     return _core.offload_transient(n, float(frame_rate_hz), float(amplitude_mas), float(rise_s), float(period_s),
                                    float(start_s))
@@ -156,6 +153,5 @@ def timeseries(f_hz, psd, frame_rate_hz: float, n: int, seed: int = 0, frame_ave
     each frame sees them (PSD × sinc²(πf/fs)); feed them to :meth:`skycov.control.Loop.simulate`."""
     f = np.ascontiguousarray(np.ravel(f_hz), dtype=float)
     p = np.ascontiguousarray(np.ravel(psd), dtype=float)
-    if int(seed) < 0:
-        raise ValueError(f"invalid seed = {seed}: must be ≥ 0")
+    seed = number("seed", seed, lo=0, integer=True)
     return _core.psd_timeseries(f, p, float(frame_rate_hz), int(n), int(seed), bool(frame_average))

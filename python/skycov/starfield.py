@@ -25,6 +25,7 @@ import numpy as np
 import pyarrow as pa
 
 from ._data import data_path, read_table
+from ._validate import bad, number, positive
 
 BANDS_OUT = ("V", "R", "I", "J", "H", "K")
 COMPLETE_H = 22.0
@@ -85,10 +86,9 @@ class StarCountModel:
     """Cumulative H-band star counts at galactic latitude ``latitude_deg`` (|b| ≥ 30°)."""
 
     def __init__(self, latitude_deg: float = 90.0):
-        b = abs(float(latitude_deg))
-        if not (math.isfinite(b) and 30.0 <= b <= 90.0):
-            raise ValueError(f"invalid latitude_deg = {latitude_deg}: the bundled Besançon tables cover "
-                             "30° ≤ |b| ≤ 90°")
+        b = abs(number("latitude_deg", latitude_deg, lo=-90.0, hi=90.0, unit="deg"))
+        if not 30.0 <= b <= 90.0:
+            raise bad("latitude_deg", latitude_deg, "the bundled Besançon tables cover 30° ≤ |b| ≤ 90°")
         self.latitude_deg = b
         mags, table = _counts()
         lo = max(x for x in _LATITUDES if x <= b)
@@ -142,16 +142,14 @@ def random_fields(n_fields: int, seed: int = 0, latitude_deg: float = 90.0, radi
     star_id u32, x_arcsec, y_arcsec, mag_V … mag_K float32), sorted by field then star.
     ``stars_per_field`` fixes the number of stars (stratified sampling: the field conditioned
     on its count) instead of drawing it from the Poisson law."""
-    n_fields = int(n_fields)
-    if n_fields < 0:
-        raise ValueError(f"invalid n_fields = {n_fields}: ≥ 0")
-    r_out, r_in = float(radius_arcsec), float(inner_radius_arcsec)
-    if not (math.isfinite(r_out) and r_out > 0 and 0 <= r_in < r_out):
+    n_fields = number("n_fields", n_fields, lo=0, integer=True)
+    r_out = positive("radius_arcsec", radius_arcsec, unit="arcsec")
+    r_in = number("inner_radius_arcsec", inner_radius_arcsec, lo=0.0, unit="arcsec")
+    if not r_in < r_out:
         raise ValueError(f"invalid radius_arcsec = {radius_arcsec} / inner_radius_arcsec = {inner_radius_arcsec}: "
                          "0 ≤ inner < outer")
-    mag_limit = float(mag_limit)
-    if not (math.isfinite(mag_limit) and mag_limit <= COMPLETE_H):
-        raise ValueError(f"invalid mag_limit = {mag_limit}: the star-count tables are complete to H = {COMPLETE_H:g}")
+    mag_limit = number("mag_limit", mag_limit, hi=COMPLETE_H,
+                       unit=f"(H: the star-count tables are complete to H = {COMPLETE_H:g})")
     model = StarCountModel(latitude_deg)
     area_deg2 = math.pi * (r_out**2 - r_in**2) / 3600.0**2
     lam = float(model.cumulative_per_deg2(mag_limit)) * area_deg2

@@ -199,9 +199,9 @@ def jitter_map(system: System | None = None, mag: float = 17.0, band: str | None
     inside = np.hypot(xx, yy) <= rf
     x, y = xx[inside], yy[inside]
     mags = {b: np.full(x.size, float(mag)) for b in system.lowfs.sensed_bands}
-    from .asterism import _kernel_stars
+    from .asterism import kernel_stars
 
-    arrays = _kernel_stars(system, x, y, mags)
+    arrays = kernel_stars(system, x, y, mags)
     idx = np.arange(x.size, dtype=np.int64)
     b = system.prepared().core.evaluate_batch(arrays, np.arange(x.size + 1, dtype=np.int64), idx, np.zeros(1),
                                               np.zeros(1))
