@@ -156,7 +156,9 @@ def test_thread_count_does_not_change_the_result(tmp_path):
 
 def test_coverage_statistics(harmoni, tmp_path):
     """Curve and summary are consistent: coverage_at equals the curve; Wilson intervals bracket
-    the estimate; the plot is written."""
+    the estimate; the plot is written. Pinned: each summary coverage equals the fraction counted
+    by hand (1e-15) with Wilson's closed-form interval written out here (1e-12), and the
+    textbook 50/100 interval [0.40383, 0.59617] (1e-5, its printed digits)."""
     r = coverage.run_coverage(harmoni, n_fields=2000, seed=1, chunk_size=1000)
     c = r.curve
     i = int(np.argmin(np.abs(c["threshold_mas"].to_numpy() - 2.0)))
@@ -167,6 +169,19 @@ def test_coverage_statistics(harmoni, tmp_path):
     assert abs(sum(s["by_n_ngs"].values()) - 1.0) < 1e-12
     p = r.plot(tmp_path / "cov.png")
     assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # pinned: the coverage at each threshold is the fraction of fields counted here by hand, and
+    # its interval is Wilson's closed form [Wilson 1927], (p + z²/2n ± z√(p(1−p)/n + z²/4n²))/(1 + z²/n)
+    j = r.fields["jitter_mas"].to_numpy()
+    z, n = 1.959963984540054, j.size
+    for t, (cov, lo, hi) in s["coverage"].items():
+        p = np.count_nonzero(j <= t) / n
+        half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        assert cov == pytest.approx(p, abs=1e-15)
+        assert (lo, hi) == pytest.approx(((p + z * z / (2 * n) - half) / (1 + z * z / n),
+                                          (p + z * z / (2 * n) + half) / (1 + z * z / n)), rel=1e-12)
+    # textbook value: 50 of 100 → [0.4038, 0.5962] (Wilson 95 %)
+    lo, hi = coverage.wilson_interval(50, 100)
+    assert (float(lo), float(hi)) == pytest.approx((0.40383, 0.59617), abs=1e-5)
 
 
 def test_dask_equals_local(tmp_path):
