@@ -43,7 +43,7 @@ def child(n: int) -> None:
         stars = starfield.random_fields(n, seed=1)
         t_sample = time.perf_counter() - t0
         t0 = time.perf_counter()
-        arrays = coverage._kernel_arrays(system, stars)
+        arrays = coverage.kernel_arrays(system, stars)
         t_stars = time.perf_counter() - t0
         fid = stars["field_id"].to_numpy()
         offsets = np.concatenate([[0], np.cumsum(np.bincount(fid.astype(np.int64), minlength=n))]).astype(np.int64)

@@ -42,10 +42,12 @@ def test_controllers_rejects_unknown_system(capsys):
     (["--transient-duration", "1e7"], "invalid --transient-duration = 10000000.0: must be > 0 and ≤ 600 s"),
     (["--transient-duration", "0"], "invalid --transient-duration = 0.0: must be > 0 and ≤ 600 s"),
     (["--transient-duration", "nan"], "invalid --transient-duration = nan: must be > 0 and ≤ 600 s"),
+    (["--noise", "-1"], "invalid --noise = -1.0: must be ≥ 0.0 mas rms per frame"),
 ])
-def test_transient_duration_is_bounded_by_name(capsys, argv, message):
+def test_transient_duration_and_noise_are_checked_by_name(capsys, argv, message):
     """A transient longer than two off-load periods (600 s) is refused before any tuning
-    (the core would allocate duration × rate samples)."""
+    (the core would allocate duration × rate samples), and so is a negative noise rms (it was
+    squared silently)."""
     assert main(["controllers", *argv]) == 2
     assert capsys.readouterr().err.strip() == f"skycov controllers: error: {message}"
 

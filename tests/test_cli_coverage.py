@@ -61,6 +61,12 @@ def test_pointing_without_a_catalogue_is_refused(capsys):
                                                "--catalogue (a star list with positions)")
 
 
+def test_details_without_out_is_refused(capsys):
+    assert main(["coverage", "--details", "--no-progress"]) == 2
+    assert capsys.readouterr().err.strip() == ("skycov coverage: error: invalid --details = True: only with --out "
+                                               "(the star tables are written into the dataset)")
+
+
 def test_out_at_an_existing_file_or_unwritable_place(capsys, tmp_path):
     f = tmp_path / "run.parquet"
     f.write_text("")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
+from .._validate import number
 from ..atmosphere import Atmosphere
 from ..telescope import Telescope
 from .common import bounded, output_dir
@@ -79,6 +80,7 @@ def run(args) -> int:
     # options first, before the tuning (seconds): the simulated transient's length bounds its
     # allocation (frames = duration × rate)
     bounded("--transient-duration", args.transient_duration, 0.0, MAX_TRANSIENT_S, "s")
+    number("--noise", args.noise, lo=0.0, unit="mas rms per frame")
     out = output_dir("--plot", args.plot) if args.plot else None
     fs, delay = args.frame_rate, args.delay
     f = np.geomspace(1e-3, fs / 2, 3000)

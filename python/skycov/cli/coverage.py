@@ -101,6 +101,8 @@ def run(args) -> int:
     pointings = [parse_pointing(p) for p in args.pointing] if args.pointing else None
     if args.out:
         output_dir("--out", args.out)
+    elif args.details:
+        raise bad("--details", True, "only with --out (the star tables are written into the dataset)")
     system = load_system(args)
     catalogue = None
     if args.catalogue:

@@ -11,8 +11,9 @@ resume) and :mod:`.strata` (stratified sampling by number of stars). Layout of t
 of the fields table: docs/coverage.md.
 """
 
-from .evaluate import FIELDS_SCHEMA, TERMS, evaluate_fields
+from .evaluate import FIELDS_SCHEMA, TERMS, evaluate_fields, kernel_arrays
 from .run import run_coverage
 from .statistics import CoverageResult, wilson_interval
 
-__all__ = ["FIELDS_SCHEMA", "TERMS", "CoverageResult", "evaluate_fields", "run_coverage", "wilson_interval"]
+__all__ = ["FIELDS_SCHEMA", "TERMS", "CoverageResult", "evaluate_fields", "kernel_arrays", "run_coverage",
+           "wilson_interval"]

@@ -20,7 +20,8 @@ FIELDS_SCHEMA = pa.schema([
 ])
 
 
-def _kernel_arrays(system, stars: pa.Table):
+def kernel_arrays(system, stars: pa.Table):
+    """The kernel's star arrays of a stars table (schema of :func:`skycov.starfield.random_fields`)."""
     x = stars["x_arcsec"].to_numpy()
     y = stars["y_arcsec"].to_numpy()
     mags = {b: stars[f"mag_{b}"].to_numpy().astype(float) for b in system.lowfs.sensed_bands}
@@ -46,7 +47,7 @@ def evaluate_fields(system, stars: pa.Table, field_ids: np.ndarray, *, keepout_a
     take = np.repeat(lo - offsets[:-1], counts) + np.arange(offsets[-1])
     sub = stars.take(pa.array(take, pa.int64())) if stars.num_rows else stars
     if sub.num_rows:
-        arrays = _kernel_arrays(system, sub)
+        arrays = kernel_arrays(system, sub)
         star_id = sub["star_id"].to_numpy()
     else:
         arrays = tuple(np.zeros(0) for _ in range(6))
