@@ -48,7 +48,8 @@ def test_kolmogorov_same_direction_matches_noll_all_pairs_to_j21():
     scale = np.sqrt(np.outer(np.diag(truth), np.diag(truth)))
     err = np.abs(c - truth) / scale
     assert err.max() < 1e-6, f"worst {err.max():.2e} at {np.unravel_index(err.argmax(), err.shape)}"
-    # DESIGN.md: tilt = 0.448879 (D/r0)^{5/3} rad² per axis with the exact constant.
+    # Noll 1976, Table IV: Δ1 − Δ3 = 1.0299 − 0.134 = 0.896 (D/r0)^{5/3} rad² for both tilts, i.e.
+    # 0.448 per axis; 0.448879 with the exact constant.
     assert c[0, 0] / (d / r0) ** (5 / 3) == pytest.approx(0.448879, abs=1e-6)
 
 
@@ -89,8 +90,8 @@ def test_finite_outer_scale_leaves_higher_orders_unchanged_to_second_order():
 @pytest.mark.parametrize("theta_arcsec", [0.05, 0.2])
 def test_small_angle_anisoplanatism_law(theta_arcsec):
     """Differential Z-tilt, one layer, Kolmogorov, hθ ≪ D: both axes together
-    1.5773 (hθ/D)² (D/r0)^{5/3} rad², split 3:1 parallel:perpendicular [Sasiela 1994;
-    DESIGN.md §4]. Tolerance 1e-3: the next term is O((hθ/D)²) ≈ 1e-6 here and 1.5773 has 5 digits."""
+    1.5773 (hθ/D)² (D/r0)^{5/3} rad², split 3:1 parallel:perpendicular [Sasiela 1994].
+    Tolerance 1e-3: the next term is O((hθ/D)²) ≈ 1e-6 here and 1.5773 has 5 digits."""
     d, r0, h = 10.0, 0.1, 10e3
     atm = skycov.Atmosphere([h], [1.0], r0_m=r0, L0_m=INF)
     tel = skycov.Telescope(d, 0.0)
