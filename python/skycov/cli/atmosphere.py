@@ -6,7 +6,6 @@ import argparse
 import math
 
 from .. import __version__
-from ..atmosphere import Atmosphere  # noqa: F401  (the profile loaders live in common)
 from ..covariance import tilt_anisoplanatism_mas
 from ..telescope import Telescope
 from ..units import LAMBDA_REF_M

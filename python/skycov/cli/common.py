@@ -4,6 +4,7 @@ loaders, and CSV tables."""
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 from .._validate import bad
@@ -24,15 +25,9 @@ def output_dir(option: str, path) -> Path:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise bad(option, str(path), f"cannot create the directory ({exc.strerror or exc})") from None
-    if not _writable(p):
+    if not os.access(p, os.W_OK | os.X_OK):
         raise bad(option, str(path), "a directory you cannot write into")
     return p
-
-
-def _writable(p: Path) -> bool:
-    import os
-
-    return os.access(p, os.W_OK | os.X_OK)
 
 
 def bounded(option: str, value: float, lo: float, hi: float, unit: str) -> float:
