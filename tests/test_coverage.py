@@ -28,13 +28,6 @@ def same_table(a: pa.Table, b: pa.Table) -> bool:
     return True
 
 
-@pytest.fixture(scope="module")
-def harmoni():
-    s = skycov.System.harmoni_ltao()
-    s.prepared()
-    return s
-
-
 def test_sampler_counts_match_the_tables():
     """Mean number of stars per field brighter than m equals N(≤ m)·area from the tables,
     within 4 standard errors of the Poisson mean (20 000 fields)."""
@@ -163,7 +156,9 @@ def test_thread_count_does_not_change_the_result(tmp_path):
 
 def test_coverage_statistics(harmoni, tmp_path):
     """Curve and summary are consistent: coverage_at equals the curve; Wilson intervals bracket
-    the estimate; the plot is written."""
+    the estimate; the plot is written. Pinned: each summary coverage equals the fraction counted
+    by hand (1e-15) with Wilson's closed-form interval written out here (1e-12), and the
+    textbook 50/100 interval [0.40383, 0.59617] (1e-5, its printed digits)."""
     r = coverage.run_coverage(harmoni, n_fields=2000, seed=1, chunk_size=1000)
     c = r.curve
     i = int(np.argmin(np.abs(c["threshold_mas"].to_numpy() - 2.0)))
@@ -174,6 +169,19 @@ def test_coverage_statistics(harmoni, tmp_path):
     assert abs(sum(s["by_n_ngs"].values()) - 1.0) < 1e-12
     p = r.plot(tmp_path / "cov.png")
     assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # pinned: the coverage at each threshold is the fraction of fields counted here by hand, and
+    # its interval is Wilson's closed form [Wilson 1927], (p + z²/2n ± z√(p(1−p)/n + z²/4n²))/(1 + z²/n)
+    j = r.fields["jitter_mas"].to_numpy()
+    z, n = 1.959963984540054, j.size
+    for t, (cov, lo, hi) in s["coverage"].items():
+        p = np.count_nonzero(j <= t) / n
+        half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        assert cov == pytest.approx(p, abs=1e-15)
+        assert (lo, hi) == pytest.approx(((p + z * z / (2 * n) - half) / (1 + z * z / n),
+                                          (p + z * z / (2 * n) + half) / (1 + z * z / n)), rel=1e-12)
+    # textbook value: 50 of 100 → [0.4038, 0.5962] (Wilson 95 %)
+    lo, hi = coverage.wilson_interval(50, 100)
+    assert (float(lo), float(hi)) == pytest.approx((0.40383, 0.59617), abs=1e-5)
 
 
 def test_dask_equals_local(tmp_path):
@@ -235,3 +243,32 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(harmoni, tmp_path):
     f0 = resumed.fields.slice(0, 1).to_pylist()[0]
     mine = stars.filter(pa.array(stars["field_id"].to_numpy() == f0["field_id"]))
     assert set(f0["best_star_ids"]) <= set(mine["star_id"].to_pylist())
+
+
+def test_dataset_reads_in_pandas_polars_and_duckdb(tmp_path, harmoni):
+    """The parquet dataset of a run is one table for pandas, polars and DuckDB (test extras)."""
+    coverage.run_coverage(harmoni, n_fields=1500, chunk_size=500, out_dir=tmp_path)
+    pd = pytest.importorskip("pandas")
+    assert len(pd.read_parquet(tmp_path / "fields")) == 1500
+    pl = pytest.importorskip("polars")
+    assert pl.read_parquet(str(tmp_path / "fields" / "*.parquet")).height == 1500
+    duckdb = pytest.importorskip("duckdb")
+    n = duckdb.sql(f"SELECT count(*) FROM '{tmp_path}/fields/*.parquet' WHERE jitter_mas > 0").fetchall()[0][0]
+    assert n == 1500
+
+
+def test_out_dir_at_a_file_is_a_named_error(harmoni, tmp_path):
+    f = tmp_path / "x"
+    f.write_text("")
+    with pytest.raises(ValueError, match=r"invalid out_dir = '.*x': an existing file; give a directory"):
+        coverage.run_coverage(harmoni, n_fields=10, out_dir=f)
+    with pytest.raises(ValueError, match=r"invalid out_dir = '.*x/y': cannot create the directory"):
+        coverage.run_coverage(harmoni, n_fields=10, out_dir=f / "y")
+
+
+@pytest.mark.parametrize("pointing", [(1.0,), (1.0, 2.0, 3.0), "ab"])
+def test_api_pointings_must_be_pairs(harmoni, pointing):
+    cat = skycov.Catalogue([150.0], [2.0], {"H": [15.0]})
+    with pytest.raises(ValueError, match=r"invalid pointings\[0\] = .*: \(lon, lat\) in degrees"):
+        coverage.run_coverage(harmoni, catalogue=cat, pointings=[pointing])
+

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from . import photometry
+from ._validate import bad, pair
 
 PRESETS = {
     "2mass": {"ra": ("ra", "RAJ2000", "RA"), "dec": ("dec", "DEJ2000", "DEC"),
@@ -92,7 +93,7 @@ class Catalogue:
                  source: str = "user", report: dict | None = None):
         self.lon_deg = None if lon_deg is None else np.asarray(lon_deg, dtype=float)
         self.lat_deg = None if lat_deg is None else np.asarray(lat_deg, dtype=float)
-        self.mags = {photometry._band(b): np.asarray(v, dtype=float) for b, v in mags.items()}
+        self.mags = {photometry.band_name(b): np.asarray(v, dtype=float) for b, v in mags.items()}
         self.frame = frame
         self.area_deg2 = area_deg2
         self.source = source
@@ -205,9 +206,9 @@ class Catalogue:
         """(x_arcsec, y_arcsec, {band: mags}) of the stars within ``radius_arcsec`` of the
         pointing (lon, lat deg), gnomonic projection: x towards increasing longitude, y towards
         the pole."""
-        lon0, lat0 = (math.radians(float(v)) for v in pointing)
-        if not (math.isfinite(lon0) and math.isfinite(lat0) and abs(lat0) <= math.pi / 2):
-            raise ValueError(f"invalid pointing = {pointing!r}: (lon, lat) in degrees")
+        lon0, lat0 = (math.radians(v) for v in pair("pointing", pointing, "(lon, lat) in degrees"))
+        if abs(lat0) > math.pi / 2:
+            raise bad("pointing", pointing, "(lon, lat) in degrees, |lat| ≤ 90")
         lo, la = np.radians(self.lon_deg), np.radians(self.lat_deg)
         cosc = np.sin(lat0) * np.sin(la) + np.cos(lat0) * np.cos(la) * np.cos(lo - lon0)
         front = cosc > 0

@@ -10,26 +10,20 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from . import _core
 from ._data import data_path, read_table
-from .atmosphere import Atmosphere, Telescope
+from ._validate import frequencies, number, positive
+from .atmosphere import Atmosphere
+from .telescope import Telescope
+from .units import RAD_TO_MAS
 
-RAD_TO_MAS = 180.0 / math.pi * 3600e3
 _WINDSHAKE_FILE = "elt_windshake_psd_morfeo_8ms_2022.csv"
 #: Diameter used to convert the wind-shake file's Zernike nm to angle (its header: D = 38.5 m).
 WINDSHAKE_FILE_DIAMETER_M = 38.5
-
-
-def _freqs(f_hz) -> np.ndarray:
-    f = np.ascontiguousarray(np.ravel(f_hz), dtype=float)
-    if f.size == 0 or not np.all(np.isfinite(f)) or np.any(f <= 0):
-        raise ValueError("invalid f_hz: frequencies must be finite and > 0 Hz")
-    return f
 
 
 def turbulence_tilt(atm: Atmosphere, tel: Telescope, f_hz) -> tuple[np.ndarray, np.ndarray]:
@@ -37,7 +31,7 @@ def turbulence_tilt(atm: Atmosphere, tel: Telescope, f_hz) -> tuple[np.ndarray, 
 
     The axes differ when the winds are not isotropic. Layers without wind add a static tilt
     that has no temporal spectrum (:func:`turbulence_static_variance`)."""
-    (tip, tilt), _ = _core.turbulence_tilt(atm._core, tel._core, _freqs(f_hz))
+    (tip, tilt), _ = _core.turbulence_tilt(atm._core, tel._core, frequencies("f_hz", f_hz))
     return tip, tilt
 
 
@@ -65,7 +59,7 @@ def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tupl
     factor so that the rms of ``axis`` ("x", "y", "max": the larger axis, or "total":
     √(σx² + σy²)) over the bundled band equals it — e.g. 270 mas to match the seed's figure.
     """
-    f = _freqs(f_hz)
+    f = frequencies("f_hz", f_hz)
     rows = read_table(data_path(_WINDSHAKE_FILE))
     f0 = np.array([float(r["freq_Hz"]) for r in rows])
     k = (4.0 / WINDSHAKE_FILE_DIAMETER_M * 1e-9 * RAD_TO_MAS) ** 2  # nm² of Zernike → mas²
@@ -76,14 +70,13 @@ def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tupl
     x = np.where(inside, np.interp(f, f0, px), 0.0)
     y = np.where(inside, np.interp(f, f0, py), 0.0)
     if rms_mas is not None:
-        scale = _rms_scale(f0, px, py, float(rms_mas), axis)
+        scale = _rms_scale(f0, px, py, rms_mas, axis)
         x, y = x * scale, y * scale
     return x, y
 
 
 def _rms_scale(f0, px, py, rms_mas: float, axis: str) -> float:
-    if not (math.isfinite(rms_mas) and rms_mas >= 0):
-        raise ValueError(f"invalid rms_mas = {rms_mas}: a finite rms ≥ 0 mas")
+    rms_mas = number("rms_mas", rms_mas, lo=0.0, unit="mas")
     vx, vy = np.trapezoid(px, f0), np.trapezoid(py, f0)
     ref = {"x": vx, "y": vy, "max": max(vx, vy), "total": vx + vy}.get(axis)
     if ref is None:
@@ -126,13 +119,13 @@ def load_psd(path: str | Path, f_hz=None) -> tuple[np.ndarray, np.ndarray, np.nd
         _core.check_psd(f"{path.name}:{name}", f, v)
     if f_hz is None:
         return f, x, y
-    fq = _freqs(f_hz)
+    fq = frequencies("f_hz", f_hz)
     return fq, _interp_loglog(fq, f, x), _interp_loglog(fq, f, y)
 
 
 def vibration(f_hz, f0_hz: float, rms_mas: float, damping: float = 0.05) -> np.ndarray:
     """PSD (mas²/Hz) of a damped vibration: ∝ 1/((f0² − f²)² + (2ξf0f)²), ∫_0^∞ = rms²."""
-    return _core.vibration(_freqs(f_hz), float(f0_hz), float(rms_mas), float(damping))
+    return _core.vibration(frequencies("f_hz", f_hz), float(f0_hz), float(rms_mas), float(damping))
 
 
 def rms(f_hz, psd) -> float:
@@ -147,8 +140,7 @@ def offload_transient(duration_s: float, frame_rate_hz: float, amplitude_mas: fl
     no shape). Adopted shape: a step of ``amplitude_mas`` reached through a raised-cosine ramp
     of ``rise_s``, starting at ``start_s`` and repeated every ``period_s`` with alternating sign.
     Returns frame samples (mas) over ``duration_s``."""
-    if not (math.isfinite(duration_s) and duration_s > 0):
-        raise ValueError(f"invalid duration_s = {duration_s}: must be > 0")
+    duration_s = positive("duration_s", duration_s, unit="s")
     n = int(round(duration_s * frame_rate_hz))
     return _core.offload_transient(n, float(frame_rate_hz), float(amplitude_mas), float(rise_s), float(period_s),
                                    float(start_s))
@@ -161,6 +153,5 @@ def timeseries(f_hz, psd, frame_rate_hz: float, n: int, seed: int = 0, frame_ave
     each frame sees them (PSD × sinc²(πf/fs)); feed them to :meth:`skycov.control.Loop.simulate`."""
     f = np.ascontiguousarray(np.ravel(f_hz), dtype=float)
     p = np.ascontiguousarray(np.ravel(psd), dtype=float)
-    if int(seed) < 0:
-        raise ValueError(f"invalid seed = {seed}: must be ≥ 0")
+    seed = number("seed", seed, lo=0, integer=True)
     return _core.psd_timeseries(f, p, float(frame_rate_hz), int(n), int(seed), bool(frame_average))

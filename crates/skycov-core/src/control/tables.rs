@@ -1,0 +1,595 @@
+//! Prepared controller tables: per frame rate, the tuned controller's residual and noise
+//! propagation on a grid of noise levels, for the sky-coverage engine's per-asterism look-ups.
+
+use super::tuning::{tune, Evaluator, TuneProblem};
+use super::{ArModel, Controller, Loop, Mirrors};
+use crate::error::{positive, Error, Result};
+use rayon::prelude::*;
+
+/// Prepared controller tables for the sky-coverage engine: for each candidate frame rate, the
+/// tuned controller's residual and noise propagation over a log grid of measurement-noise
+/// variances, so that a per-asterism look-up costs a few nanoseconds.
+///
+/// Built from one-parameter controller families (integrator gain; LQG with the AR model
+/// identified at that frame rate and its noise variance R as the parameter): each family is
+/// evaluated once per frame rate — residual r(θ), noise propagation p(θ), feasibility under the
+/// margins — and for every noise level σ² the optimum of r(θ) + σ² p(θ) is located on the
+/// family grid and refined by a parabola in log θ; the node then stores the exact residual and
+/// noise propagation of that controller. A look-up at σ² takes the better of the two
+/// neighbouring nodes' controllers evaluated at σ², so every returned budget is achieved by an
+/// actual controller (an upper bound of the direct tuning, exact at the nodes; measured error
+/// in docs/performance.md). Controllers with several free parameters (double integrator + lead,
+/// double stage, cascaded handover) are tuned directly at every node with [`tune`] (in
+/// parallel): slower to build (a few seconds), the same look-up.
+#[derive(Clone, Debug)]
+pub struct ControllerTable {
+    pub frame_rates_hz: Vec<f64>,
+    /// ln σ² of the nodes (uniform)
+    ln_noise0: f64,
+    d_ln_noise: f64,
+    pub n_noise: usize,
+    /// per (rate, node): residual variance, noise propagation, controller (None: infeasible)
+    pub(super) residual: Vec<f64>,
+    pub(super) npc: Vec<f64>,
+    pub(super) controllers: Vec<Option<Controller>>,
+    /// Optional split of each node's residual over disturbance components (atmosphere, wind
+    /// shake, vibrations…): components[node · n_components + c].
+    pub(super) components: Vec<f64>,
+    pub n_components: usize,
+    /// Per rate: the smallest residual over the feasible nodes (a lower bound of any budget
+    /// at that rate, for pruning).
+    pub(super) min_residual: Vec<f64>,
+    /// Per node: the loop horizon τ_g in frames (empty without
+    /// [`ControllerTable::with_turbulence_horizon`]).
+    pub(super) horizon_frames: Vec<f64>,
+}
+
+/// Loop horizons are searched within ±10 frames (very sluggish loops at the noisiest nodes hit
+/// the bound): the split of the residual into tomography at a horizon and the advanced
+/// temporal term is an identity for any horizon; away from the best one only the cancellation
+/// of the cross term the budget neglects weakens.
+pub const HORIZON_CAP_FRAMES: f64 = 10.0;
+
+/// Per rate: the smallest finite residual over its `n_noise` nodes (∞ if none).
+pub(super) fn min_per_rate(residual: &[f64], n_noise: usize) -> Vec<f64> {
+    residual
+        .chunks(n_noise)
+        .map(|c| {
+            c.iter()
+                .copied()
+                .filter(|v| v.is_finite())
+                .fold(f64::INFINITY, f64::min)
+        })
+        .collect()
+}
+
+/// One frame rate's column of a table: residuals, noise propagations, controllers per node.
+type RateColumn = (Vec<f64>, Vec<f64>, Vec<Option<Controller>>);
+
+/// Family of a table: which parameter varies.
+fn family_member(template: &Controller, model_at_rate: Option<&ArModel>, ln_theta: f64) -> Controller {
+    match template {
+        Controller::Integrator { leak, .. } => Controller::Integrator {
+            gain: ln_theta.exp(),
+            leak: *leak,
+        },
+        Controller::Lqg { model, .. } => Controller::Lqg {
+            model: model_at_rate.unwrap_or(model).clone(),
+            noise_var: ln_theta.exp(),
+        },
+        _ => unreachable!("checked by build"),
+    }
+}
+
+/// The noise levels of a table: ln σ²_k = ln0 + k·d_ln, k < n (uniform in ln σ²).
+#[derive(Clone, Copy, Debug)]
+struct NoiseGrid {
+    ln0: f64,
+    d_ln: f64,
+    n: usize,
+}
+
+impl NoiseGrid {
+    fn var(&self, k: usize) -> f64 {
+        (self.ln0 + self.d_ln * k as f64).exp()
+    }
+}
+
+/// What every node of a table shares: the controller kind, the disturbance, the loop and the
+/// margins.
+struct TableSpec<'a> {
+    template: &'a Controller,
+    f_hz: &'a [f64],
+    psd: &'a [f64],
+    delay_frames: f64,
+    mirrors: Option<Mirrors>,
+    min_gain_margin_db: f64,
+    min_phase_margin_deg: f64,
+}
+
+/// Members of a one-parameter family scanned per rate (uniform in ln θ).
+const N_FAMILY: usize = 64;
+
+impl TableSpec<'_> {
+    fn problem(&self, frame_rate_hz: f64, noise_var: f64) -> TuneProblem<'_> {
+        TuneProblem {
+            f_hz: self.f_hz,
+            psd: self.psd,
+            noise_var,
+            frame_rate_hz,
+            delay_frames: self.delay_frames,
+            mirrors: self.mirrors,
+            min_gain_margin_db: self.min_gain_margin_db,
+            min_phase_margin_deg: self.min_phase_margin_deg,
+        }
+    }
+
+    /// A one-parameter family that cannot form a loop at all (e.g. an LQG with a fractional
+    /// delay) is an input error, not a table of infeasible nodes: form one member's loop.
+    fn check_forms_loop(&self, rate: f64, ln_theta: f64) -> Result<()> {
+        let model = match self.template {
+            Controller::Lqg { model, .. } => {
+                Some(ArModel::fit(self.f_hz, self.psd, 1.0 / rate, model.coefs.len())?)
+            }
+            _ => None,
+        };
+        let member = family_member(self.template, model.as_ref(), ln_theta);
+        Loop::new(member, rate, self.delay_frames, self.mirrors).map(|_| ())
+    }
+
+    /// Multi-parameter controllers: [`tune`] at every (rate, noise) node, in parallel.
+    fn tuned_nodes(&self, frame_rates_hz: &[f64], grid: NoiseGrid) -> Result<ControllerTable> {
+        let template = self.template;
+        // a template that cannot form a loop (e.g. a double stage without mirrors) is an
+        // input error, not a table of infeasible nodes
+        Loop::new(
+            template.clone(),
+            frame_rates_hz[0],
+            self.delay_frames,
+            self.mirrors,
+        )?;
+        let n_noise = grid.n;
+        let nodes: Vec<(f64, f64, Option<Controller>)> = (0..frame_rates_hz.len() * n_noise)
+            .into_par_iter()
+            .map(|j| {
+                let problem = self.problem(frame_rates_hz[j / n_noise], grid.var(j % n_noise));
+                match tune(template, &problem) {
+                    Ok(t) => (t.residual_var, t.noise_propagation, Some(t.controller)),
+                    Err(_) => (f64::NAN, f64::NAN, None),
+                }
+            })
+            .collect();
+        if nodes.iter().all(|n| n.2.is_none()) {
+            return Err(Error::invalid(
+                "controller",
+                template.name(),
+                format!(
+                    "no setting meets GM ≥ {} dB and PM ≥ {}° at any table node",
+                    self.min_gain_margin_db, self.min_phase_margin_deg
+                ),
+            ));
+        }
+        let (mut residual, mut npc, mut controllers) = (Vec::new(), Vec::new(), Vec::new());
+        for (r, p, c) in nodes {
+            residual.push(r);
+            npc.push(p);
+            controllers.push(c);
+        }
+        Ok(ControllerTable::from_nodes(
+            frame_rates_hz,
+            grid,
+            residual,
+            npc,
+            controllers,
+        ))
+    }
+
+    /// One rate's column of a one-parameter family over ln θ ∈ [ln_lo, ln_hi]: scan the
+    /// family once, locate its margin cuts, then per noise level choose the best member and
+    /// store that controller's exact budget.
+    fn family_column(&self, rate: f64, grid: NoiseGrid, ln_lo: f64, ln_hi: f64) -> Result<RateColumn> {
+        let template = self.template;
+        let model = match template {
+            Controller::Lqg { model, .. } => {
+                Some(ArModel::fit(self.f_hz, self.psd, 1.0 / rate, model.coefs.len())?)
+            }
+            _ => None,
+        };
+        let problem = self.problem(rate, 0.0);
+        let ev = Evaluator::new(&problem);
+        let member = |x: f64| family_member(template, model.as_ref(), x);
+        let eval = |x: f64| ev.cost(&member(x)).map(|c| (c.1, c.2));
+        let xs: Vec<f64> = (0..N_FAMILY)
+            .map(|i| ln_lo + (ln_hi - ln_lo) * i as f64 / (N_FAMILY - 1) as f64)
+            .collect();
+        let fam: Vec<Option<(f64, f64)>> = xs.iter().map(|&x| eval(x)).collect();
+        let edges = margin_cuts(&eval, &xs, &fam);
+        let n_noise = grid.n;
+        let mut res = vec![f64::NAN; n_noise];
+        let mut npc = vec![f64::NAN; n_noise];
+        let mut ctl = vec![None; n_noise];
+        for k in 0..n_noise {
+            let s2 = grid.var(k);
+            let Some(best) = best_member(&eval, &xs, &fam, &edges, s2) else {
+                continue;
+            };
+            // the table stores the exact budget of the chosen controller
+            let chosen = member(best.2);
+            let exact = Loop::new(chosen.clone(), rate, self.delay_frames, self.mirrors).and_then(|lp| {
+                Ok((
+                    lp.residual_variance(self.f_hz, self.psd)?,
+                    lp.noise_propagation()?,
+                ))
+            });
+            let (r, p) = exact.unwrap_or(best.1);
+            res[k] = r;
+            npc[k] = p;
+            ctl[k] = Some(chosen);
+        }
+        Ok((res, npc, ctl))
+    }
+}
+
+/// The margins cut the family into feasible intervals; the optimum often sits on a cut, which
+/// is the same for every noise level: locate each cut by 12 bisections once and keep its
+/// feasible side (ln θ, (residual, noise propagation)) as an extra member.
+fn margin_cuts(
+    eval: &dyn Fn(f64) -> Option<(f64, f64)>,
+    xs: &[f64],
+    fam: &[Option<(f64, f64)>],
+) -> Vec<(f64, (f64, f64))> {
+    let mut edges = Vec::new();
+    for j in 0..xs.len() - 1 {
+        if fam[j].is_some() != fam[j + 1].is_some() {
+            let (mut good, mut bad) = if fam[j].is_some() {
+                (xs[j], xs[j + 1])
+            } else {
+                (xs[j + 1], xs[j])
+            };
+            let mut val = fam[if fam[j].is_some() { j } else { j + 1 }].expect("feasible side");
+            for _ in 0..12 {
+                let mid = 0.5 * (good + bad);
+                match eval(mid) {
+                    Some(v) => {
+                        good = mid;
+                        val = v;
+                    }
+                    None => bad = mid,
+                }
+            }
+            edges.push((good, val));
+        }
+    }
+    edges
+}
+
+/// The family member minimising r + σ² p at noise level `s2`: the best scanned member,
+/// refined by a parabola through its neighbours in ln θ (kept only if feasible and better),
+/// or a margin cut if better still. (total, (r, p), ln θ); None if no member is feasible.
+fn best_member(
+    eval: &dyn Fn(f64) -> Option<(f64, f64)>,
+    xs: &[f64],
+    fam: &[Option<(f64, f64)>],
+    edges: &[(f64, (f64, f64))],
+    s2: f64,
+) -> Option<(f64, (f64, f64), f64)> {
+    let n = xs.len();
+    let tot = |j: usize| fam[j].map(|(r, p)| r + s2 * p).unwrap_or(f64::INFINITY);
+    let jbest = (0..n)
+        .filter(|&j| tot(j).is_finite())
+        .min_by(|&a, &b| tot(a).partial_cmp(&tot(b)).unwrap_or(std::cmp::Ordering::Equal))?;
+    let mut best = (tot(jbest), fam[jbest].expect("feasible"), xs[jbest]);
+    if jbest > 0 && jbest + 1 < n {
+        let (y0, y1, y2) = (tot(jbest - 1), tot(jbest), tot(jbest + 1));
+        if y0.is_finite() && y2.is_finite() {
+            let den = y0 - 2.0 * y1 + y2;
+            if den > 0.0 {
+                let h = xs[1] - xs[0];
+                let x = xs[jbest] + 0.5 * h * (y0 - y2) / den;
+                if let Some((r, p)) = eval(x) {
+                    let t = r + s2 * p;
+                    if t < best.0 {
+                        best = (t, (r, p), x);
+                    }
+                }
+            }
+        }
+    }
+    for &(x, (r, p)) in edges {
+        let t = r + s2 * p;
+        if t < best.0 {
+            best = (t, (r, p), x);
+        }
+    }
+    Some(best)
+}
+
+impl ControllerTable {
+    /// Build the table. `template` is an integrator or an LQG (its AR order is kept; the model
+    /// is re-identified from the PSD at each frame rate) — one-parameter families scanned once
+    /// per rate (`TableSpec::family_column`) — or another controller, tuned at every node.
+    /// Noise variances are per frame, in the PSD's signal units², log-spaced over
+    /// [noise_min, noise_max].
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        template: &Controller,
+        f_hz: &[f64],
+        psd: &[f64],
+        frame_rates_hz: &[f64],
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+        min_gain_margin_db: f64,
+        min_phase_margin_deg: f64,
+        noise_min: f64,
+        noise_max: f64,
+        n_noise: usize,
+    ) -> Result<Self> {
+        crate::psd::check_psd("psd", f_hz, psd)?;
+        // the parameter range of a one-parameter family (ln θ)
+        let family = match template {
+            Controller::Integrator { .. } => Some(((1e-3f64).ln(), (2.0f64).ln())),
+            Controller::Lqg { .. } => Some(((noise_min * 1e-3).ln(), (noise_max * 1e3).ln())),
+            _ => None,
+        };
+        if frame_rates_hz.is_empty() {
+            return Err(Error::invalid(
+                "frame_rates_hz",
+                "[]",
+                "at least one candidate frame rate",
+            ));
+        }
+        for (i, &r) in frame_rates_hz.iter().enumerate() {
+            positive(&format!("frame_rates_hz[{i}]"), r)?;
+        }
+        positive("noise_min", noise_min)?;
+        positive("noise_max", noise_max)?;
+        if noise_max <= noise_min || n_noise < 2 {
+            return Err(Error::invalid(
+                "noise_max",
+                noise_max,
+                format!("need noise_max > noise_min ({noise_min}) and n_noise ≥ 2 (got {n_noise})"),
+            ));
+        }
+        let ln0 = noise_min.ln();
+        let grid = NoiseGrid {
+            ln0,
+            d_ln: (noise_max.ln() - ln0) / (n_noise - 1) as f64,
+            n: n_noise,
+        };
+        let spec = TableSpec {
+            template,
+            f_hz,
+            psd,
+            delay_frames,
+            mirrors,
+            min_gain_margin_db,
+            min_phase_margin_deg,
+        };
+        let Some((ln_lo, ln_hi)) = family else {
+            return spec.tuned_nodes(frame_rates_hz, grid)?.require_loops(&spec);
+        };
+        spec.check_forms_loop(frame_rates_hz[0], 0.5 * (ln_lo + ln_hi))?;
+        let per_rate: Vec<Result<RateColumn>> = frame_rates_hz
+            .par_iter()
+            .map(|&rate| spec.family_column(rate, grid, ln_lo, ln_hi))
+            .collect();
+        let mut residual = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        let mut npcs = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        let mut controllers = Vec::with_capacity(frame_rates_hz.len() * n_noise);
+        for r in per_rate {
+            let (a, b, c) = r?;
+            residual.extend(a);
+            npcs.extend(b);
+            controllers.extend(c);
+        }
+        Self::from_nodes(frame_rates_hz, grid, residual, npcs, controllers).require_loops(&spec)
+    }
+
+    /// A table where a user expects a loop holds no silent failure: some rate must have a
+    /// feasible controller (a rate without one is a legitimate "no loop at this rate", which the
+    /// budget skips), and every feasible node a finite budget.
+    fn require_loops(self, spec: &TableSpec) -> Result<Self> {
+        if self.controllers.iter().all(|c| c.is_none()) {
+            return Err(Error::invalid(
+                "controller",
+                spec.template.name(),
+                format!(
+                    "no setting meets GM ≥ {} dB and PM ≥ {}° at any frame rate ({:?} Hz) with {} frames of \
+                     delay",
+                    spec.min_gain_margin_db,
+                    spec.min_phase_margin_deg,
+                    self.frame_rates_hz,
+                    spec.delay_frames
+                ),
+            ));
+        }
+        for (node, c) in self.controllers.iter().enumerate() {
+            let (r, p) = (self.residual[node], self.npc[node]);
+            if c.is_some() && !(r.is_finite() && p.is_finite()) {
+                return Err(self.bad_node(node, format!("residual {r}, noise propagation {p}")));
+            }
+        }
+        Ok(self)
+    }
+
+    /// The error of a feasible node whose budget is not finite.
+    pub(super) fn bad_node(&self, node: usize, what: String) -> Error {
+        Error::invalid(
+            "frame_rate_hz",
+            self.frame_rates_hz[node / self.n_noise],
+            format!(
+                "the controller table's node at noise variance {:e} has a non-finite budget ({what})",
+                self.noise_node(node % self.n_noise)
+            ),
+        )
+    }
+
+    fn from_nodes(
+        frame_rates_hz: &[f64],
+        grid: NoiseGrid,
+        residual: Vec<f64>,
+        npcs: Vec<f64>,
+        controllers: Vec<Option<Controller>>,
+    ) -> Self {
+        let min_residual = min_per_rate(&residual, grid.n);
+        ControllerTable {
+            frame_rates_hz: frame_rates_hz.to_vec(),
+            ln_noise0: grid.ln0,
+            d_ln_noise: grid.d_ln,
+            n_noise: grid.n,
+            residual,
+            npc: npcs,
+            controllers,
+            components: Vec::new(),
+            n_components: 0,
+            min_residual,
+            horizon_frames: Vec::new(),
+        }
+    }
+
+    /// Loop horizon τ_g of node `node` in frames (0 without
+    /// [`ControllerTable::with_turbulence_horizon`], NaN when infeasible).
+    #[inline]
+    pub fn horizon_frames(&self, node: usize) -> f64 {
+        self.horizon_frames.get(node).copied().unwrap_or(0.0)
+    }
+
+    /// Smallest and largest loop horizon over the feasible nodes, in seconds ((0, 0) without
+    /// horizons).
+    pub fn horizon_range_s(&self) -> (f64, f64) {
+        let mut lo: f64 = 0.0;
+        let mut hi: f64 = 0.0;
+        for (node, &h) in self.horizon_frames.iter().enumerate() {
+            if h.is_finite() {
+                let s = h / self.frame_rates_hz[node / self.n_noise];
+                lo = lo.min(s);
+                hi = hi.max(s);
+            }
+        }
+        (lo, hi)
+    }
+
+    /// Node chosen at (rate index, σ²): the better of the two neighbouring nodes' controllers
+    /// evaluated at σ² (an index into the node arrays; its residual is NaN when infeasible).
+    #[inline]
+    pub fn select(&self, rate: usize, noise_var: f64) -> usize {
+        let base = rate * self.n_noise;
+        let u = ((noise_var.ln() - self.ln_noise0) / self.d_ln_noise).clamp(0.0, (self.n_noise - 1) as f64);
+        let i = (u as usize).min(self.n_noise - 2);
+        let t = |j: usize| self.residual[base + j] + noise_var * self.npc[base + j];
+        // NaN (infeasible) compares false: prefer the finite one
+        if t(i + 1) < t(i) || t(i).is_nan() {
+            base + i + 1
+        } else {
+            base + i
+        }
+    }
+
+    /// Smallest residual of any feasible controller at rate index `rate` (∞ if none).
+    #[inline]
+    pub fn min_residual(&self, rate: usize) -> f64 {
+        self.min_residual[rate]
+    }
+
+    /// (residual, noise propagation) of node `node`.
+    #[inline]
+    pub fn node(&self, node: usize) -> (f64, f64) {
+        (self.residual[node], self.npc[node])
+    }
+
+    /// Residual of node `node` on component `c` (NaN without [`ControllerTable::with_components`]).
+    #[inline]
+    pub fn component(&self, node: usize, c: usize) -> f64 {
+        self.components
+            .get(node * self.n_components + c)
+            .copied()
+            .unwrap_or(f64::NAN)
+    }
+
+    /// (total, residual, noise propagation) at frame-rate index `rate` and per-frame noise
+    /// variance σ² (the better of the two neighbouring nodes' controllers at σ²; beyond the
+    /// grid, the end node's controller). NaN when no controller is feasible there.
+    #[inline]
+    pub fn lookup(&self, rate: usize, noise_var: f64) -> (f64, f64, f64) {
+        let (r, p) = self.node(self.select(rate, noise_var));
+        (r + noise_var * p, r, p)
+    }
+
+    /// The controller chosen at (rate, σ²) by [`ControllerTable::lookup`].
+    pub fn controller(&self, rate: usize, noise_var: f64) -> Option<&Controller> {
+        self.controllers[self.select(rate, noise_var)].as_ref()
+    }
+
+    /// The controller of node `node`.
+    pub fn node_controller(&self, node: usize) -> Option<&Controller> {
+        self.controllers[node].as_ref()
+    }
+
+    /// Noise variance of node k.
+    pub fn noise_node(&self, k: usize) -> f64 {
+        (self.ln_noise0 + self.d_ln_noise * k as f64).exp()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A tilt-like spectrum: flat below 1 Hz, f^{-17/3} above (Conan et al. 1995).
+    fn tilt_psd() -> (Vec<f64>, Vec<f64>) {
+        let f: Vec<f64> = (1..2000).map(|i| i as f64 * 0.1).collect();
+        let psd = f
+            .iter()
+            .map(|&x| 100.0 * (1.0 + x * x).powf(-17.0 / 6.0))
+            .collect();
+        (f, psd)
+    }
+
+    fn table(template: &Controller, delay_frames: f64, min_gain_margin_db: f64) -> Result<ControllerTable> {
+        let (f, psd) = tilt_psd();
+        ControllerTable::build(
+            template,
+            &f,
+            &psd,
+            &[200.0, 500.0],
+            delay_frames,
+            Some(Mirrors::elt(10.0)),
+            min_gain_margin_db,
+            30.0,
+            1e-2,
+            1e2,
+            4,
+        )
+    }
+
+    #[test]
+    fn lqg_with_a_fractional_delay_is_refused_by_name() {
+        let (f, psd) = tilt_psd();
+        let lqg = Controller::Lqg {
+            model: ArModel::fit(&f, &psd, 1.0 / 200.0, 2).unwrap(),
+            noise_var: 1.0,
+        };
+        let err = table(&lqg, 1.5, 6.0).unwrap_err().to_string();
+        assert!(
+            err.contains("invalid delay_frames = 1.5") && err.contains("LQG"),
+            "{err}"
+        );
+        // whole frames: every node a loop
+        let t = table(&lqg, 2.0, 6.0).unwrap();
+        assert!((0..8).all(|n| t.node_controller(n).is_some() && t.node(n).0.is_finite()));
+        // the integrator supports the fractional delay of the hybrid loop
+        let integ = Controller::Integrator { gain: 0.3, leak: 0.0 };
+        let t = table(&integ, 1.5, 6.0).unwrap();
+        assert!((0..8).all(|n| t.node(n).0.is_finite() && t.node(n).1.is_finite()));
+    }
+
+    #[test]
+    fn a_table_without_any_loop_is_an_error() {
+        let integ = Controller::Integrator { gain: 0.3, leak: 0.0 };
+        let err = table(&integ, 2.0, 80.0).unwrap_err().to_string();
+        assert!(
+            err.contains("GM ≥ 80 dB") && err.contains("at any frame rate"),
+            "{err}"
+        );
+    }
+}
