@@ -304,7 +304,7 @@ mod tests {
         let c = (24.0 / 5.0 * gamma(6.0 / 5.0)).powf(5.0 / 6.0) * gamma(11.0 / 6.0).powi(2)
             / (2.0 * PI.powf(11.0 / 3.0));
         assert!((VK_CONSTANT / c - 1.0).abs() < 1e-13, "{c}");
-        // DESIGN.md: c = 0.0228956 (Noll's 0.023 rounded).
+        // c = 0.0228956 (Noll 1976 rounds it to 0.023).
         assert!((vk_constant() - 0.022_895_6).abs() < 5e-8);
     }
 

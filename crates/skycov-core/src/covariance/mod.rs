@@ -1,0 +1,43 @@
+//! Spatio-angular covariance of Zernike coefficients between two directions, summed over
+//! layers, for von Kármán turbulence; natural stars (at infinity) and laser stars at a finite
+//! height (cone effect).
+//!
+//! Definition [Chassat 1989; Whiteley, Welsh & Roggemann 1998; docs/conventions.md]: the phase
+//! seen in direction θ through layer l is φ_l(r (1 − h_l/H) + h_l θ) (r in the pupil, H the
+//! source height, ∞ for a star). With M_j the pupil transform of [`crate::zernike`], the
+//! coefficients a_i(α), a_j(β) have covariance
+//!
+//!   C_ij(α, β) = Σ_l w_l ∫ d²f W(f) M_i*(f D_a,l) M_j(f D_b,l) exp(−2πi f·Δ_l),
+//!   Δ_l = h_l (θ_β − θ_α),  D_x,l = D (1 − h_l/H_x).
+//!
+//! The azimuthal integral is done analytically: with T_i T_j expanded in cos/sin(pφ) and
+//! ∫ cos(pφ) e^{−ix cos(φ−ψ)} dφ = 2π (−i)^p J_p(x) cos(pψ) (likewise for sin),
+//!
+//!   C_ij = Σ_terms c_t R_{n_i n_j p_t}(|θ_β − θ_α|) · {cos|sin}(p_t ψ),
+//!   R_{n n' p}(s) = Σ_l w_l ∫_0^∞ f W(f) B_n(πfD_a,l) B_n'(πfD_b,l) J_p(2π f h_l s) df,
+//!
+//! B_n(x) = J_{n+1}(x)/(x/2), ψ the azimuth of θ_β − θ_α. The profile enters only the radial
+//! functions R of the angular separation s, so both paths share this definition: the exact
+//! path evaluates R by quadrature for each separation; the tabulated path samples R and dR/ds
+//! on a grid of separations once per system and interpolates (cubic Hermite).
+//!
+//! Quadrature (x = πfD): x = t³ on [0, 2] (removes the x^{-2/3} Kolmogorov singularity of
+//! tilt), then 16-point Gauss–Legendre panels of width ≤ 4π/k (k the fastest oscillation rate) up to a
+//! cut-off where the x^{-17/3} envelope of the integrand has fallen below 1e-12 of the total.
+//! Accuracy (tests): ≤ 1e-9 relative against Noll's closed form.
+//!
+//! Files: [`model`] (the prepared model and its mode-pair terms), [`quadrature`] (the radial
+//! integrals and the block assembly), [`exact`] (blocks and matrices by quadrature),
+//! [`table`] (the tabulated [`CovarianceTable`]), [`predicted`] (the frozen-flow
+//! [`PredictedCrossTable`] of the loop horizon), [`checks`] (input checks).
+
+pub mod checks;
+pub mod exact;
+pub mod model;
+pub mod predicted;
+pub mod quadrature;
+pub mod table;
+
+pub use model::CovarianceModel;
+pub use predicted::PredictedCrossTable;
+pub use table::CovarianceTable;
