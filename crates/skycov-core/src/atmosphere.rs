@@ -267,6 +267,21 @@ pub const RAD_TO_ARCSEC: f64 = 180.0 * 3600.0 / PI;
 /// Radians to milliarcseconds.
 pub const RAD_TO_MAS: f64 = RAD_TO_ARCSEC * 1e3;
 
+/// Tilt angle (mas) per metre of a Noll tip or tilt coefficient on a pupil of diameter
+/// `diameter_m`: Z2 = 2ρ cos θ over the radius D/2 has the gradient 4a/D rad
+/// (docs/conventions.md).
+#[inline]
+pub fn tilt_mas_per_m(diameter_m: f64) -> f64 {
+    4.0 / diameter_m * RAD_TO_MAS
+}
+
+/// mas² per m² of tip/tilt coefficient variance: [`tilt_mas_per_m`] squared.
+#[inline]
+pub fn tilt_mas2_per_m2(diameter_m: f64) -> f64 {
+    let k = tilt_mas_per_m(diameter_m);
+    k * k
+}
+
 /// Telescope pupil: outer diameter and linear central obstruction ratio.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Telescope {

@@ -45,6 +45,7 @@ pub(super) fn check_directions(name: &str, dirs: &[(f64, f64)]) -> Result<()> {
 }
 
 impl CovarianceModel {
+    /// Per-layer vectors (displacements, winds) of a frozen-flow evaluation: natural stars
     /// only, one finite pair per profile layer.
     pub(super) fn check_per_layer(&self, name: &str, what: &str, v: &[(f64, f64)]) -> Result<()> {
         if !self.is_ngs() {
@@ -66,5 +67,4 @@ impl CovarianceModel {
         }
         Ok(())
     }
-
 }

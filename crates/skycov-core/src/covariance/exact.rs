@@ -45,8 +45,6 @@ impl CovarianceModel {
         Ok(())
     }
 
-    /// Per-layer vectors (displacements, winds) of a frozen-flow evaluation: natural stars
-
     /// Exact covariance matrix between direction sets (radians), direction-major,
     /// mode-minor: shape (n_a·n_modes) × (n_b·n_modes), row-major.
     pub fn matrix_exact(&self, dirs_a: &[(f64, f64)], dirs_b: &[(f64, f64)]) -> Result<Vec<f64>> {

@@ -204,5 +204,4 @@ impl CovarianceModel {
         }
         s
     }
-
 }

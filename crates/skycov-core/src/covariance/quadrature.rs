@@ -186,7 +186,6 @@ impl CovarianceModel {
         }
     }
 
-
     /// Radial values of layer l alone at footprint distance ρ (metres).
     pub(super) fn radial_one(&self, prep: &Prepared, l: usize, wl: f64, rho: f64, out: &mut [f64]) {
         out.iter_mut().for_each(|v| *v = 0.0);
@@ -203,5 +202,4 @@ impl CovarianceModel {
             }
         }
     }
-
 }

@@ -8,7 +8,6 @@ use crate::error::{Error, Result};
 use rayon::prelude::*;
 
 impl CovarianceModel {
-
     /// Tabulate the radial functions for separations in [0, max_separation] radians.
     /// `n_nodes` defaults to a spacing of 1/40 of D/h_max (cubic Hermite error ≲ 1e-6 of the
     /// variance, see docs/validation.md).
@@ -56,7 +55,6 @@ impl CovarianceModel {
         })
     }
 }
-
 
 /// Radial functions sampled on a uniform grid of separations, with derivatives, for cubic
 /// Hermite interpolation. A look-up costs a few multiply-adds per radial function.

@@ -1,0 +1,124 @@
+//! The budget of one asterism: its covariances once, then every candidate frame rate
+//! ([`super::rate`]) in order of its best possible residual, keeping the rate with the lowest
+//! σ²_x + σ²_y; rates whose residual alone cannot beat the best so far are skipped.
+
+use super::covariances::AsterismCovariances;
+use super::rate::RateBuffers;
+use super::star::{check_stars, Star, StarReport};
+use super::terms::Budget;
+use super::System;
+use crate::error::Result;
+use crate::tomography::Workspace;
+
+/// Per-thread buffers of the kernel.
+#[derive(Default, Clone, Debug)]
+pub struct Scratch {
+    covariances: AsterismCovariances,
+    rate: RateBuffers,
+    ws: Workspace,
+    /// the reconstructor, 2 × nm
+    r: Vec<f64>,
+}
+
+/// At most this many candidate frame rates (checked by [`System::check`]).
+pub(super) const MAX_RATES: usize = 64;
+
+impl System {
+    /// Budget of one asterism seen from `science` (rad); `reports` (if given) receives the
+    /// per-star figures at the chosen rate (or at the slowest rate when invalid).
+    pub fn evaluate(
+        &self,
+        stars: &[Star],
+        science: (f64, f64),
+        sc: &mut Scratch,
+        reports: Option<&mut Vec<StarReport>>,
+    ) -> Result<Budget> {
+        let out = self
+            .evaluate_bounded(stars, science, sc, f64::INFINITY)?
+            .unwrap_or_else(|| self.open_loop_budget());
+        if let Some(rep) = reports {
+            let rate = self.frame_rates_hz()[out.rate];
+            self.star_reports(stars, rate, &mut sc.rate.slope, rep);
+        }
+        Ok(out)
+    }
+
+    /// The best budget of one asterism whose total (σ²_x + σ²_y) is below `bound`, or None
+    /// (no usable star, no feasible controller, or nothing below the bound). Rates whose
+    /// smallest possible residual reaches the bound are not evaluated.
+    pub fn evaluate_bounded(
+        &self,
+        stars: &[Star],
+        science: (f64, f64),
+        sc: &mut Scratch,
+        bound: f64,
+    ) -> Result<Option<Budget>> {
+        self.evaluate_bounded_with(stars, science, sc, bound, None)
+    }
+
+    /// [`System::evaluate_bounded`] with the stars' horizon columns given (`cols`, star-major,
+    /// [`crate::covariance::PredictedCrossTable::column_len`] each): the asterism search reads
+    /// them once per field star instead of once per asterism.
+    pub(crate) fn evaluate_bounded_with(
+        &self,
+        stars: &[Star],
+        science: (f64, f64),
+        sc: &mut Scratch,
+        bound: f64,
+        cols: Option<&[f64]>,
+    ) -> Result<Option<Budget>> {
+        check_stars(stars)?;
+        self.asterism_covariances(stars, science, &mut sc.covariances, cols.is_none())?;
+        // the horizon columns: the caller's, or those just read
+        let hcols: &[f64] = cols.unwrap_or(&sc.covariances.hcols);
+        let (order, nr) = self.rates_by_lower_bound();
+        let mut best: Option<Budget> = None;
+        let mut best_total = bound;
+        for &ri in &order[..nr] {
+            if self.rate_lower_bound(ri) >= best_total {
+                continue;
+            }
+            let budget = self.evaluate_rate(
+                ri,
+                stars,
+                science,
+                hcols,
+                &sc.covariances,
+                &mut sc.rate,
+                &mut sc.ws,
+                &mut sc.r,
+            )?;
+            if let Some(b) = budget {
+                let s = b.total_xy();
+                if s < best_total {
+                    best_total = s;
+                    best = Some(b);
+                }
+            }
+        }
+        Ok(best)
+    }
+
+    /// Smallest possible σ²_x + σ²_y at rate index `ri`: the controller tables' smallest
+    /// residuals (a budget adds tomography and noise to them).
+    #[inline]
+    fn rate_lower_bound(&self, ri: usize) -> f64 {
+        self.tables[0].min_residual(ri) + self.tables[1].min_residual(ri)
+    }
+
+    /// Rate indices in order of their lower bound, so that a good budget is found early and
+    /// rates that cannot beat it are skipped; and how many there are.
+    fn rates_by_lower_bound(&self) -> ([usize; MAX_RATES], usize) {
+        let mut order = [0; MAX_RATES];
+        let nr = self.frame_rates_hz().len().min(MAX_RATES);
+        for (i, o) in order.iter_mut().enumerate().take(nr) {
+            *o = i;
+        }
+        order[..nr].sort_by(|&a, &b| {
+            self.rate_lower_bound(a)
+                .partial_cmp(&self.rate_lower_bound(b))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        });
+        (order, nr)
+    }
+}

@@ -1,0 +1,246 @@
+//! The budget of an asterism at one candidate frame rate, as the named steps of
+//! docs/system.md "Budget" (seed §4.3):
+//! 1. per-star slope noise at the rate; stars below the SNR threshold are not used;
+//! 2. the used stars' estimates: their covariances, measurement noise and H;
+//! 3. pass 1: the reconstructor with the open-loop noise → σ²_n per axis → the controller
+//!    table's node for σ²_n and its noise propagation coefficient NPC;
+//! 4. the loop-filtered noise NPC·Σ_η (the noise the reconstructor carries in closed loop);
+//! 5. pass 2: the reconstructor for that noise (with prediction: of the science tilt at pass
+//!    1's loop horizon);
+//! 6. the controller node per axis for pass 2's σ²_n;
+//! 7. the tomography at each axis's loop horizon ([`super::horizon`]);
+//! 8. the terms: tomography + NPC·σ²_n + the node's residual per disturbance component.
+
+use super::covariances::AsterismCovariances;
+use super::horizon::horizon_cyx;
+use super::sensor::MeasurementModel;
+use super::star::Star;
+use super::terms::Budget;
+use super::System;
+use crate::error::Result;
+use crate::tomography::{ErrorTerms, Problem, Workspace};
+
+/// Per-rate buffers: the stars' noise, the used stars and their estimation problem.
+#[derive(Default, Clone, Debug)]
+pub(super) struct RateBuffers {
+    /// (slope-noise variance rad², SNR) per star of the asterism.
+    pub(super) slope: Vec<(f64, f64)>,
+    used: Vec<usize>,
+    /// Σ_xx, Σ_yx of the used stars; measurement noise (open loop, loop-filtered); H.
+    cxx: Vec<f64>,
+    cyx: Vec<f64>,
+    noise: Vec<f64>,
+    noise_cl: Vec<f64>,
+    h: Vec<f64>,
+    /// Σ_yx at the prediction horizon and at the assessment horizon.
+    cyx_pred: Vec<f64>,
+    cyx_h: Vec<f64>,
+}
+
+impl System {
+    /// Budget at frame-rate index `ri` (None: no usable star, or no feasible controller).
+    /// `hcols`: the stars' horizon columns (empty without a horizon table); `r`: the
+    /// reconstructor's buffer.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn evaluate_rate(
+        &self,
+        ri: usize,
+        stars: &[Star],
+        science: (f64, f64),
+        hcols: &[f64],
+        ac: &AsterismCovariances,
+        buf: &mut RateBuffers,
+        ws: &mut Workspace,
+        r: &mut Vec<f64>,
+    ) -> Result<Option<Budget>> {
+        let rate = self.frame_rates_hz()[ri];
+        let m2 = self.mas2_per_m2();
+        let nmod = self.covariance.model().n_modes();
+        // 1. per-star noise → used stars
+        self.star_noise(stars, rate, &mut buf.slope);
+        self.used_stars(&buf.slope, &mut buf.used);
+        if buf.used.is_empty() {
+            return Ok(None);
+        }
+        // 2. the used stars' estimates
+        let (n, nm) = self.star_estimates(ac, buf);
+        let has_h = matches!(self.sensor.model, MeasurementModel::Slopes { .. });
+        let p1 = Problem {
+            nx: n,
+            nm,
+            cxx: &buf.cxx,
+            cyx: &buf.cyx,
+            cyy: &ac.cyy,
+            h: if has_h { Some(&buf.h) } else { None },
+            noise: &buf.noise,
+        };
+        // 3. pass 1: open-loop noise → controller choice → NPC per axis
+        let t1 = self.reconstruct(&p1, &buf.used, stars, science, ws, r, &buf.slope)?;
+        let Some((nodes1, npc)) = self.pass1_nodes(ri, &t1, m2) else {
+            return Ok(None);
+        };
+        // 4. loop-filtered noise
+        self.loop_filtered_noise(npc, &buf.noise, nm, &mut buf.noise_cl);
+        // 5. pass 2
+        let p2 = match (&self.horizon, self.predict) {
+            (Some(tab), true) => {
+                // temporal prediction: estimate the science tilt at pass 1's horizons
+                let dts = self.horizons_s(nodes1, rate);
+                horizon_cyx(tab, hcols, &buf.used, dts, nmod, &mut buf.cyx_pred)?;
+                Problem {
+                    noise: &buf.noise_cl,
+                    cyx: &buf.cyx_pred,
+                    ..p1
+                }
+            }
+            _ => Problem {
+                noise: &buf.noise_cl,
+                ..p1
+            },
+        };
+        self.reconstruct(&p2, &buf.used, stars, science, ws, r, &buf.slope)?;
+        // p1 and p2 differ only by their noise and target: the projection in ws serves both
+        let t = p1.terms_with_projection(r, ws);
+        // 6. the controller nodes for pass 2's noise
+        let mut nodes = [0usize; 2];
+        for a in 0..2 {
+            nodes[a] = self.tables[a].select(ri, t.noise[a] * m2);
+        }
+        // 7. the tomography at each axis's loop horizon
+        let dts = self.horizons_s(nodes, rate);
+        let aniso = self.tomography_at_horizon(&p1, r, ws, &t, hcols, &buf.used, dts, &mut buf.cyx_h)?;
+        // 8. the terms
+        Ok(self.terms_at_nodes(ri, buf.used.len(), nodes, dts, &t, aniso, m2))
+    }
+
+    /// Step 2: Σ_xx, Σ_yx, the measurement noise and (slopes model) the block-diagonal
+    /// H = diag((2/D) D_u) of the used stars, from the asterism's covariances. Returns the
+    /// numbers of unknowns and of measurements.
+    fn star_estimates(&self, ac: &AsterismCovariances, buf: &mut RateBuffers) -> (usize, usize) {
+        let nmod = self.covariance.model().n_modes();
+        let rows = self.sensor.rows(nmod);
+        let nx = ac.nx;
+        let ku = buf.used.len();
+        let n = nmod * ku;
+        let nm = rows * ku;
+        buf.cxx.resize(n * n, 0.0);
+        buf.cyx.resize(2 * n, 0.0);
+        buf.noise.clear();
+        buf.noise.resize(nm * nm, 0.0);
+        for (a, &i) in buf.used.iter().enumerate() {
+            for (b, &j) in buf.used.iter().enumerate() {
+                for r in 0..nmod {
+                    for c in 0..nmod {
+                        buf.cxx[(nmod * a + r) * n + nmod * b + c] =
+                            ac.cxx[(nmod * i + r) * nx + nmod * j + c];
+                    }
+                }
+            }
+            for r in 0..2 {
+                for c in 0..nmod {
+                    buf.cyx[r * n + nmod * a + c] = ac.cyx[r * nx + nmod * i + c];
+                }
+            }
+            // star i's estimate noise: σ² (D/2)² (D_uᵀD_u)⁻¹ (modal) or σ² I (slopes)
+            let var = buf.slope[i].0;
+            match &self.sensor.model {
+                MeasurementModel::Modal { shape } => {
+                    for r in 0..nmod {
+                        for c in 0..nmod {
+                            buf.noise[(nmod * a + r) * nm + nmod * a + c] = var * shape[r * nmod + c];
+                        }
+                    }
+                }
+                MeasurementModel::Slopes { .. } => {
+                    for r in 0..rows {
+                        buf.noise[(rows * a + r) * nm + rows * a + r] = var;
+                    }
+                }
+            }
+        }
+        if let MeasurementModel::Slopes { h, n_slopes } = &self.sensor.model {
+            buf.h.clear();
+            buf.h.resize(nm * n, 0.0);
+            for a in 0..ku {
+                for r in 0..*n_slopes {
+                    for c in 0..nmod {
+                        buf.h[(rows * a + r) * n + nmod * a + c] = h[r * nmod + c];
+                    }
+                }
+            }
+        }
+        (n, nm)
+    }
+
+    /// Step 3: the controller node per axis for pass 1's σ²_n (mas²) and its NPC, or None when
+    /// a node is infeasible.
+    fn pass1_nodes(&self, ri: usize, t1: &ErrorTerms, m2: f64) -> Option<([usize; 2], [f64; 2])> {
+        let mut npc = [0.0; 2];
+        let mut nodes = [0usize; 2];
+        let mut feasible = true;
+        for a in 0..2 {
+            let node = self.tables[a].select(ri, t1.noise[a] * m2);
+            let (res, p) = self.tables[a].node(node);
+            feasible &= res.is_finite() && p.is_finite();
+            npc[a] = p;
+            nodes[a] = node;
+        }
+        feasible.then_some((nodes, npc))
+    }
+
+    /// Step 4: the loop-filtered noise NPC·Σ_η into `out` (nm × nm): tip rows scaled by the
+    /// x axis's NPC, tilt rows by the y axis's, rows of neither axis (higher modes) by the mean.
+    fn loop_filtered_noise(&self, npc: [f64; 2], noise: &[f64], nm: usize, out: &mut Vec<f64>) {
+        let rows = self.sensor.rows(self.covariance.model().n_modes());
+        let npc_of = |row: usize| -> f64 {
+            match self.sensor.axis_of(row % rows) {
+                0 => npc[0],
+                1 => npc[1],
+                _ => 0.5 * (npc[0] + npc[1]),
+            }
+        };
+        out.clear();
+        out.extend_from_slice(noise);
+        for row in 0..nm {
+            for col in 0..nm {
+                out[row * nm + col] *= (npc_of(row) * npc_of(col)).sqrt();
+            }
+        }
+    }
+
+    /// Step 8: the budget at the chosen nodes (None when one is infeasible or the tomography
+    /// is not finite): tomography (m² → mas²), NPC·σ²_n and the residual components.
+    #[allow(clippy::too_many_arguments)]
+    fn terms_at_nodes(
+        &self,
+        ri: usize,
+        n_used: usize,
+        nodes: [usize; 2],
+        dts: [f64; 2],
+        t: &ErrorTerms,
+        aniso: [f64; 2],
+        m2: f64,
+    ) -> Option<Budget> {
+        let mut b = Budget {
+            valid: true,
+            rate: ri,
+            n_used,
+            ..Budget::default()
+        };
+        for (a, &node) in nodes.iter().enumerate() {
+            let s2 = t.noise[a] * m2;
+            let (res, p) = self.tables[a].node(node);
+            if !(res.is_finite() && p.is_finite() && aniso[a].is_finite()) {
+                return None;
+            }
+            b.nodes[a] = node;
+            b.horizon_s[a] = dts[a];
+            b.tomography[a] = aniso[a].max(0.0) * m2;
+            b.noise[a] = p * s2;
+            b.atmosphere[a] = self.tables[a].component(node, 0);
+            b.windshake[a] = self.tables[a].component(node, 1);
+            b.vibration[a] = self.tables[a].component(node, 2);
+        }
+        Some(b)
+    }
+}

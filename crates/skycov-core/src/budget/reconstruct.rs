@@ -1,0 +1,64 @@
+//! The reconstructor step of the budget: MMSE from the problem, or the GLAO average / virtual
+//! DM from each used star's own tip/tilt estimate, and its error terms.
+
+use super::sensor::MeasurementModel;
+use super::star::Star;
+use super::System;
+use crate::error::Result;
+use crate::tomography::{tilt_reconstructor, ErrorTerms, Problem, Reconstructor, StarTilt, Workspace};
+
+impl System {
+    /// Reconstructor of the configured kind into `r`; returns its error terms on `p`.
+    /// `slope[i].0` is star i's slope-noise variance (for the tip/tilt noise of the GLAO and
+    /// virtual-DM weights).
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn reconstruct(
+        &self,
+        p: &Problem,
+        used: &[usize],
+        stars: &[Star],
+        science: (f64, f64),
+        ws: &mut Workspace,
+        r: &mut Vec<f64>,
+        slope: &[(f64, f64)],
+    ) -> Result<ErrorTerms> {
+        match self.reconstructor {
+            Reconstructor::Mmse => {
+                let t = p.mmse_terms(ws)?;
+                r.clear();
+                r.extend_from_slice(&ws.r[..2 * p.nm]);
+                Ok(t)
+            }
+            kind => {
+                let sh = self.tilt.tilt_shape;
+                // loop-filtered runs scale the noise: read the scale off the problem's noise
+                let rows = self.tilt.extract.len() / 2;
+                let tilts: Vec<StarTilt> = used
+                    .iter()
+                    .enumerate()
+                    .map(|(a, &i)| {
+                        let v = slope[i].0;
+                        let d0 = p.noise[(rows * a) * p.nm + rows * a];
+                        let base = match &self.sensor.model {
+                            MeasurementModel::Modal { shape } => v * shape[0],
+                            MeasurementModel::Slopes { .. } => v,
+                        };
+                        let scale = if base > 0.0 { d0 / base } else { 1.0 };
+                        StarTilt {
+                            dir: (stars[i].x, stars[i].y),
+                            extract: &self.tilt.extract,
+                            tilt_noise: [
+                                v * sh[0] * scale,
+                                v * sh[1] * scale,
+                                v * sh[2] * scale,
+                                v * sh[3] * scale,
+                            ],
+                        }
+                    })
+                    .collect();
+                tilt_reconstructor(kind, &tilts, science, 0.5 * self.diameter_m, r)?;
+                p.assess(r, ws)
+            }
+        }
+    }
+}

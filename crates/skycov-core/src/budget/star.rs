@@ -1,0 +1,129 @@
+//! Guide stars as the kernel sees them, and the first step of the budget at a frame rate:
+//! each star's photo-electrons per sub-aperture per frame, slope noise and SNR
+//! ([`crate::noise`]); a star below the SNR threshold is not used at that rate.
+
+use super::System;
+use crate::error::{Error, Result};
+use crate::noise::Spot;
+
+/// A guide star as the kernel sees it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Star {
+    /// Direction (rad).
+    pub x: f64,
+    pub y: f64,
+    /// Photo-electrons per second over the whole pupil in the sensing band(s).
+    pub flux_e_per_s: f64,
+    /// Spot at the star's position in the sensing band.
+    pub spot: Spot,
+}
+
+/// Per-star figures at the chosen frame rate.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StarReport {
+    pub photons_per_subap_frame: f64,
+    pub snr: f64,
+    /// Slope noise rms per axis per sub-aperture (rad).
+    pub sigma_rad: f64,
+    pub usable: bool,
+}
+
+/// Validate the stars of one asterism (finite positions, flux ≥ 0, a physical spot).
+pub(super) fn check_stars(stars: &[Star]) -> Result<()> {
+    for (i, st) in stars.iter().enumerate() {
+        if !(st.x.is_finite() && st.y.is_finite()) {
+            return Err(Error::invalid(
+                format!("stars[{i}] position"),
+                format!("({}, {})", st.x, st.y),
+                "must be finite",
+            ));
+        }
+        if !(st.flux_e_per_s.is_finite() && st.flux_e_per_s >= 0.0) {
+            return Err(Error::invalid(
+                format!("stars[{i}] flux_e_per_s"),
+                st.flux_e_per_s,
+                "must be finite and ≥ 0 (a NaN magnitude gives no flux)",
+            ));
+        }
+        let sp = &st.spot;
+        if !(sp.strehl.is_finite()
+            && (0.0..=1.0).contains(&sp.strehl)
+            && sp.core_fwhm > 0.0
+            && sp.halo_fwhm > 0.0
+            && sp.core_fwhm.is_finite()
+            && sp.halo_fwhm.is_finite())
+        {
+            return Err(Error::invalid(
+                format!("stars[{i}] spot"),
+                format!("{sp:?}"),
+                "Strehl in [0, 1] and finite FWHMs > 0",
+            ));
+        }
+    }
+    Ok(())
+}
+
+impl System {
+    /// Photo-electrons per sub-aperture per frame of `star` at `rate_hz`.
+    #[inline]
+    fn photons_per_subap_frame(&self, star: &Star, rate_hz: f64) -> f64 {
+        star.flux_e_per_s / (rate_hz * self.sensor.n_valid as f64)
+    }
+
+    /// Slope noise (variance rad², SNR) of every star at frame rate `rate_hz`.
+    pub(super) fn star_noise(&self, stars: &[Star], rate_hz: f64, out: &mut Vec<(f64, f64)>) {
+        out.clear();
+        let s = &self.sensor;
+        let bg = s.background_e_per_s / rate_hz;
+        for st in stars {
+            let n = s
+                .detector
+                .slope_noise(self.photons_per_subap_frame(st, rate_hz), bg, &st.spot);
+            out.push((n.var, n.snr));
+        }
+    }
+
+    /// Indices of the stars usable at a rate, from their [`System::star_noise`].
+    pub(super) fn used_stars(&self, slope: &[(f64, f64)], used: &mut Vec<usize>) {
+        used.clear();
+        for (i, &(_, snr)) in slope.iter().enumerate() {
+            if self.sensor.usable(snr) {
+                used.push(i);
+            }
+        }
+    }
+
+    /// Whether a star reaches the SNR threshold at `rate_hz`.
+    pub fn usable_at(&self, star: &Star, rate_hz: f64) -> bool {
+        let s = &self.sensor;
+        let snr = s
+            .detector
+            .slope_noise(
+                self.photons_per_subap_frame(star, rate_hz),
+                s.background_e_per_s / rate_hz,
+                &star.spot,
+            )
+            .snr;
+        s.usable(snr)
+    }
+
+    /// Per-star figures at `rate_hz` into `out` (`slope`: scratch for the star noise).
+    pub(super) fn star_reports(
+        &self,
+        stars: &[Star],
+        rate_hz: f64,
+        slope: &mut Vec<(f64, f64)>,
+        out: &mut Vec<StarReport>,
+    ) {
+        self.star_noise(stars, rate_hz, slope);
+        out.clear();
+        for (st, &(var, snr)) in stars.iter().zip(slope.iter()) {
+            out.push(StarReport {
+                photons_per_subap_frame: self.photons_per_subap_frame(st, rate_hz),
+                snr,
+                sigma_rad: var.sqrt(),
+                usable: self.sensor.usable(snr),
+            });
+        }
+    }
+}

@@ -1,0 +1,48 @@
+//! The budget of one asterism: variance terms per axis (mas²), their total and the jitter
+//! (docs/conventions.md: jitter = √((σx² + σy²)/2), the seed's "1-axis rms").
+
+/// Budget terms in mas² per axis [x, y].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Budget {
+    pub valid: bool,
+    /// Index of the chosen frame rate (meaningless when invalid).
+    pub rate: usize,
+    /// Controller-table nodes chosen per axis.
+    pub nodes: [usize; 2],
+    /// Loop horizon per axis (s) at which the tomography was assessed (0 without horizons).
+    pub horizon_s: [f64; 2],
+    pub n_used: usize,
+    pub tomography: [f64; 2],
+    pub noise: [f64; 2],
+    /// Residuals on the disturbance components (atmosphere, wind shake, vibrations).
+    pub atmosphere: [f64; 2],
+    pub windshake: [f64; 2],
+    pub vibration: [f64; 2],
+}
+
+impl Budget {
+    /// Total variance per axis [σ²_x, σ²_y] (mas²): the sum of the terms.
+    pub fn total(&self) -> [f64; 2] {
+        let mut t = [0.0; 2];
+        for a in 0..2 {
+            t[a] = self.tomography[a]
+                + self.noise[a]
+                + self.atmosphere[a]
+                + self.windshake[a]
+                + self.vibration[a];
+        }
+        t
+    }
+
+    /// σ²_x + σ²_y (mas²): what the frame-rate choice and the asterism search minimise.
+    #[inline]
+    pub fn total_xy(&self) -> f64 {
+        let t = self.total();
+        t[0] + t[1]
+    }
+
+    /// Jitter √((σ²_x + σ²_y)/2) (mas rms, one axis; docs/conventions.md).
+    pub fn jitter_mas(&self) -> f64 {
+        (0.5 * self.total_xy()).sqrt()
+    }
+}
