@@ -78,51 +78,8 @@ impl System {
         cfg: &SearchConfig,
         sc: &mut SearchScratch,
     ) -> Result<FieldResult> {
-        // merge in order of decreasing flux (ties: input order)
-        sc.order.clear();
-        sc.order.extend(0..stars.len());
-        sc.order.sort_by(|&a, &b| {
-            stars[b]
-                .flux_e_per_s
-                .partial_cmp(&stars[a].flux_e_per_s)
-                .unwrap_or(std::cmp::Ordering::Equal)
-                .then(a.cmp(&b))
-        });
-        sc.merged.clear();
-        let k2 = cfg.keepout * cfg.keepout;
-        for &i in &sc.order {
-            let s = stars[i];
-            if !(s.flux_e_per_s.is_finite() && s.x.is_finite() && s.y.is_finite()) {
-                return Err(Error::invalid(
-                    format!("stars[{i}]"),
-                    format!("{s:?}"),
-                    "finite position and flux",
-                ));
-            }
-            match sc
-                .merged
-                .iter_mut()
-                .find(|(m, _)| (m.x - s.x).powi(2) + (m.y - s.y).powi(2) < k2)
-            {
-                Some((m, _)) => m.flux_e_per_s += s.flux_e_per_s,
-                None => sc.merged.push((s, i as u32)),
-            }
-        }
-        let slowest = self
-            .frame_rates_hz()
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min);
-        sc.cand.clear();
-        let mut n_usable = 0;
-        for &(s, i) in &sc.merged {
-            if self.usable_at(&s, slowest) {
-                n_usable += 1;
-                if sc.cand.len() < cfg.max_stars {
-                    sc.cand.push((s, i));
-                }
-            }
-        }
+        merge_keepout(stars, cfg.keepout, &mut sc.order, &mut sc.merged)?;
+        let n_usable = self.candidates(&sc.merged, cfg.max_stars, &mut sc.cand);
         let mut best = FieldResult {
             budget: self.open_loop_budget(),
             stars: [u32::MAX; 4],
@@ -161,8 +118,7 @@ impl System {
                 if let Some(b) =
                     self.evaluate_bounded_with(&sc.ast, science, &mut sc.kernel, best_total, cols)?
                 {
-                    let t = b.total();
-                    let tot = t[0] + t[1];
+                    let tot = b.total_xy();
                     if tot < best_total {
                         best_total = tot;
                         best.budget = b;
@@ -173,21 +129,34 @@ impl System {
                         }
                     }
                 }
-                // next subset
-                let mut p = k;
-                while p > 0 && idx[p - 1] == n - k + p - 1 {
-                    p -= 1;
-                }
-                if p == 0 {
+                if !next_subset(&mut idx[..k], n) {
                     break;
-                }
-                idx[p - 1] += 1;
-                for q in p..k {
-                    idx[q] = idx[q - 1] + 1;
                 }
             }
         }
         Ok(best)
+    }
+
+    /// The usable merged stars (SNR threshold at the slowest candidate rate, the best SNR a
+    /// star can have), the brightest `max_stars` of them into `cand`; returns how many are
+    /// usable.
+    fn candidates(&self, merged: &[(Star, u32)], max_stars: usize, cand: &mut Vec<(Star, u32)>) -> usize {
+        let slowest = self
+            .frame_rates_hz()
+            .iter()
+            .copied()
+            .fold(f64::INFINITY, f64::min);
+        cand.clear();
+        let mut n_usable = 0;
+        for &(s, i) in merged {
+            if self.usable_at(&s, slowest) {
+                n_usable += 1;
+                if cand.len() < max_stars {
+                    cand.push((s, i));
+                }
+            }
+        }
+        n_usable
     }
 
     /// Best asterisms of many fields in parallel: field f holds
@@ -208,4 +177,62 @@ impl System {
             })
             .collect()
     }
+}
+
+/// Keep-out merging: stars in order of decreasing flux (ties: input order); a star within
+/// `keepout` of a brighter kept star adds its flux to it. `merged` receives the kept stars
+/// with their input index, brightest first.
+fn merge_keepout(
+    stars: &[Star],
+    keepout: f64,
+    order: &mut Vec<usize>,
+    merged: &mut Vec<(Star, u32)>,
+) -> Result<()> {
+    order.clear();
+    order.extend(0..stars.len());
+    order.sort_by(|&a, &b| {
+        stars[b]
+            .flux_e_per_s
+            .partial_cmp(&stars[a].flux_e_per_s)
+            .unwrap_or(std::cmp::Ordering::Equal)
+            .then(a.cmp(&b))
+    });
+    merged.clear();
+    let k2 = keepout * keepout;
+    for &i in order.iter() {
+        let s = stars[i];
+        if !(s.flux_e_per_s.is_finite() && s.x.is_finite() && s.y.is_finite()) {
+            return Err(Error::invalid(
+                format!("stars[{i}]"),
+                format!("{s:?}"),
+                "finite position and flux",
+            ));
+        }
+        match merged
+            .iter_mut()
+            .find(|(m, _)| (m.x - s.x).powi(2) + (m.y - s.y).powi(2) < k2)
+        {
+            Some((m, _)) => m.flux_e_per_s += s.flux_e_per_s,
+            None => merged.push((s, i as u32)),
+        }
+    }
+    Ok(())
+}
+
+/// Advance `idx` (a strictly increasing k-subset of 0..n) to the next subset in
+/// lexicographic order; false after the last one.
+fn next_subset(idx: &mut [usize], n: usize) -> bool {
+    let k = idx.len();
+    let mut p = k;
+    while p > 0 && idx[p - 1] == n - k + p - 1 {
+        p -= 1;
+    }
+    if p == 0 {
+        return false;
+    }
+    idx[p - 1] += 1;
+    for q in p..k {
+        idx[q] = idx[q - 1] + 1;
+    }
+    true
 }
