@@ -236,3 +236,104 @@ fn next_subset(idx: &mut [usize], n: usize) -> bool {
     }
     true
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::budget::fixture::{self, star, OPEN_LOOP};
+    use crate::tomography::Reconstructor;
+
+    /// Brute force: every asterism of 1…3 of the field's stars evaluated one by one with
+    /// `evaluate`; the smallest σ²_x + σ²_y and its stars (input indices, sorted).
+    fn brute_force(sys: &System, stars: &[Star]) -> (f64, Vec<u32>) {
+        let n = stars.len();
+        let mut best = (f64::INFINITY, Vec::new());
+        for mask in 1u32..(1 << n) {
+            if mask.count_ones() > 3 {
+                continue;
+            }
+            let pick: Vec<u32> = (0..n as u32).filter(|i| mask >> i & 1 == 1).collect();
+            let ast: Vec<Star> = pick.iter().map(|&i| stars[i as usize]).collect();
+            let b = sys
+                .evaluate(&ast, (0.0, 0.0), &mut Scratch::default(), None)
+                .unwrap();
+            if b.valid && b.total_xy() < best.0 {
+                best = (b.total_xy(), pick);
+            }
+        }
+        best
+    }
+
+    fn field() -> Vec<Star> {
+        vec![
+            star(22.0, -4.0, 3e4, 0.4),
+            star(-9.0, 14.0, 2e5, 0.4),
+            star(4.0, 27.0, 8e4, 0.4),
+            star(-18.0, -16.0, 5e5, 0.4),
+            star(12.0, 9.0, 1.5e4, 0.4),
+        ]
+    }
+
+    #[test]
+    fn best_asterism_is_the_brute_force_minimum() {
+        // Five usable stars (no keep-out merging), all asterisms of 1…3 stars: the search's
+        // best equals the minimum over the 25 asterisms evaluated one by one, with and
+        // without the loop-horizon table (whose columns the search reads once per field).
+        // Relative 1e-12: the search orders an asterism's stars by brightness, the brute force
+        // by input index, so the same solve runs in another order (rounding only).
+        let cfg = SearchConfig {
+            keepout: fixture::arcsec(0.1),
+            max_stars: 8,
+            max_ngs: 3,
+        };
+        for horizon in [false, true] {
+            let sys = fixture::system(Reconstructor::Mmse, horizon);
+            let stars = field();
+            let (want, pick) = brute_force(&sys, &stars);
+            let got = sys
+                .search_field(&stars, (0.0, 0.0), &cfg, &mut SearchScratch::default())
+                .unwrap();
+            assert!(got.budget.valid, "{got:?}");
+            let tot = got.budget.total_xy();
+            assert!(
+                (tot - want).abs() <= 1e-12 * want,
+                "horizon {horizon}: {tot} vs {want}"
+            );
+            let mut chosen: Vec<u32> = got.stars[..got.n_ngs].to_vec();
+            chosen.sort();
+            assert_eq!(chosen, pick, "horizon {horizon}");
+            assert_eq!((got.n_stars, got.n_usable), (5, 5));
+            // more than one star wins here (the search is not trivially the brightest star)
+            assert!(got.n_ngs > 1, "{got:?}");
+        }
+    }
+
+    #[test]
+    fn keepout_merges_and_an_unusable_field_is_invalid_at_the_open_loop() {
+        // Two stars 0.05″ apart with keep-out 0.1″ merge into one of the summed flux; a field
+        // of stars at 1 e⁻/s (SNR < 3 at every rate) is invalid with the fixture's open-loop
+        // variance, no star chosen.
+        let sys = fixture::system(Reconstructor::Mmse, false);
+        let cfg = SearchConfig {
+            keepout: fixture::arcsec(0.1),
+            max_stars: 8,
+            max_ngs: 3,
+        };
+        let mut sc = SearchScratch::default();
+        let pair = [star(5.0, 5.0, 1e5, 0.4), star(5.05, 5.0, 3e5, 0.4)];
+        let got = sys.search_field(&pair, (0.0, 0.0), &cfg, &mut sc).unwrap();
+        assert_eq!((got.n_stars, got.n_ngs, got.stars[0]), (1, 1, 1));
+        let merged = star(5.05, 5.0, 4e5, 0.4);
+        let alone = sys
+            .evaluate(&[merged], (0.0, 0.0), &mut Scratch::default(), None)
+            .unwrap();
+        assert_eq!(got.budget, alone);
+        let faint = [star(10.0, 0.0, 1.0, 0.4), star(-3.0, 7.0, 1.0, 0.4)];
+        let got = sys.search_field(&faint, (0.0, 0.0), &cfg, &mut sc).unwrap();
+        assert!(!got.budget.valid);
+        assert_eq!((got.n_stars, got.n_usable, got.n_ngs), (2, 0, 0));
+        assert_eq!(got.stars, [u32::MAX; 4]);
+        assert_eq!(got.budget.atmosphere, [OPEN_LOOP[0][0], OPEN_LOOP[1][0]]);
+        assert_eq!(got.budget.total_xy(), 900.0 + 25.0 + 4.0 + 950.0 + 25.0 + 4.0);
+    }
+}

@@ -50,3 +50,8 @@ pub use sensor::{MeasurementModel, Sensor, TiltExtraction};
 pub use star::{Star, StarReport};
 pub use system::System;
 pub use terms::Budget;
+
+#[cfg(test)]
+pub(crate) mod fixture;
+#[cfg(test)]
+mod tests;

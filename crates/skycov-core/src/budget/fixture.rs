@@ -1,0 +1,127 @@
+//! A small prepared system for the kernel's unit tests: an 8 m telescope, a two-layer
+//! profile, a 1×1 quad-cell tip/tilt sensor and integrator tables at three frame rates on
+//! analytic disturbance spectra (cheap to build: well under a second in the test profile).
+
+use super::{Sensor, Star, System};
+use crate::atmosphere::{Atmosphere, Telescope, RAD_TO_ARCSEC};
+use crate::control::{Controller, ControllerTable};
+use crate::covariance::CovarianceModel;
+use crate::noise::{Centroider, Detector, Spot};
+use crate::tomography::Reconstructor;
+
+pub(crate) const DIAMETER_M: f64 = 8.0;
+pub(crate) const DELAY_FRAMES: f64 = 1.0;
+pub(crate) const RATES_HZ: [f64; 3] = [100.0, 250.0, 500.0];
+/// Open-loop variance per axis reported for invalid asterisms: [atmosphere, wind shake,
+/// vibrations] (mas²).
+pub(crate) const OPEN_LOOP: [[f64; 3]; 2] = [[900.0, 25.0, 4.0], [950.0, 25.0, 4.0]];
+pub(crate) const SNR_MIN: f64 = 3.0;
+pub(crate) const READ_NOISE_E: f64 = 1.0;
+/// Quad-cell pixel (rad) and the diffraction core λ/d at 1.65 µm over the full pupil.
+pub(crate) const CORE_FWHM_RAD: f64 = 1.65e-6 / DIAMETER_M;
+
+pub(crate) fn arcsec(a: f64) -> f64 {
+    a / RAD_TO_ARCSEC
+}
+
+/// Frequencies and the disturbance components [atmosphere, wind shake, vibrations] (mas²/Hz).
+pub(crate) fn spectra() -> (Vec<f64>, Vec<Vec<f64>>) {
+    let f: Vec<f64> = (0..240)
+        .map(|i| 0.05 * (5000.0f64).powf(i as f64 / 239.0))
+        .collect();
+    let atm = f
+        .iter()
+        .map(|&x| 200.0 / (1.0 + (x / 2.0).powf(11.0 / 3.0)))
+        .collect();
+    let ws = f.iter().map(|&x| 10.0 / (1.0 + (x / 1.5).powi(4))).collect();
+    let vib = f
+        .iter()
+        .map(|&x| 0.4 * (-0.5 * ((x - 40.0) / 4.0).powi(2)).exp())
+        .collect();
+    (f, vec![atm, ws, vib])
+}
+
+pub(crate) fn star(x_arcsec: f64, y_arcsec: f64, flux_e_per_s: f64, strehl: f64) -> Star {
+    Star {
+        x: arcsec(x_arcsec),
+        y: arcsec(y_arcsec),
+        flux_e_per_s,
+        spot: Spot {
+            strehl,
+            core_fwhm: CORE_FWHM_RAD,
+            halo_fwhm: arcsec(0.6),
+        },
+    }
+}
+
+/// The fixture system with the given reconstructor; `horizon`: with the loop-horizon table
+/// (frozen flow, winds 10 and 20 m/s) and horizon-aware controller tables.
+pub(crate) fn system(reconstructor: Reconstructor, horizon: bool) -> System {
+    let atm = Atmosphere::new(
+        &[0.0, 10_000.0],
+        &[0.6, 0.4],
+        &[10.0, 20.0],
+        &[0.0, 90.0],
+        0.15,
+        25.0,
+        0.0,
+    )
+    .unwrap();
+    let tel = Telescope::new(DIAMETER_M, 0.0).unwrap();
+    let model = CovarianceModel::new(&atm, &tel, &[2, 3], f64::INFINITY, f64::INFINITY).unwrap();
+    let max_sep = arcsec(60.0);
+    let covariance = model.table(max_sep, None).unwrap();
+    let (f, comps) = spectra();
+    let total: Vec<f64> = (0..f.len()).map(|i| comps.iter().map(|c| c[i]).sum()).collect();
+    let template = Controller::Integrator { gain: 0.3, leak: 0.0 };
+    let table = ControllerTable::build(
+        &template,
+        &f,
+        &total,
+        &RATES_HZ,
+        DELAY_FRAMES,
+        None,
+        6.0,
+        30.0,
+        1e-4,
+        1e4,
+        16,
+    )
+    .unwrap();
+    let table = if horizon {
+        table
+            .with_turbulence_horizon(&f, &comps, 0, DELAY_FRAMES, None)
+            .unwrap()
+    } else {
+        table.with_components(&f, &comps, DELAY_FRAMES, None).unwrap()
+    };
+    let horizon = horizon.then(|| {
+        let (lo, hi) = table.horizon_range_s();
+        let wind: Vec<(f64, f64)> = vec![(10.0, 0.0), (0.0, 20.0)];
+        model
+            .predicted_cross_table(&wind, lo, hi, arcsec(30.0), None)
+            .unwrap()
+    });
+    let detector = Detector {
+        centroider: Centroider::QuadCell,
+        pixel_scale: arcsec(0.3),
+        read_noise_e: READ_NOISE_E,
+        excess_noise: 1.0,
+        aliasing_var: 0.0,
+    };
+    // 1×1 sensor: x-slope = (2/D)·2·tip, y-slope = (2/D)·2·tilt (slope 4a/D)
+    let (sensor, tilt) = Sensor::new(detector, &[2.0, 0.0, 0.0, 2.0], 2, DIAMETER_M, 0.0, SNR_MIN).unwrap();
+    let sys = System {
+        diameter_m: DIAMETER_M,
+        covariance,
+        sensor,
+        tables: [table.clone(), table],
+        reconstructor,
+        tilt,
+        open_loop: OPEN_LOOP,
+        horizon,
+        predict: false,
+    };
+    sys.check().unwrap();
+    sys
+}
