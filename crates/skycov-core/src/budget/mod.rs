@@ -1,8 +1,8 @@
 //! Closed-loop tip/tilt jitter budget of one asterism [seed §4.3, §5; Meimon et al. 2010]:
 //! σ²(β) = σ²_tomography + σ²_noise + σ²_temporal (+ wind shake, vibrations) per axis, with the
 //! frame rate chosen per asterism among the candidates and the controller tuned for the
-//! asterism's noise level through prepared [`ControllerTable`]s (one per axis: tip and tilt
-//! see different disturbances).
+//! asterism's noise level through prepared [`crate::control::ControllerTable`]s (one per
+//! axis: tip and tilt see different disturbances).
 //!
 //! Per candidate frame rate:
 //! 1. per star: photo-electrons per sub-aperture per frame, slope noise and SNR

@@ -1,6 +1,7 @@
 //! The prepared system of the asterism kernel: covariance table, sensor, controller tables,
 //! reconstructor, open-loop variance and (optionally) the loop-horizon table, with its check.
 
+use super::evaluate::MAX_RATES;
 use super::sensor::{MeasurementModel, Sensor, TiltExtraction};
 use super::terms::Budget;
 use crate::atmosphere::tilt_mas2_per_m2;
@@ -29,7 +30,7 @@ pub struct System {
     /// a loop without lag bookkeeping, tomography at Δt = 0). With it, each axis's tomography
     /// is assessed at its controller node's loop horizon τ_g / rate, the controller tables
     /// carrying the matching advanced atmosphere component
-    /// ([`ControllerTable::with_turbulence_horizon`]). docs/system.md §Loop horizon.
+    /// ([`crate::control::ControllerTable::with_turbulence_horizon`]). docs/system.md §Loop horizon.
     pub horizon: Option<PredictedCrossTable>,
     /// Temporal prediction: the MMSE estimates the science tilt at the loop horizon instead of
     /// now [seed §4.2; Correia et al. 2015] (needs `horizon` and the MMSE reconstructor).
@@ -71,11 +72,11 @@ impl System {
                 "the two controller tables must share their frame rates",
             ));
         }
-        if tx.frame_rates_hz.len() > 64 {
+        if tx.frame_rates_hz.len() > MAX_RATES {
             return Err(Error::invalid(
                 "frame_rates_hz",
                 format!("{} rates", tx.frame_rates_hz.len()),
-                "at most 64 candidate frame rates",
+                format!("at most {MAX_RATES} candidate frame rates"),
             ));
         }
         if tx.n_components != 3 || ty.n_components != 3 {

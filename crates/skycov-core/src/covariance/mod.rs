@@ -21,10 +21,8 @@
 //! path evaluates R by quadrature for each separation; the tabulated path samples R and dR/ds
 //! on a grid of separations once per system and interpolates (cubic Hermite).
 //!
-//! Quadrature (x = πfD): x = t³ on [0, 2] (removes the x^{-2/3} Kolmogorov singularity of
-//! tilt), then 16-point Gauss–Legendre panels of width ≤ 4π/k (k the fastest oscillation rate) up to a
-//! cut-off where the x^{-17/3} envelope of the integrand has fallen below 1e-12 of the total.
-//! Accuracy (tests): ≤ 1e-9 relative against Noll's closed form.
+//! The quadrature of R ([`quadrature`]) is accurate to ≤ 1e-9 relative against Noll's
+//! closed form (tests in [`exact`]).
 //!
 //! Files: [`model`] (the prepared model and its mode-pair terms), [`quadrature`] (the radial
 //! integrals and the block assembly), [`exact`] (blocks and matrices by quadrature),

@@ -26,7 +26,7 @@ pub(super) struct Key {
 }
 
 /// A prepared covariance model: modes, profile and source heights fixed; evaluates covariance
-/// blocks for any separation vector (exact), or builds a [`CovarianceTable`].
+/// blocks for any separation vector (exact), or builds a [`super::CovarianceTable`].
 #[derive(Clone, Debug)]
 pub struct CovarianceModel {
     pub(super) modes: Vec<Mode>,
@@ -182,7 +182,7 @@ impl CovarianceModel {
     pub fn n_modes(&self) -> usize {
         self.modes.len()
     }
-    /// Scratch length needed by [`CovarianceTable::block`]: radial values, then cos/sin(pψ).
+    /// Scratch length needed by [`super::CovarianceTable::block`]: radial values, then cos/sin(pψ).
     pub fn scratch_len(&self) -> usize {
         self.keys.len() + 2 * (self.pmax + 1)
     }
