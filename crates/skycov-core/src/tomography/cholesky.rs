@@ -1,9 +1,10 @@
 //! Small dense Cholesky factorisation and solves (row-major, in place).
 //!
 //! Kept hand-written: it is the hot path of the batch kernel (a 2K × 2K solve per asterism
-//! and frame rate, K ≤ 4 stars), run from per-thread buffers without allocation. It should
-//! later join the crate's shared linear algebra (`math::linalg`, on faer) once that exists,
-//! with the speed measured against faer for these sizes.
+//! and frame rate, K ≤ 4 stars), run from per-thread buffers without allocation. Measured
+//! against faer 0.24's allocation-free `cholesky_in_place` + `solve_in_place` (factor and two
+//! right-hand sides, fat LTO): 1.25–2.5× faster for n = 2…8 (n = 6: 172 vs 321 ns). It
+//! should later join the crate's shared linear algebra (`math::linalg`) once that exists.
 
 /// In-place Cholesky A = L Lᵀ (lower triangle, row-major n × n). False if not positive definite.
 pub fn cholesky(a: &mut [f64], n: usize) -> bool {
