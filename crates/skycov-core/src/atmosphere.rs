@@ -267,6 +267,21 @@ pub const RAD_TO_ARCSEC: f64 = 180.0 * 3600.0 / PI;
 /// Radians to milliarcseconds.
 pub const RAD_TO_MAS: f64 = RAD_TO_ARCSEC * 1e3;
 
+/// Tilt angle (mas) per metre of a Noll tip or tilt coefficient on a pupil of diameter
+/// `diameter_m`: Z2 = 2ρ cos θ over the radius D/2 has the gradient 4a/D rad
+/// (docs/conventions.md).
+#[inline]
+pub fn tilt_mas_per_m(diameter_m: f64) -> f64 {
+    4.0 / diameter_m * RAD_TO_MAS
+}
+
+/// mas² per m² of tip/tilt coefficient variance: [`tilt_mas_per_m`] squared.
+#[inline]
+pub fn tilt_mas2_per_m2(diameter_m: f64) -> f64 {
+    let k = tilt_mas_per_m(diameter_m);
+    k * k
+}
+
 /// Telescope pupil: outer diameter and linear central obstruction ratio.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Telescope {
@@ -304,7 +319,7 @@ mod tests {
         let c = (24.0 / 5.0 * gamma(6.0 / 5.0)).powf(5.0 / 6.0) * gamma(11.0 / 6.0).powi(2)
             / (2.0 * PI.powf(11.0 / 3.0));
         assert!((VK_CONSTANT / c - 1.0).abs() < 1e-13, "{c}");
-        // DESIGN.md: c = 0.0228956 (Noll's 0.023 rounded).
+        // c = 0.0228956 (Noll 1976 rounds it to 0.023).
         assert!((vk_constant() - 0.022_895_6).abs() < 5e-8);
     }
 
