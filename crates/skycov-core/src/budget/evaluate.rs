@@ -108,6 +108,7 @@ impl System {
 
     /// Rate indices in order of their lower bound, so that a good budget is found early and
     /// rates that cannot beat it are skipped; and how many there are.
+    #[inline]
     fn rates_by_lower_bound(&self) -> ([usize; MAX_RATES], usize) {
         let mut order = [0; MAX_RATES];
         let nr = self.frame_rates_hz().len().min(MAX_RATES);

@@ -22,6 +22,7 @@ impl System {
     /// horizons `dt_s`; `t` holds its terms at Δt = 0 on `p` (projection in `ws`). NaN when
     /// a horizon is not finite (an infeasible node). Without a horizon table: `t.aniso`.
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     pub(super) fn tomography_at_horizon(
         &self,
         p: &Problem,

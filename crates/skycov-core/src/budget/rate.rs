@@ -42,6 +42,7 @@ impl System {
     /// `hcols`: the stars' horizon columns (empty without a horizon table); `r`: the
     /// reconstructor's buffer.
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     pub(super) fn evaluate_rate(
         &self,
         ri: usize,
@@ -116,6 +117,7 @@ impl System {
     /// Step 2: Σ_xx, Σ_yx, the measurement noise and (slopes model) the block-diagonal
     /// H = diag((2/D) D_u) of the used stars, from the asterism's covariances. Returns the
     /// numbers of unknowns and of measurements.
+    #[inline]
     fn star_estimates(&self, ac: &AsterismCovariances, buf: &mut RateBuffers) -> (usize, usize) {
         let nmod = self.covariance.model().n_modes();
         let rows = self.sensor.rows(nmod);
@@ -174,6 +176,7 @@ impl System {
 
     /// Step 3: the controller node per axis for pass 1's σ²_n (mas²) and its NPC, or None when
     /// a node is infeasible.
+    #[inline]
     fn pass1_nodes(&self, ri: usize, t1: &ErrorTerms, m2: f64) -> Option<([usize; 2], [f64; 2])> {
         let mut npc = [0.0; 2];
         let mut nodes = [0usize; 2];
@@ -190,6 +193,7 @@ impl System {
 
     /// Step 4: the loop-filtered noise NPC·Σ_η into `out` (nm × nm): tip rows scaled by the
     /// x axis's NPC, tilt rows by the y axis's, rows of neither axis (higher modes) by the mean.
+    #[inline]
     fn loop_filtered_noise(&self, npc: [f64; 2], noise: &[f64], nm: usize, out: &mut Vec<f64>) {
         let rows = self.sensor.rows(self.covariance.model().n_modes());
         let npc_of = |row: usize| -> f64 {
@@ -211,6 +215,7 @@ impl System {
     /// Step 8: the budget at the chosen nodes (None when one is infeasible or the tomography
     /// is not finite): tomography (m² → mas²), NPC·σ²_n and the residual components.
     #[allow(clippy::too_many_arguments)]
+    #[inline]
     fn terms_at_nodes(
         &self,
         ri: usize,

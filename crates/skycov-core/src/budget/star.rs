@@ -71,6 +71,7 @@ impl System {
     }
 
     /// Slope noise (variance rad², SNR) of every star at frame rate `rate_hz`.
+    #[inline]
     pub(super) fn star_noise(&self, stars: &[Star], rate_hz: f64, out: &mut Vec<(f64, f64)>) {
         out.clear();
         let s = &self.sensor;
@@ -84,6 +85,7 @@ impl System {
     }
 
     /// Indices of the stars usable at a rate, from their [`System::star_noise`].
+    #[inline]
     pub(super) fn used_stars(&self, slope: &[(f64, f64)], used: &mut Vec<usize>) {
         used.clear();
         for (i, &(_, snr)) in slope.iter().enumerate() {
