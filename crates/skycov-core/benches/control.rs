@@ -3,36 +3,15 @@
 //! (bench only). Prints a checksum of every table node so that a refactoring can be checked
 //! bit for bit; nothing here asserts on time.
 
+mod common;
+
 use skycov_core::control::{ArModel, Controller, ControllerTable, Mirrors};
-use skycov_core::{psd, Atmosphere, Telescope};
+use skycov_core::{psd, Telescope};
 use std::hint::black_box;
 use std::time::Instant;
 
-fn eso_median() -> Atmosphere {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/eso_elt_35layer_cn2.csv");
-    let text = std::fs::read_to_string(path).expect("data/eso_elt_35layer_cn2.csv");
-    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (ch, cw, cv, cd) = (
-        col("altitude_m"),
-        col("w_median_6dig"),
-        col("wind_speed_median_mps"),
-        col("wind_dir_morfeo_deg"),
-    );
-    let (mut h, mut w, mut v, mut d) = (vec![], vec![], vec![], vec![]);
-    for line in lines {
-        let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
-        h.push(f[ch]);
-        w.push(f[cw]);
-        v.push(f[cv]);
-        d.push(f[cd]);
-    }
-    Atmosphere::new(&h, &w, &v, &d, 0.157, 50.0, 0.0).unwrap()
-}
-
 fn main() {
-    let atm = eso_median();
+    let atm = common::eso_median(50.0);
     let tel = Telescope::elt();
     let rates = [50.0, 100.0, 150.0, 200.0, 300.0, 400.0, 500.0, 800.0];
     let n_f = 1500;

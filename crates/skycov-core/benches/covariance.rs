@@ -2,34 +2,13 @@
 //! Reads the ESO 35-layer median profile from data/ (bench only; the core reads no files).
 //! Results are recorded in docs/performance.md; nothing here asserts on time.
 
-use skycov_core::{Atmosphere, CovarianceModel, Telescope};
+mod common;
+
+use skycov_core::{CovarianceModel, Telescope};
 use std::hint::black_box;
 use std::time::Instant;
 
 const ARCSEC: f64 = std::f64::consts::PI / 180.0 / 3600.0;
-
-fn eso_median() -> Atmosphere {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/eso_elt_35layer_cn2.csv");
-    let text = std::fs::read_to_string(path).expect("data/eso_elt_35layer_cn2.csv");
-    let mut lines = text.lines().filter(|l| !l.starts_with('#'));
-    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-    let (ch, cw, cv, cd) = (
-        col("altitude_m"),
-        col("w_median_6dig"),
-        col("wind_speed_median_mps"),
-        col("wind_dir_morfeo_deg"),
-    );
-    let (mut h, mut w, mut v, mut d) = (vec![], vec![], vec![], vec![]);
-    for line in lines {
-        let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap_or(f64::NAN)).collect();
-        h.push(f[ch]);
-        w.push(f[cw]);
-        v.push(f[cv]);
-        d.push(f[cd]);
-    }
-    Atmosphere::new(&h, &w, &v, &d, 0.157, 25.0, 0.0).unwrap()
-}
 
 fn best<F: FnMut()>(reps: usize, mut f: F) -> f64 {
     (0..reps)
@@ -42,7 +21,7 @@ fn best<F: FnMut()>(reps: usize, mut f: F) -> f64 {
 }
 
 fn main() {
-    let atm = eso_median();
+    let atm = common::eso_median(25.0);
     let tel = Telescope::elt();
     let inf = f64::INFINITY;
     let threads = rayon::current_num_threads();
