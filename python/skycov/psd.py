@@ -19,7 +19,7 @@ from ._data import data_path, read_table
 from ._validate import frequencies, number, positive
 from .atmosphere import Atmosphere
 from .telescope import Telescope
-from .units import RAD_TO_MAS
+from .units import tilt_mas_per_m
 
 _WINDSHAKE_FILE = "elt_windshake_psd_morfeo_8ms_2022.csv"
 #: Diameter used to convert the wind-shake file's Zernike nm to angle (its header: D = 38.5 m).
@@ -62,7 +62,7 @@ def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tupl
     f = frequencies("f_hz", f_hz)
     rows = read_table(data_path(_WINDSHAKE_FILE))
     f0 = np.array([float(r["freq_Hz"]) for r in rows])
-    k = (4.0 / WINDSHAKE_FILE_DIAMETER_M * 1e-9 * RAD_TO_MAS) ** 2  # nm² of Zernike → mas²
+    k = (tilt_mas_per_m(WINDSHAKE_FILE_DIAMETER_M) * 1e-9) ** 2  # nm² of Zernike → mas²
     px = np.array([float(r["psd_tip_nm2_per_Hz"]) for r in rows]) * k
     py = np.array([float(r["psd_tilt_nm2_per_Hz"]) for r in rows]) * k
     # Linear interpolation keeps the table's own trapezoid integrals (the header's rms values).
@@ -109,7 +109,7 @@ def load_psd(path: str | Path, f_hz=None) -> tuple[np.ndarray, np.ndarray, np.nd
         elif c.endswith("_nm2_per_Hz"):
             if diameter is None:
                 raise ValueError(f"invalid PSD file {path}: column {c} is in Zernike nm²/Hz; add '# diameter_m = …'")
-            scale.append((4.0 / diameter * 1e-9 * RAD_TO_MAS) ** 2)
+            scale.append((tilt_mas_per_m(diameter) * 1e-9) ** 2)
         else:
             raise ValueError(f"invalid PSD file {path}: column {c!r} must end in _mas2_per_Hz or _nm2_per_Hz")
     f = np.array([float(r[cols[0]]) for r in rows])

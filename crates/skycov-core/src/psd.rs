@@ -13,7 +13,7 @@
 //! Vibrations: a damped resonance driven by white noise, PSD ∝ 1/((ν0² − ν²)² + (2ξν0ν)²),
 //! normalised to the requested rms [Correia, Véran & Herriot 2012, JOSA A 29, 185].
 
-use crate::atmosphere::{Atmosphere, Telescope, LAMBDA_REF_M, RAD_TO_MAS};
+use crate::atmosphere::{tilt_mas2_per_m2, Atmosphere, Telescope, LAMBDA_REF_M};
 use crate::error::{positive, Error, Result};
 use crate::math::fft::{fft_in_place, Complex64};
 use crate::math::rng::SplitMix64;
@@ -43,7 +43,7 @@ pub fn turbulence_tilt(atm: &Atmosphere, tel: &Telescope, f_hz: &[f64]) -> Resul
     }
     let d = tel.diameter_m;
     let k_opd = LAMBDA_REF_M / (2.0 * PI);
-    let to_mas2 = (4.0 / d * RAD_TO_MAS).powi(2) * k_opd * k_opd;
+    let to_mas2 = tilt_mas2_per_m2(d) * k_opd * k_opd;
     let inv_l0_sq = if atm.l0_m().is_finite() {
         1.0 / atm.l0_m().powi(2)
     } else {
@@ -84,7 +84,7 @@ pub fn turbulence_tilt(atm: &Atmosphere, tel: &Telescope, f_hz: &[f64]) -> Resul
         let model = crate::covariance::CovarianceModel::new(atm, tel, &[2], f64::INFINITY, f64::INFINITY)?;
         let mut v = [0.0];
         model.block_exact(0.0, 0.0, &mut v)?;
-        v[0] * (4.0 / d * RAD_TO_MAS).powi(2) * static_w
+        v[0] * tilt_mas2_per_m2(d) * static_w
     } else {
         0.0
     };
