@@ -41,6 +41,43 @@ def number(key: str, value, *, lo=None, hi=None, lo_open=False, hi_open=False, i
     return int(v) if integer else v
 
 
+def whole(key: str, value, *, lo=None, hi=None, what: str | None = None) -> int:
+    """A whole number given as an integer (or an integral float), exactly: no truncation of 2.5,
+    no bool, no string, no rounding of large integers through a float. ``what`` (naming the
+    allowed range itself) replaces "a whole number ≥ lo / ≤ hi" in the message."""
+    ranged = what
+    if what is None:
+        what = "a whole number"
+        ranged = what + (f" ≥ {lo}" if lo is not None else "") + (f" ≤ {hi}" if hi is not None else "")
+        ranged = ranged.replace(f"≥ {lo} ≤ {hi}", f"{lo} … {hi}")
+    if isinstance(value, bool | np.bool_ | str | bytes) or value is None:
+        raise bad(key, value, what)
+    if isinstance(value, int | np.integer):
+        v = int(value)
+    else:
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            raise bad(key, value, what) from None
+        if not (math.isfinite(f) and f.is_integer()):
+            raise bad(key, value, what)
+        v = int(f)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise bad(key, value, ranged)
+    return v
+
+
+#: seeds are 64-bit keys of the field hash (skycov.starfield.uniforms)
+SEED_MAX = 2**64 - 1
+
+
+def seed(key: str, value) -> int:
+    """A random seed: a whole number 0 … 2⁶⁴ − 1. Negative seeds are refused rather than
+    wrapped (−1 would otherwise alias 2⁶⁴ − 1)."""
+    return whole(key, value, lo=0, hi=SEED_MAX, what="a whole number 0 … 2**64 − 1 (a negative seed is refused, "
+                 "not wrapped)")
+
+
 def positive(key: str, value, unit: str = "") -> float:
     """A finite number > 0."""
     return number(key, value, lo=0.0, lo_open=True, unit=unit)
@@ -113,6 +150,18 @@ def boolean(key: str, value) -> bool:
     if not isinstance(value, bool | np.bool_):
         raise bad(key, value, "true or false")
     return bool(value)
+
+
+def indices(key: str, values, n: int) -> list[int]:
+    """Row indices into a table of ``n`` rows: whole numbers 0 … n − 1 (1.5 is refused, not
+    truncated)."""
+    if isinstance(values, str | bytes | dict) or not hasattr(values, "__iter__"):
+        raise bad(key, values, "a list of star row indices")
+    out = []
+    for i, v in enumerate(values):
+        out.append(whole(f"{key}[{i}]", v, lo=0, hi=max(n - 1, 0),
+                         what=f"a star row index (whole number 0 … {n - 1})"))
+    return out
 
 
 def noll_modes(modes) -> list[int]:

@@ -22,6 +22,7 @@ import numpy as np
 import pyarrow as pa
 
 from . import photometry
+from ._validate import indices as row_indices
 from ._validate import pair
 from .control import _controller_from_spec
 from .system.physics import star_arrays
@@ -68,6 +69,28 @@ class AsterismResult:
         return f"jitter {self.jitter_mas:.2f} mas (x {self.jitter_x_mas:.2f}, y {self.jitter_y_mas:.2f}); {state}; {t}"
 
 
+def _star_number(key: str, v) -> float:
+    """A position or magnitude of one star: a number (NaN allowed, checked later), never a
+    bool or a string (True would be read as 1)."""
+    if isinstance(v, bool | np.bool_ | str | bytes) or v is None:
+        raise ValueError(f"invalid {key} = {v!r}: a number")
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        raise ValueError(f"invalid {key} = {v!r}: a number") from None
+
+
+def _numeric_column(name: str, v) -> np.ndarray:
+    """A star-table column as floats; a boolean or text column is refused by name (a boolean
+    magnitude column would otherwise read as magnitude 1)."""
+    v = np.asarray(v)
+    if v.dtype.kind not in "iuf" and not (v.dtype.kind == "O" and all(
+            isinstance(e, int | float) and not isinstance(e, bool) or e is None for e in v.tolist())):
+        raise ValueError(f"invalid star table column {name!r} (dtype {v.dtype}): numbers are needed")
+    return np.array([np.nan if e is None else e for e in v.tolist()], dtype=float) if v.dtype.kind == "O" else \
+        np.asarray(v, dtype=float)
+
+
 def stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
     """(x, y, {band: mags}) from a list of (x, y, {band: mag}), a pyarrow Table or an astropy
     Table with columns x_arcsec, y_arcsec, mag_<band>."""
@@ -80,7 +103,7 @@ def stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
         def col(c):
             v = stars[c]
             v = v.to_numpy(zero_copy_only=False) if isinstance(stars, pa.Table) else np.asarray(v)
-            return np.asarray(v, dtype=float)
+            return _numeric_column(c, v)
 
         mags = {}
         for c in cols:
@@ -96,13 +119,13 @@ def stars_from(stars) -> tuple[np.ndarray, np.ndarray, dict]:
             raise ValueError(f"invalid stars[{i}] = {row!r}: (x_arcsec, y_arcsec, {{band: magnitude}})") from None
         if not isinstance(m, Mapping):
             raise ValueError(f"invalid stars[{i}] magnitudes = {m!r}: a {{band: magnitude}} dict")
-        xs.append(float(x))
-        ys.append(float(y))
+        xs.append(_star_number(f"stars[{i}] x_arcsec", x))
+        ys.append(_star_number(f"stars[{i}] y_arcsec", y))
         bands.update(photometry.band_name(b) for b in m)
     mags = {b: np.full(len(rows), np.nan) for b in bands}
     for i, (_, _, m) in enumerate(rows):
         for b, v in m.items():
-            mags[photometry.band_name(b)][i] = float(v)
+            mags[photometry.band_name(b)][i] = _star_number(f"stars[{i}] mag_{b}", v)
     return np.array(xs), np.array(ys), mags
 
 
@@ -200,12 +223,9 @@ def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], s
     offsets = [0]
     indices = []
     for a, ast in enumerate(asterisms):
-        idx = [int(i) for i in ast]
+        idx = row_indices(f"asterisms[{a}]", ast, x.size)
         if not idx:
             raise ValueError(f"invalid asterisms[{a}]: at least one star index")
-        bad = [i for i in idx if not 0 <= i < x.size]
-        if bad:
-            raise ValueError(f"invalid asterisms[{a}] index {bad[0]}: star rows are 0 … {x.size - 1}")
         _check_duplicates(x, y, np.array(idx), where=f"asterisms[{a}]")
         indices.extend(idx)
         offsets.append(len(indices))

@@ -78,6 +78,18 @@ def _read_any(path: Path, fmt: str | None):
     return out
 
 
+def _numeric(arr, what: str) -> np.ndarray:
+    """A column as floats; booleans and text are refused (True would read as magnitude 1)."""
+    a = np.asarray(arr)
+    if a.dtype.kind == "b" or (a.dtype.kind == "O" and any(isinstance(e, bool | np.bool_ | str | bytes)
+                                                            for e in a.ravel().tolist())):
+        raise ValueError(f"{what} is not numeric (dtype {a.dtype}); give numbers")
+    try:
+        return np.asarray(a, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} is not numeric (dtype {a.dtype}); give numbers") from None
+
+
 def _pick(cols: dict, names, what: str, path) -> np.ndarray | None:
     for n in names:
         if n in cols:
@@ -93,7 +105,8 @@ class Catalogue:
                  source: str = "user", report: dict | None = None):
         self.lon_deg = None if lon_deg is None else np.asarray(lon_deg, dtype=float)
         self.lat_deg = None if lat_deg is None else np.asarray(lat_deg, dtype=float)
-        self.mags = {photometry.band_name(b): np.asarray(v, dtype=float) for b, v in mags.items()}
+        self.mags = {photometry.band_name(b): _numeric(v, f"invalid catalogue {source!r}: magnitudes {b}")
+                     for b, v in mags.items()}
         self.frame = frame
         self.area_deg2 = area_deg2
         self.source = source
@@ -135,12 +148,14 @@ class Catalogue:
             if missing:
                 raise ValueError(f"invalid catalogue {p.name}: the Besançon preset needs columns {', '.join(missing)} "
                                  f"(found: {', '.join(cols)})")
-            v = np.asarray(cols["V"], float)
-            k = v - np.asarray(cols["V-K"], float)
-            h = k + np.asarray(cols["H-K"], float)
-            mags = {"V": v, "K": k, "H": h, "J": h + np.asarray(cols["J-H"], float)}
-            if "V-I" in cols:
-                mags["I"] = v - np.asarray(cols["V-I"], float)
+            c = {n: _numeric(cols[n], f"invalid catalogue {p.name}: column {n}") for n in need[2:] + ["V-I"]
+                 if n in cols}
+            v = c["V"]
+            k = v - c["V-K"]
+            h = k + c["H-K"]
+            mags = {"V": v, "K": k, "H": h, "J": h + c["J-H"]}
+            if "V-I" in c:
+                mags["I"] = v - c["V-I"]
             lon, lat, frame = cols["l"], cols["b"], "galactic"
         else:
             mapping = {}
@@ -159,10 +174,7 @@ class Catalogue:
                                      f"(found: {', '.join(cols)}); map it with columns={{'{key}': NAME}}")
                 if not key.startswith("mag_"):
                     raise ValueError(f"invalid columns key {key!r}: ra, dec, l, b or mag_<band>")
-                try:
-                    mags[key[4:]] = np.asarray(arr, dtype=float)
-                except (TypeError, ValueError):
-                    raise ValueError(f"invalid catalogue {p.name}: column {names[0]} ({key}) is not numeric") from None
+                mags[key[4:]] = _numeric(arr, f"invalid catalogue {p.name}: column {names[0]} ({key})")
             if "ra" in mapping or "dec" in mapping:
                 lon = _pick(cols, mapping.get("ra", ()), "ra", p)
                 lat = _pick(cols, mapping.get("dec", ()), "dec", p)
@@ -175,11 +187,8 @@ class Catalogue:
             raise ValueError(f"invalid catalogue {p.name}: no magnitude column mapped")
         keep = np.ones(n, bool)
         if lon is not None:
-            try:
-                lon = np.asarray(lon, dtype=float)
-                lat = np.asarray(lat, dtype=float)
-            except (TypeError, ValueError):
-                raise ValueError(f"invalid catalogue {p.name}: the position columns are not numeric") from None
+            lon = _numeric(lon, f"invalid catalogue {p.name}: the position columns")
+            lat = _numeric(lat, f"invalid catalogue {p.name}: the position columns")
             keep = np.isfinite(lon) & np.isfinite(lat) & (np.abs(lat) <= 90.0)
             report["dropped_bad_position"] = int((~keep).sum())
         for b in list(mags):

@@ -25,7 +25,8 @@ import numpy as np
 import pyarrow as pa
 
 from ._data import data_path, read_table
-from ._validate import bad, number, positive
+from ._validate import bad, number, positive, whole
+from ._validate import seed as check_seed
 
 BANDS_OUT = ("V", "R", "I", "J", "H", "K")
 COMPLETE_H = 22.0
@@ -142,7 +143,9 @@ def random_fields(n_fields: int, seed: int = 0, latitude_deg: float = 90.0, radi
     star_id u32, x_arcsec, y_arcsec, mag_V … mag_K float32), sorted by field then star.
     ``stars_per_field`` fixes the number of stars (stratified sampling: the field conditioned
     on its count) instead of drawing it from the Poisson law."""
-    n_fields = number("n_fields", n_fields, lo=0, integer=True)
+    n_fields = whole("n_fields", n_fields, lo=0)
+    seed = check_seed("seed", seed)
+    first_field = whole("first_field", first_field, lo=0)
     r_out = positive("radius_arcsec", radius_arcsec, unit="arcsec")
     r_in = number("inner_radius_arcsec", inner_radius_arcsec, lo=0.0, unit="arcsec")
     if not r_in < r_out:
@@ -165,7 +168,7 @@ def random_fields(n_fields: int, seed: int = 0, latitude_deg: float = 90.0, radi
     cdf[-1] = 1.0  # the tail beyond kmax (< 1e-16) goes to kmax
     counts = np.minimum(np.searchsorted(cdf, uniforms(seed, fid, 0xFFFFFFFF, 0)), kmax)
     if stars_per_field is not None:
-        counts = np.full(fid.size, int(stars_per_field), dtype=np.int64)
+        counts = np.full(fid.size, whole("stars_per_field", stars_per_field, lo=0, hi=100_000), dtype=np.int64)
     field_of = np.repeat(fid, counts)
     star = (np.arange(field_of.size) - np.repeat(np.cumsum(counts) - counts, counts)).astype(np.uint64)
     u_r, u_t, u_m, u_c = (uniforms(seed, field_of, star, d) for d in (1, 2, 3, 4))
@@ -188,11 +191,17 @@ def random_fields_from_sample(n_fields: int, seed: int, mags: dict, area_deg2: f
     TRILEGAL) covering ``area_deg2``: Poisson counts of mean len·field area/area_deg2, each
     star a uniformly chosen row, uniform positions; reproducible per field like
     :func:`random_fields`. Bands absent from the sample are NaN."""
+    n_fields = whole("n_fields", n_fields, lo=0)
+    seed = check_seed("seed", seed)
+    first_field = whole("first_field", first_field, lo=0)
+    if not mags:
+        raise bad("mags", mags, "a {band: magnitudes} table with at least one band")
     n_rows = len(next(iter(mags.values())))
-    r_out, r_in = float(radius_arcsec), float(inner_radius_arcsec)
+    r_out = positive("radius_arcsec", radius_arcsec, unit="arcsec")
+    r_in = number("inner_radius_arcsec", inner_radius_arcsec, lo=0.0, hi=r_out, hi_open=True, unit="arcsec")
     area = math.pi * (r_out**2 - r_in**2) / 3600.0**2
-    lam = n_rows * area / float(area_deg2)
-    fid = np.arange(first_field, first_field + int(n_fields), dtype=np.uint64)
+    lam = n_rows * area / positive("area_deg2", area_deg2, unit="deg²")
+    fid = np.arange(first_field, first_field + n_fields, dtype=np.uint64)
     kmax = int(lam + 12 * math.sqrt(lam) + 20)
     k = np.arange(kmax + 1)
     logp = (-lam + k * math.log(lam) - np.array([math.lgamma(i + 1) for i in k])) if lam > 0 else \

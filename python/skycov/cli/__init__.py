@@ -39,6 +39,14 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"skycov {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # the machine's refusal (disk full, permissions) after the checks: one line too
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        print(f"skycov {args.command}: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"skycov {args.command}: interrupted (a re-run with --out resumes from the finished parts)",
+              file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 
 from .. import __version__
-from .._validate import bad, pair
+from .._validate import bad, number, pair, positive, seed, whole
 from .common import load_system, output_dir
 
 #: how long to wait for a dask scheduler before giving up by name
@@ -31,10 +31,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     v.add_argument("--system", default="harmoni", metavar="harmoni|FILE.toml", help="system (default: HARMONI LTAO)")
-    v.add_argument("--fields", type=int, default=100_000, metavar="N", help="number of random fields (default 100000)")
-    v.add_argument("--seed", type=int, default=0, metavar="S", help="random seed: field k of seed S is reproducible")
-    v.add_argument("--latitude", type=float, default=90.0, metavar="B",
-                   help="galactic latitude in degrees, |B| >= 30 (default 90: the pole)")
+    v.add_argument("--fields", type=int, default=None, metavar="N",
+                   help="number of random fields (default 100000; not with --stratify or --pointing)")
+    v.add_argument("--seed", type=int, default=None, metavar="S",
+                   help="random seed 0 ... 2**64-1 (default 0): field k of seed S is reproducible")
+    v.add_argument("--latitude", type=float, default=None, metavar="B",
+                   help="galactic latitude in degrees, |B| >= 30 (default 90: the pole; not with --catalogue)")
     v.add_argument("--radius", type=float, default=None, metavar="ARCSEC",
                    help="field radius (default: the system's technical field, 60'' for HARMONI)")
     v.add_argument("--inner-radius", type=float, default=0.0, metavar="ARCSEC",
@@ -53,7 +55,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
     v.add_argument("--out", metavar="DIR", help="write the parquet dataset and coverage.png into DIR (resumable)")
     v.add_argument("--details", action="store_true",
                    help="with --out, also write the stars of every field (DIR/stars/)")
-    v.add_argument("--threads", type=int, default=None, metavar="T", help="worker threads (default: all cores)")
+    v.add_argument("--threads", type=int, default=None, metavar="T",
+                   help="worker threads (default: all cores; not with --scheduler: its workers have their own)")
     v.add_argument("--chunk", type=int, default=20_000, metavar="N", help="fields per chunk / parquet part")
     v.add_argument("--scheduler", metavar="ADDRESS",
                    help="dask.distributed scheduler address: spread the chunks over its workers (pip install "
@@ -89,28 +92,88 @@ def connect(address: str):
                   "e.g. tcp://host:8786") from None
 
 
+def check_options(args) -> None:
+    """Each option by name, and the combinations where one would be ignored (refused, not
+    dropped without a word): cheap, before anything is loaded or prepared."""
+    given = {k: getattr(args, k) is not None for k in ("fields", "seed", "latitude", "area", "preset")}
+    if args.threads is not None:
+        whole("--threads", args.threads, lo=1)
+        if args.scheduler:
+            raise bad("--threads", args.threads, "not with --scheduler (the dask workers set their own threads)")
+    if given["fields"]:
+        whole("--fields", args.fields, lo=1)
+        if args.stratify is not None:
+            raise bad("--fields", args.fields, "not with --stratify (the number of fields is N per stratum)")
+        if args.pointing:
+            raise bad("--fields", args.fields, "not with --pointing (one field per pointing)")
+    if given["seed"]:
+        seed("--seed", args.seed)
+    if args.catalogue:
+        if given["latitude"]:
+            raise bad("--latitude", args.latitude, "not with --catalogue (its stars are used, not the star counts)")
+    else:
+        for opt in ("area", "preset"):
+            if given[opt]:
+                raise bad(f"--{opt}", getattr(args, opt), "only with --catalogue")
+        if args.pointing:
+            raise bad("--pointing", ",".join(args.pointing), "only with --catalogue (a star list with positions)")
+    if args.stratify is not None:
+        whole("--stratify", args.stratify, lo=1, what="a whole number ≥ 1 of fields per stratum")
+        if args.catalogue:
+            raise bad("--stratify", args.stratify, "not with --catalogue (strata come from the star-count model)")
+    if args.radius is not None:
+        positive("--radius", args.radius, unit="arcsec")
+    number("--inner-radius", args.inner_radius, lo=0.0, unit="arcsec")
+    from ..coverage.run import MAX_CHUNK
+
+    whole("--chunk", args.chunk, lo=1, hi=MAX_CHUNK)
+    if args.details and not args.out:
+        raise bad("--details", True, "only with --out (the star tables are written into the dataset)")
+
+
+def check_catalogue(args, catalogue) -> None:
+    if catalogue.has_positions:
+        if args.area is not None:
+            raise bad("--area", args.area, f"only for a catalogue without positions ({catalogue.source} has them)")
+        if args.seed is not None:
+            raise bad("--seed", args.seed, "not with a catalogue that has positions (its fields are not random)")
+        if args.inner_radius:
+            raise bad("--inner-radius", args.inner_radius,
+                      "not with a catalogue that has positions (its fields are disks around the pointings)")
+    elif args.pointing:
+        raise bad("--pointing", ",".join(args.pointing),
+                  f"only with a catalogue that has positions ({catalogue.source} has none)")
+
+
 def run(args) -> int:
     # every option is checked before the preparation (seconds)
+    pointings = [parse_pointing(p) for p in args.pointing] if args.pointing else None
+    check_options(args)
     if args.threads is not None:
-        if args.threads < 1:
-            raise ValueError(f"invalid --threads = {args.threads}: at least 1")
         # the Rust thread pool reads this once, at its first use in this process
         os.environ["RAYON_NUM_THREADS"] = str(args.threads)
     from ..coverage import run_coverage
+    from ..coverage.dataset import prepare_out_dir
+    from ..coverage.run import configure
 
-    pointings = [parse_pointing(p) for p in args.pointing] if args.pointing else None
     if args.out:
         output_dir("--out", args.out)
-    elif args.details:
-        raise bad("--details", True, "only with --out (the star tables are written into the dataset)")
     system = load_system(args)
     catalogue = None
     if args.catalogue:
         from ..catalogue import Catalogue
 
         catalogue = Catalogue.read(args.catalogue, preset=args.preset, area_deg2=args.area)
-    elif pointings is not None:
-        raise bad("--pointing", ",".join(args.pointing), "only with --catalogue (a star list with positions)")
+        check_catalogue(args, catalogue)
+    kw = dict(n_fields=100_000 if args.fields is None else args.fields, seed=args.seed or 0,
+              latitude_deg=args.latitude, out_dir=args.out, catalogue=catalogue, pointings=pointings,
+              radius_arcsec=args.radius, inner_radius_arcsec=args.inner_radius, chunk_size=args.chunk,
+              stratify=args.stratify, details=args.details)
+    cfg = configure(system, **kw)
+    if args.out:
+        # the directory's lock, marker and parts, checked before the preparation; the run takes the
+        # lock again and holds it to the end
+        prepare_out_dir(args.out, cfg, key="--out", write_marker=False).release()
     client = connect(args.scheduler) if args.scheduler else None
     try:
         t0 = time.perf_counter()
@@ -118,17 +181,13 @@ def run(args) -> int:
         system.prepared()
         print(f"  prepared the system (PSDs, covariance and controller tables) in {time.perf_counter() - t0:.1f} s")
         t0 = time.perf_counter()
-        print(f"  {args.fields:,} fields at b = {args.latitude:g} deg, radius "
-              f"{args.radius if args.radius is not None else system.field_radius_arcsec:g}'', seed {args.seed}")
+        print(f"  {cfg['n_fields']:,} fields at b = {cfg['latitude_deg']:g} deg, radius "
+              f"{cfg['radius_arcsec']:g}'', seed {cfg['seed']}")
         if catalogue is not None:
             rep = catalogue.report
             print(f"  catalogue {catalogue.source}: {rep['rows']:,} rows, {rep['dropped_bad_position']:,} dropped for "
                   f"a bad position; absent magnitudes {rep['absent_magnitudes']}")
-        res = run_coverage(system, n_fields=args.fields, seed=args.seed, latitude_deg=args.latitude,
-                           out_dir=args.out, radius_arcsec=args.radius, inner_radius_arcsec=args.inner_radius,
-                           chunk_size=args.chunk, progress=not args.no_progress, client=client,
-                           catalogue=catalogue, pointings=pointings, stratify=args.stratify,
-                           details=args.details)
+        res = run_coverage(system, **kw, progress=not args.no_progress, client=client)
     finally:
         if client is not None:
             client.close()

@@ -61,12 +61,10 @@ def run_chunk(system, cfg: dict, c: int, out_dir: str | None, catalogue=None) ->
     system arrives unprepared; one prepared copy per configuration is kept per process."""
     key = hashlib.sha256(cfg["system_toml"].encode()).hexdigest()
     system = _SYSTEMS.setdefault(key, system)
-    cs = cfg["chunk_size"]
-    first = c * cs
-    n = min(cs, cfg["n_fields"] - first)
+    first, n = dataset.chunk_rows(cfg, c)
     part = dataset.part_path(out_dir, c) if out_dir else None
     if part is not None:
-        done = dataset.read_part(part, n)
+        done = dataset.read_part(part, cfg, c)
         if done is not None:
             return done
     stars = chunk_stars(cfg, catalogue, first, n)

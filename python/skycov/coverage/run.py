@@ -19,7 +19,8 @@ from pathlib import Path
 import pyarrow as pa
 
 from .. import starfield
-from .._validate import pair
+from .._validate import bad, boolean, number, pair, positive, whole
+from .._validate import seed as seed_
 from . import dataset, strata
 from .chunks import run_chunk
 from .statistics import CoverageResult
@@ -44,21 +45,96 @@ class _Progress:
             sys.stderr.write("\n")
 
 
-def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: float = 90.0, out_dir=None,
+#: the largest keep-out accepted, arcsec: probe keep-outs are a few arcsec (HARMONI's 2''); 60''
+#: already merges a whole 1' field into one star
+MAX_KEEPOUT_ARCSEC = 60.0
+#: fields held in memory per chunk (~1 kB each with their stars)
+MAX_CHUNK = 10_000_000
+
+
+def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: float | None = None, out_dir=None,
+              catalogue=None, *, pointings=None, radius_arcsec: float | None = None, inner_radius_arcsec: float = 0.0,
+              mag_limit: float | None = None, keepout_arcsec: float = 2.0, max_stars: int = 8, max_ngs: int = 3,
+              chunk_size: int = 20_000, stratify: int | None = None, details: bool = False) -> dict:
+    """The run's configuration from the arguments of :func:`run_coverage`, every argument checked
+    by name — cheap: no preparation of the system, so callers (the CLI) check a run before the
+    seconds-long preparation. Arguments a run would ignore are refused."""
+    has_pos = catalogue is not None and catalogue.has_positions
+    if catalogue is not None:
+        if latitude_deg is not None:
+            raise bad("latitude_deg", latitude_deg, "not with a catalogue (its stars are used, not the star counts)")
+        if mag_limit is not None:
+            raise bad("mag_limit", mag_limit, "not with a catalogue (its magnitudes are used as they are)")
+    latitude_deg = 90.0 if latitude_deg is None else latitude_deg
+    mag_limit = 22.0 if mag_limit is None else mag_limit
+    if has_pos:
+        pts = [catalogue.centre()] if pointings is None else [pair(f"pointings[{i}]", p, "(lon, lat) in degrees")
+                                                                for i, p in enumerate(pointings)]
+        if not pts:
+            raise ValueError("invalid pointings: at least one (lon, lat)")
+        for i, (_, lat) in enumerate(pts):
+            number(f"pointings[{i}] latitude", lat, lo=-90.0, hi=90.0, unit="deg")
+        if inner_radius_arcsec:
+            raise bad("inner_radius_arcsec", inner_radius_arcsec,
+                      "0 with a positioned catalogue (its fields are disks around the pointings)")
+        n_fields = len(pts)
+    elif pointings is not None:
+        raise ValueError("invalid pointings: only with a catalogue that has positions")
+    seed = seed_("seed", seed)
+    details = boolean("details", details)
+    if details and out_dir is None:
+        raise bad("details", True, "only with out_dir (the star tables are written into the dataset)")
+    radius = system.field_radius_arcsec if radius_arcsec is None else \
+        positive("radius_arcsec", radius_arcsec, unit="arcsec")
+    if radius > system.field_radius_arcsec * (1 + 1e-12):
+        raise ValueError(f"invalid radius_arcsec = {radius}: beyond the system's technical field "
+                         f"({system.field_radius_arcsec:g}'')")
+    inner = number("inner_radius_arcsec", inner_radius_arcsec, lo=0.0, unit="arcsec")
+    if inner >= radius:
+        raise bad("inner_radius_arcsec", inner_radius_arcsec, f"below the field radius ({radius:g} arcsec)")
+    keepout = number("keepout_arcsec", keepout_arcsec, lo=0.0, hi=MAX_KEEPOUT_ARCSEC, unit="arcsec")
+    max_stars = whole("max_stars", max_stars, lo=1, hi=16)
+    max_ngs = whole("max_ngs", max_ngs, lo=1, hi=4)
+    chunk_size = whole("chunk_size", chunk_size, lo=1, hi=MAX_CHUNK)
+    mag_limit = number("mag_limit", mag_limit, hi=starfield.COMPLETE_H,
+                       unit=f"(H: the star-count tables are complete to H = {starfield.COMPLETE_H:g})")
+    stratified = None
+    if stratify is not None:
+        if catalogue is not None:
+            raise ValueError("invalid stratify: stratified sampling uses the star-count model, not a catalogue")
+        per = whole("stratify", stratify, lo=1, what="a whole number ≥ 1 of fields per stratum")
+        stratified = strata.strata(per, latitude_deg, radius, inner, mag_limit)
+        n_fields = per * len(stratified["probabilities"])
+    n_fields = whole("n_fields", n_fields, lo=1)
+    if catalogue is None:
+        starfield.StarCountModel(latitude_deg)  # validate early
+    cfg = dataset.run_config(system, n_fields, seed, latitude_deg, radius, mag_limit, keepout, max_stars,
+                             max_ngs, chunk_size, inner, stratified)
+    cfg["details"] = details
+    if catalogue is not None:
+        cfg["catalogue"] = {"source": catalogue.source, "report": catalogue.report, "rows": len(catalogue),
+                            "area_deg2": catalogue.area_deg2, "frame": catalogue.frame}
+        if has_pos:
+            cfg["pointings"] = pts
+    return cfg
+
+
+def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: float | None = None, out_dir=None,
                  catalogue=None, client=None, *, pointings=None, radius_arcsec: float | None = None,
-                 inner_radius_arcsec: float = 0.0, mag_limit: float = 22.0, keepout_arcsec: float = 2.0,
+                 inner_radius_arcsec: float = 0.0, mag_limit: float | None = None, keepout_arcsec: float = 2.0,
                  max_stars: int = 8, max_ngs: int = 3, chunk_size: int = 20_000, stratify: int | None = None,
                  details: bool = False, progress: bool = False) -> CoverageResult:
-    """Coverage of ``n_fields`` random fields (galactic latitude ``latitude_deg``, field radius
-    ``radius_arcsec``, default the system's technical field) for ``system``: best asterism per
-    field, parquet parts in ``out_dir`` (optional; resumable), statistics. ``client``: a
-    ``dask.distributed.Client`` to spread the chunks over its workers (same result).
+    """Coverage of ``n_fields`` random fields (galactic latitude ``latitude_deg``, default 90;
+    field radius ``radius_arcsec``, default the system's technical field; stars to H =
+    ``mag_limit``, default 22) for ``system``: best asterism per field, parquet parts in
+    ``out_dir`` (optional; resumable), statistics. ``client``: a ``dask.distributed.Client`` to
+    spread the chunks over its workers (same result). ``seed``: a whole number 0 … 2⁶⁴ − 1.
 
     ``catalogue`` (:class:`skycov.Catalogue`): with positions, one field per pointing of
     ``pointings`` [(lon, lat) deg in the catalogue's frame; default its centre] and
     ``n_fields`` is ignored; without positions (a model's magnitude sample), ``n_fields``
     random fields drawn from it. Stars lacking a sensed band are dropped and counted
-    (``result.dropped``).
+    (``result.dropped``). ``latitude_deg`` and ``mag_limit`` are refused with a catalogue.
 
     ``details``: with ``out_dir``, also write the stars of every field (after dropping those
     without a sensed magnitude) as ``out_dir/stars/part-NNNNNN.parquet`` (schema of
@@ -67,63 +143,42 @@ def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: f
     ``stratify`` (fields per stratum): stratified sampling by number of stars — every count
     k = 0 … k_max (Poisson tail < 1e-7) gets ``stratify`` fields of exactly k stars, weighted by
     P(k)/stratify (column ``weight``); statistics use the weights, so rare counts (empty or
-    crowded fields) are sampled as well as common ones. ``n_fields`` is then ignored."""
-    if catalogue is not None and catalogue.has_positions:
-        pts = [catalogue.centre()] if pointings is None else [pair(f"pointings[{i}]", p, "(lon, lat) in degrees")
-                                                                for i, p in enumerate(pointings)]
-        if not pts:
-            raise ValueError("invalid pointings: at least one (lon, lat)")
-        n_fields = len(pts)
-    elif pointings is not None:
-        raise ValueError("invalid pointings: only with a catalogue that has positions")
-    stratified = None
-    if stratify is not None:
-        if catalogue is not None:
-            raise ValueError("invalid stratify: stratified sampling uses the star-count model, not a catalogue")
-        per = int(stratify)
-        if per < 1:
-            raise ValueError(f"invalid stratify = {stratify}: fields per stratum, at least 1")
-        r_out = system.field_radius_arcsec if radius_arcsec is None else float(radius_arcsec)
-        stratified = strata.strata(per, latitude_deg, r_out, inner_radius_arcsec, mag_limit)
-        n_fields = per * len(stratified["probabilities"])
-    n_fields = int(n_fields)
-    if n_fields < 1:
-        raise ValueError(f"invalid n_fields = {n_fields}: at least 1")
-    if chunk_size < 1:
-        raise ValueError(f"invalid chunk_size = {chunk_size}: at least 1")
-    radius = system.field_radius_arcsec if radius_arcsec is None else float(radius_arcsec)
-    if radius > system.field_radius_arcsec * (1 + 1e-12):
-        raise ValueError(f"invalid radius_arcsec = {radius}: beyond the system's technical field "
-                         f"({system.field_radius_arcsec:g}'')")
-    cfg = dataset.run_config(system, n_fields, seed, latitude_deg, radius, mag_limit, keepout_arcsec, max_stars,
-                             max_ngs, chunk_size, inner_radius_arcsec, stratified)
-    cfg["details"] = bool(details)
-    if catalogue is not None:
-        cfg["catalogue"] = {"source": catalogue.source, "report": catalogue.report, "rows": len(catalogue),
-                            "area_deg2": catalogue.area_deg2, "frame": catalogue.frame}
-        if catalogue.has_positions:
-            cfg["pointings"] = pts
-    else:
-        starfield.StarCountModel(latitude_deg)  # validate early
-    if out_dir is not None:
-        dataset.prepare_out_dir(out_dir, cfg)
-    n_chunks = math.ceil(n_fields / chunk_size)
-    bar = _Progress(n_fields, progress)
-    parts = []
-    if client is not None:
-        futs = [client.submit(run_chunk, system, cfg, c, None if out_dir is None else str(out_dir), catalogue,
-                              pure=False) for c in range(n_chunks)]
-        for c, fut in enumerate(futs):
-            parts.append(fut.result())
-            bar.update(parts[-1].num_rows if c < n_chunks else 0)
-    else:
-        system.prepared()
-        for c in range(n_chunks):
-            parts.append(run_chunk(system, cfg, c, None if out_dir is None else str(out_dir), catalogue))
-            bar.update(parts[-1].num_rows)
+    crowded fields) are sampled as well as common ones. ``n_fields`` is then ignored.
+
+    With ``out_dir`` the run holds the directory's lock until it returns (a second writer is
+    refused) and verifies every part it resumes from (docs/guarantees.md)."""
+    cfg = configure(system, n_fields, seed, latitude_deg, out_dir, catalogue, pointings=pointings,
+                    radius_arcsec=radius_arcsec, inner_radius_arcsec=inner_radius_arcsec, mag_limit=mag_limit,
+                    keepout_arcsec=keepout_arcsec, max_stars=max_stars, max_ngs=max_ngs, chunk_size=chunk_size,
+                    stratify=stratify, details=details)
+    lock = dataset.prepare_out_dir(out_dir, cfg) if out_dir is not None else None
+    try:
+        parts = _run_chunks(system, cfg, out_dir, catalogue, client, progress)
+    finally:
+        if lock is not None:
+            lock.release()
     dropped: dict = {}
     for t in parts:
         for b, k in json.loads((t.schema.metadata or {}).get(b"dropped_without_band", b"{}")).items():
             dropped[b] = dropped.get(b, 0) + k
     fields = pa.concat_tables([t.replace_schema_metadata(None) for t in parts])
     return CoverageResult(fields, cfg, None if out_dir is None else Path(out_dir), dropped)
+
+
+def _run_chunks(system, cfg: dict, out_dir, catalogue, client, progress: bool) -> list:
+    n_fields = cfg["n_fields"]
+    n_chunks = math.ceil(n_fields / cfg["chunk_size"])
+    bar = _Progress(n_fields, progress)
+    parts = []
+    if client is not None:
+        futs = [client.submit(run_chunk, system, cfg, c, None if out_dir is None else str(out_dir), catalogue,
+                              pure=False) for c in range(n_chunks)]
+        for fut in futs:
+            parts.append(fut.result())
+            bar.update(parts[-1].num_rows)
+    else:
+        system.prepared()
+        for c in range(n_chunks):
+            parts.append(run_chunk(system, cfg, c, None if out_dir is None else str(out_dir), catalogue))
+            bar.update(parts[-1].num_rows)
+    return parts

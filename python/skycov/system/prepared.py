@@ -28,6 +28,24 @@ def virtual_dm_layer(system) -> tuple[float, float]:
     return float(altitude), float(altitude) / cos_z
 
 
+def check_table(system, axis: str, table) -> None:
+    """A controller table a loop can use: some rate with a finite budget at some noise node
+    (the core refuses a non-finite feasible node; a table with nothing feasible anywhere would
+    report every field invalid, 0 % coverage, instead of an error)."""
+    rates = table.frame_rates_hz
+    nodes = table.noise_nodes
+    r = np.repeat(np.arange(rates.size), nodes.size)
+    n = np.tile(nodes, rates.size)
+    total = np.asarray(table.lookup_many(r, n)[0], dtype=float)
+    if not np.isfinite(total).any():
+        lp = system.loop
+        raise ValueError(
+            f"invalid system: no {lp.controller} loop on axis {axis} meets the margins (gain ≥ "
+            f"{lp.min_gain_margin_db:g} dB, phase ≥ {lp.min_phase_margin_deg:g}°) at any of lowfs.frame_rates_hz = "
+            f"{[float(v) for v in rates]} with lowfs.delay_frames = {system.lowfs.delay_frames:g}; relax "
+            "loop.min_gain_margin_db / loop.min_phase_margin_deg, or shorten the delay")
+
+
 class Prepared:
     """Covariance table, controller tables (tip, tilt) split into [atmosphere, wind shake,
     vibrations], sensor geometry and noise model, handed to the Rust kernel."""
@@ -78,6 +96,7 @@ class Prepared:
             # (wind shake and vibrations are not frozen flow)
             t._core = t._core.with_components(f, [np.ascontiguousarray(c) for c in comps], w.delay_frames,
                                               None if mir is None else mir._spec(), 0)
+            check_table(s, axis, t)
             self.tables[axis] = t
             static = psd.turbulence_static_variance(s.atmosphere, s.telescope)
             self.open_loop.append([psd.rms(f, comps[0]) ** 2 + static, psd.rms(f, comps[1]) ** 2,

@@ -27,6 +27,16 @@ from . import physics, toml_io
 from .prepared import Prepared
 from .sections import LoopConfig, LowOrderWFS, NgsSpot, Reconstruction
 
+#: the largest technical field accepted, arcsec (radius): 10′, the widest guide-star patrol field
+#: proposed for any AO system (ground-layer AO over a 20′ field, e.g. Subaru ULTIMATE); the ELT's
+#: whole field is 10′ across. Preparation grows with the radius squared, and 60 000 (mas typed
+#: for arcsec) would never finish.
+MAX_FIELD_RADIUS_ARCSEC = 600.0
+_WHY_FIELD = "a technical field radius beyond 10′ is no AO guide-star field: mas typed for arcsec?"
+#: controllers whose realisation needs a whole number of frames of delay (core: control/controller.rs,
+#: control/loops.rs)
+WHOLE_DELAY_CONTROLLERS = ("lqg_ar2", "lqg_ar1", "cascaded_3")
+
 
 class System:
     """Everything an asterism evaluation needs; validated on construction.
@@ -49,18 +59,44 @@ class System:
         self.spot = spot or NgsSpot()
         self.loop = loop or LoopConfig()
         self.reconstruction = reconstruction or Reconstruction()
-        self.field_radius_arcsec = number("field_radius_arcsec", field_radius_arcsec, lo=0.0, lo_open=True)
+        self.field_radius_arcsec = number("field_radius_arcsec", field_radius_arcsec, lo=0.0, lo_open=True,
+                                          hi=MAX_FIELD_RADIUS_ARCSEC, unit=f"arcsec ({_WHY_FIELD})")
         self.dm_pitch_m = number("dm_pitch_m", dm_pitch_m, lo=0.0, lo_open=True)
         self.name = str(name)
         self.lowfs.validate()
         self.spot.validate()
         self.loop.validate()
         self.reconstruction.validate()
+        self._check_loop()
         if self.spot.model == "table":
             for b in self.lowfs.sensed_bands:
                 if not any(r["band"] == b for r in self.spot.table):
                     raise bad("spot.table", f"band {b}", f"give rows for the sensed band {b}")
         self._prepared = None
+
+    def _check_loop(self) -> None:
+        """Rules across [lowfs] and [loop]: what the controllers can realise and what the
+        disturbance grid (up to the fastest rate's Nyquist, system/prepared.py) can hold."""
+        d = self.lowfs.delay_frames
+        if not float(d).is_integer():
+            who = [self.loop.controller] if self.loop.controller in WHOLE_DELAY_CONTROLLERS else []
+            if self.loop.mirrors == "none":
+                who.append("the plain discrete loop (loop.mirrors = 'none')")
+            if who:
+                # the LQG predicts u_k = C A^d x̂ (d whole frames); cascaded_3 repeats d − 1 frames
+                # in a second computer; the discrete loop without mirrors is z^−d
+                raise bad("lowfs.delay_frames", d, "a whole number of frames for the LQG/cascaded-3 controllers "
+                          f"and the discrete loop (here: {', '.join(who)}); fractional delays work with "
+                          "integrator, di_lead, double_stage, cascaded_1/2 on the ELT mirrors")
+        nyquist = 0.5 * max(self.lowfs.frame_rates_hz)
+        for i, v in enumerate(self.loop.vibrations):
+            if v["f0_hz"] >= nyquist:
+                # the disturbance PSDs are tabulated on (0, nyquist]: a peak beyond would silently
+                # lose most of its power (a 10 mas peak at 450 Hz keeps 3.5 of its 100 mas²)
+                raise bad(f"loop.vibrations[{i}].f0_hz", v["f0_hz"],
+                          f"above the fastest frame rate's Nyquist ({nyquist:g} Hz = "
+                          f"{max(self.lowfs.frame_rates_hz):g} Hz / 2), where the disturbance grid ends; "
+                          "add a faster lowfs.frame_rates_hz or drop the peak")
 
     # -- presets and files ---------------------------------------------------------------------
     @classmethod

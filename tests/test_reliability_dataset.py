@@ -1,0 +1,138 @@
+"""Issue #14, dataset integrity: every part a resume reuses is verified against the run
+(configuration hash in its schema metadata, row count, field-id range; star detail parts too),
+and a part that does not match is an error naming the file — never adopted. The configuration
+hash covers the parsed system document, not its TOML formatting."""
+
+import json
+import shutil
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import tomli_w
+import tomllib
+
+from skycov import coverage
+from skycov.coverage import dataset
+
+N, CHUNK = 300, 100
+
+
+def same_table(a: pa.Table, b: pa.Table) -> bool:
+    """Equal values, NaN equal to NaN (pyarrow's equals treats NaN as unequal), whatever the
+    schema metadata and list field names (parquet reads lists back as 'element')."""
+    if a.schema.names != b.schema.names or a.num_rows != b.num_rows:
+        return False
+    for name in a.schema.names:
+        for u, v in zip(a[name].to_pylist(), b[name].to_pylist(), strict=True):
+            if u != v and not (isinstance(u, float) and isinstance(v, float) and u != u and v != v):
+                return False
+    return True
+
+
+def run(system, out, seed=1, **kw):
+    return coverage.run_coverage(system, n_fields=N, seed=seed, chunk_size=CHUNK, out_dir=out, **kw)
+
+
+def test_deleted_marker_and_another_seed_is_refused_naming_the_part(harmoni, tmp_path):
+    """The scenario of the issue: delete skycov_run.json, re-run with another seed — the old
+    parts are refused by name (before a new marker is written), and the dataset is untouched."""
+    out = tmp_path / "run"
+    first = run(harmoni, out, seed=1)
+    before = {p.name: p.read_bytes() for p in (out / "fields").glob("part-*.parquet")}
+    (out / dataset.MARKER).unlink()
+    with pytest.raises(ValueError, match=r"invalid dataset part .*fields/part-000000\.parquet: written by another "
+                                         r"run configuration .*it is not adopted"):
+        run(harmoni, out, seed=2)
+    assert not (out / dataset.MARKER).exists()
+    assert {p.name: p.read_bytes() for p in (out / "fields").glob("part-*.parquet")} == before
+    # the same configuration as the parts' is still a resume (a lost marker is rewritten)
+    again = run(harmoni, out, seed=1)
+    assert same_table(again.fields, first.fields)
+    assert json.loads((out / dataset.MARKER).read_text())["seed"] == 1
+
+
+def _rewrite(part, table):
+    pq.write_table(table, part)
+
+
+def test_tampered_rows_field_ids_and_extra_parts_are_refused(harmoni, tmp_path):
+    out = tmp_path / "run"
+    run(harmoni, out)
+    part = out / "fields" / "part-000001.parquet"
+    good = pq.read_table(part)
+    _rewrite(part, good.slice(0, 50))  # metadata kept, rows lost
+    with pytest.raises(ValueError, match=r"part-000001\.parquet: 50 rows where this chunk has 100 fields"):
+        run(harmoni, out)
+    ids = pa.array(good["field_id"].to_numpy() + np.uint64(1000))
+    _rewrite(part, good.set_column(0, "field_id", ids))  # right size, wrong fields
+    with pytest.raises(ValueError, match=r"part-000001\.parquet: field_id 1100 … 1199 where this chunk has ids "
+                                         r"100 … 199"):
+        run(harmoni, out)
+    _rewrite(part, good)
+    shutil.copy(out / "fields" / "part-000002.parquet", out / "fields" / "part-000007.parquet")
+    with pytest.raises(ValueError, match=r"part-000007\.parquet: chunk 7 of a larger run"):
+        run(harmoni, out)
+    (out / "fields" / "part-000007.parquet").unlink()
+    part.write_bytes(b"PAR1 not really")
+    with pytest.raises(ValueError, match=r"part-000001\.parquet: not a readable parquet file"):
+        run(harmoni, out)
+
+
+def test_star_detail_parts_are_verified(harmoni, tmp_path):
+    out = tmp_path / "run"
+    first = run(harmoni, out, details=True)
+    spart = out / "stars" / "part-000002.parquet"
+    stars = pq.read_table(spart)
+    meta = dict(stars.schema.metadata)
+    meta[dataset.HASH_KEY] = b"0123456789abcdef"
+    _rewrite(spart, stars.replace_schema_metadata(meta))
+    with pytest.raises(ValueError, match=r"stars/part-000002\.parquet: written by another run configuration"):
+        run(harmoni, out, details=True)
+    _rewrite(spart, stars.set_column(0, "field_id", pa.array(stars["field_id"].to_numpy() - np.uint64(150))))
+    with pytest.raises(ValueError, match=r"stars/part-000002\.parquet: field_id 50 … "):
+        run(harmoni, out, details=True)
+    spart.unlink()
+    with pytest.raises(ValueError, match=r"fields/part-000002\.parquet: its star detail part stars/part-000002"
+                                         r"\.parquet is missing"):
+        run(harmoni, out, details=True)
+    (out / "fields" / "part-000002.parquet").unlink()  # both gone: the chunk is recomputed
+    again = run(harmoni, out, details=True)
+    assert same_table(again.fields, first.fields)
+    assert pq.read_table(spart).num_rows == stars.num_rows
+
+
+def test_hash_covers_the_parsed_system_not_its_formatting(harmoni, tmp_path):
+    """A marker and parts written by another TOML writer (other key order, quoting, number
+    spelling, comments) resume; parts written before the hash was stored are verified from the
+    configuration they carry; a changed value is another configuration."""
+    out = tmp_path / "run"
+    first = run(harmoni, out)
+    marker = out / dataset.MARKER
+    cfg = json.loads(marker.read_text())
+    doc = tomllib.loads(cfg["system_toml"])
+    reordered = {k: doc[k] for k in reversed(list(doc))}
+    text = "# written by an older skycov\n" + tomli_w.dumps(reordered).replace(" = ", "   =   ")
+    text = text.replace("field_radius_arcsec   =   60.0", "field_radius_arcsec = 6e1")
+    assert text != cfg["system_toml"] and tomllib.loads(text) == doc
+    cfg["system_toml"] = text
+    marker.write_text(json.dumps(cfg))
+    assert dataset.config_hash(cfg) == dataset.config_hash(json.loads(json.dumps(first.config)))
+    part = out / "fields" / "part-000000.parquet"  # an old-format part: no hash key
+    t = pq.read_table(part)
+    _rewrite(part, t.replace_schema_metadata({k: v for k, v in t.schema.metadata.items()
+                                              if k != dataset.HASH_KEY}))
+    again = run(harmoni, out)
+    assert same_table(again.fields, first.fields)
+    changed = dict(cfg, system_toml=text.replace("6e1", "59.0"))
+    assert dataset.config_hash(changed) != dataset.config_hash(cfg)
+
+
+def test_an_unreadable_marker_is_a_named_error(harmoni, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / dataset.MARKER).write_text("{not json")
+    with pytest.raises(ValueError, match=r"invalid out_dir = .*run': its skycov_run\.json is not a skycov run "
+                                         r"marker"):
+        run(harmoni, out)
