@@ -26,8 +26,10 @@ import skycov  # noqa: E402
 from skycov.cli import main  # noqa: E402
 from skycov.system import LoopConfig, LowOrderWFS, NgsSpot, Reconstruction  # noqa: E402
 
-FUZZ = settings(max_examples=60, deadline=3000, suppress_health_check=[HealthCheck.too_slow],
-                derandomize=True, database=None)
+#: examples per property (SKYCOV_FUZZ_EXAMPLES to search longer locally)
+EXAMPLES = int(os.environ.get("SKYCOV_FUZZ_EXAMPLES", "80"))
+FUZZ = settings(max_examples=EXAMPLES, deadline=3000, suppress_health_check=[HealthCheck.too_slow],
+                derandomize=os.environ.get("SKYCOV_FUZZ_EXAMPLES") is None, database=None)
 
 # -- values of every kind a TOML document (or a careless user) can hold ---------------------------
 scalars = st.one_of(
@@ -61,7 +63,9 @@ def system_documents(draw):
             target = doc
         elif where == "layers":
             key = draw(st.sampled_from(["heights_m", "weights", "wind_speed_mps", "wind_dir_deg", "x"]))
-            target = doc["atmosphere"]["layers"]
+            target = doc.get("atmosphere", {}).get("layers") if isinstance(doc.get("atmosphere"), dict) else None
+            if not isinstance(target, dict):
+                continue
         else:
             key = draw(st.sampled_from(SECTION_KEYS[where]))
             target = doc.setdefault(where, {})

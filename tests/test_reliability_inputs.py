@@ -182,3 +182,15 @@ def test_cli_catalogue_combinations(capsys, tmp_path):
                           (["--inner-radius", "3"], "invalid --inner-radius = 3.0: not with a catalogue that has")):
         assert main(["coverage", "--catalogue", cat, "--preset", "2mass", *argv, "--no-progress"]) == 2
         assert capsys.readouterr().err.strip().startswith(f"skycov coverage: error: {message}")
+
+
+def test_pointing_radius_and_unreadable_catalogues_are_named_in_one_line(tmp_path):
+    cat = skycov.Catalogue([150.0], [2.0], {"H": [15.0]})
+    with pytest.raises(ValueError, match=r"invalid radius_arcsec = 60000\.0: must be ≤ 600\.0 arcsec"):
+        cat.stars_around((150.0, 2.0), 60000.0)
+    p = tmp_path / "stars.txt"
+    p.write_text("[lowfs]\ndelay_frames = 1.5\n")
+    with pytest.raises(ValueError) as info:
+        skycov.Catalogue.read(p)
+    msg = str(info.value)
+    assert msg.startswith(f"invalid catalogue {str(p)!r}: could not read it (") and "\n" not in msg

@@ -34,7 +34,8 @@ from pathlib import Path
 import numpy as np
 
 from . import photometry
-from ._validate import bad, pair
+from ._validate import bad, number, pair
+from .system.schema import MAX_FIELD_RADIUS_ARCSEC
 
 PRESETS = {
     "2mass": {"ra": ("ra", "RAJ2000", "RA"), "dec": ("dec", "DEJ2000", "DEC"),
@@ -67,7 +68,10 @@ def _read_any(path: Path, fmt: str | None):
     try:
         t = Table.read(path, **kw)
     except Exception as exc:  # astropy raises many kinds; name the file and the cause
-        raise ValueError(f"invalid catalogue {str(path)!r}: could not read it ({type(exc).__name__}: {exc})") from None
+        # one line: astropy's messages can hold a table of formats
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+        raise ValueError(f"invalid catalogue {str(path)!r}: could not read it ({type(exc).__name__}: {first}); "
+                         "give FITS, VOTable, ECSV, CSV or parquet") from None
     out = {}
     for n in t.colnames:
         c = t[n]
@@ -215,6 +219,8 @@ class Catalogue:
         """(x_arcsec, y_arcsec, {band: mags}) of the stars within ``radius_arcsec`` of the
         pointing (lon, lat deg), gnomonic projection: x towards increasing longitude, y towards
         the pole."""
+        radius_arcsec = number("radius_arcsec", radius_arcsec, lo=0.0, lo_open=True, hi=MAX_FIELD_RADIUS_ARCSEC,
+                               unit="arcsec (a field radius, at most the widest technical field)")
         lon0, lat0 = (math.radians(v) for v in pair("pointing", pointing, "(lon, lat) in degrees"))
         if abs(lat0) > math.pi / 2:
             raise bad("pointing", pointing, "(lon, lat) in degrees, |lat| ≤ 90")
