@@ -5,12 +5,17 @@ same instant, many times, never mix a dataset and never die of FileNotFoundError
 import json
 import multiprocessing as mp
 import queue
+import subprocess
+import sys
+import threading
+import time
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+import skycov
 from skycov import coverage
 from skycov.cli import main
 from skycov.coverage import dataset
@@ -18,18 +23,50 @@ from skycov.coverage import dataset
 N, CHUNK, ROUNDS = 120, 30, 20
 
 
+HOLD = ("import sys, time; from pathlib import Path; from skycov.coverage import dataset; "
+        "lock = dataset.DirectoryLock(Path(sys.argv[1]), 'out_dir'); print('held', flush=True); time.sleep(120)")
+
+
+TRY = ("import sys; from pathlib import Path; from skycov.coverage import dataset; "
+       "dataset.DirectoryLock(Path(sys.argv[1]), 'out_dir')")
+
+
 def test_a_second_writer_is_refused_at_once_naming_the_directory(harmoni, tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     out.mkdir()
-    with dataset.DirectoryLock(out, "out_dir"):
-        with pytest.raises(ValueError, match=rf"invalid out_dir = '{out}': another skycov run \(process \d+\) is "
-                                             "writing into this directory now"):
+    holder = subprocess.Popen([sys.executable, "-c", HOLD, str(out)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        t0 = time.perf_counter()
+        with pytest.raises(ValueError, match=rf"invalid out_dir = '{out}': another skycov run \(process "
+                                             rf"{holder.pid}\) is writing into this directory now"):
             coverage.run_coverage(harmoni, n_fields=10, out_dir=out)
+        assert time.perf_counter() - t0 < 1.0  # at once, not after waiting
         assert main(["coverage", "--fields", "10", "--out", str(out), "--no-progress"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and err.startswith(
-            f"skycov coverage: error: invalid --out = '{out}': another skycov run (process ")
+            f"skycov coverage: error: invalid --out = '{out}': another skycov run (process {holder.pid})")
         assert not (out / dataset.MARKER).exists()
+    finally:
+        holder.kill()
+        holder.wait()
+    # another thread of this process is refused too; the holding thread may re-enter
+    with dataset.DirectoryLock(out, "out_dir"):
+        with dataset.DirectoryLock(out, "out_dir"):
+            pass
+        errors = []
+
+        def other():
+            try:
+                dataset.DirectoryLock(out, "out_dir")
+            except ValueError as exc:
+                errors.append(str(exc))
+
+        t = threading.Thread(target=other)
+        t.start()
+        t.join()
+        assert errors and "another skycov run (another thread of this process)" in errors[0]
+
     # released on an exception inside the run, and on return
     def boom(*args):
         raise RuntimeError("interrupted")
@@ -42,6 +79,26 @@ def test_a_second_writer_is_refused_at_once_naming_the_directory(harmoni, tmp_pa
     assert r.fields.num_rows == 10
     with dataset.DirectoryLock(out, "out_dir"):
         pass
+
+
+def test_the_cli_holds_the_lock_across_the_preparation(harmoni, tmp_path, monkeypatch, capsys):
+    """`skycov coverage --out DIR` takes the lock before the seconds-long preparation: a writer
+    starting meanwhile is refused then, not after its own preparation."""
+    out = tmp_path / "cli"
+    seen = []
+    real = skycov.System.prepared
+
+    def prepared(self):
+        if not seen:
+            seen.append(subprocess.run([sys.executable, "-c", TRY, str(out)], capture_output=True, text=True,
+                                       timeout=60).stderr)
+        return real(harmoni)
+
+    monkeypatch.setattr(skycov.System, "prepared", prepared)
+    assert main(["coverage", "--fields", "20", "--chunk", "10", "--out", str(out), "--no-progress"]) == 0
+    monkeypatch.setattr(skycov.System, "prepared", real)
+    assert seen and f"invalid out_dir = '{out}': another skycov run (process " in seen[0]
+    assert len(list((out / "fields").glob("part-*.parquet"))) == 2
 
 
 def same_table(a: pa.Table, b: pa.Table) -> bool:

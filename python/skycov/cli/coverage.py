@@ -170,12 +170,12 @@ def run(args) -> int:
               radius_arcsec=args.radius, inner_radius_arcsec=args.inner_radius, chunk_size=args.chunk,
               stratify=args.stratify, details=args.details)
     cfg = configure(system, **kw)
-    if args.out:
-        # the directory's lock, marker and parts, checked before the preparation; the run takes the
-        # lock again and holds it to the end
-        prepare_out_dir(args.out, cfg, key="--out", write_marker=False).release()
-    client = connect(args.scheduler) if args.scheduler else None
+    # the directory's lock, marker and parts, checked before the preparation; the lock is held from
+    # here to the end of the run (run_coverage re-enters it)
+    lock = prepare_out_dir(args.out, cfg, key="--out", write_marker=False) if args.out else None
+    client = None
     try:
+        client = connect(args.scheduler) if args.scheduler else None
         t0 = time.perf_counter()
         print(f"skycov {__version__} — sky coverage, {system!r}")
         system.prepared()
@@ -191,6 +191,8 @@ def run(args) -> int:
     finally:
         if client is not None:
             client.close()
+        if lock is not None:
+            lock.release()
     dt = time.perf_counter() - t0
     s = res.summary()
     print(f"\n  {s['n_fields']:,} fields in {dt:.1f} s ({s['n_fields'] / dt:,.0f} fields/s)")

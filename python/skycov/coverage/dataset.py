@@ -19,6 +19,7 @@ import json
 import os
 import re
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -76,36 +77,61 @@ def config_hash(cfg: dict) -> str:
     return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
 
 
+#: locks this process holds: real path of out_dir → [fd, owning thread, depth]
+_HELD: dict = {}
+_GUARD = threading.Lock()
+
+
+def _busy(key: str, out: Path, who: str) -> ValueError:
+    return bad(key, str(out), f"another skycov run ({who}) is writing into this directory now; wait for it to "
+               "finish (then re-run to resume) or use another directory")
+
+
 class DirectoryLock:
     """An exclusive, non-blocking ``flock`` on ``out_dir/.skycov.lock``, released by
-    :meth:`release` (or when the process ends, however it ends: the OS drops the lock)."""
+    :meth:`release` (or when the process ends, however it ends: the OS drops the lock).
+    Re-entrant in the thread holding it (the CLI holds it across the preparation and the run);
+    another thread or process is refused."""
 
     def __init__(self, out: Path, key: str):
         self.fd = None
+        self._path = os.path.realpath(out)
         if fcntl is None:  # pragma: no cover
             return
-        path = out / LOCK
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError as exc:
-            raise bad(key, str(out), f"cannot create its lock file {LOCK} ({exc.strerror or exc})") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
-            os.close(fd)
-            who = f" (process {holder})" if holder.isdigit() else ""
-            raise bad(key, str(out), f"another skycov run{who} is writing into this directory now; wait for it "
-                      "to finish (then re-run to resume) or use another directory") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, str(os.getpid()).encode(), 0)
-        self.fd = fd
+        with _GUARD:
+            held = _HELD.get(self._path)
+            if held is not None:
+                if held[1] != threading.get_ident():
+                    raise _busy(key, out, "another thread of this process")
+                held[2] += 1
+                self.fd = held[0]
+                return
+            try:
+                fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+            except OSError as exc:
+                raise bad(key, str(out), f"cannot create its lock file {LOCK} ({exc.strerror or exc})") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
+                os.close(fd)
+                raise _busy(key, out, f"process {holder}" if holder.isdigit() else "another process") from None
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, str(os.getpid()).encode(), 0)
+            _HELD[self._path] = [fd, threading.get_ident(), 1]
+            self.fd = fd
 
     def release(self) -> None:
-        if self.fd is not None:
-            fcntl.flock(self.fd, fcntl.LOCK_UN)
-            os.close(self.fd)
-            self.fd = None
+        if self.fd is None:
+            return
+        with _GUARD:
+            held = _HELD[self._path]
+            held[2] -= 1
+            if held[2] == 0:
+                del _HELD[self._path]
+                fcntl.flock(held[0], fcntl.LOCK_UN)
+                os.close(held[0])
+        self.fd = None
 
     def __enter__(self):
         return self
