@@ -267,3 +267,27 @@ def test_evaluate_asterisms_indices(harmoni, asterisms):
         return
     assert t.num_rows == len(asterisms)
     assert np.all(np.isfinite(t["jitter_mas"].to_numpy()))
+
+
+# -- run_coverage's arguments (the checks before any preparation) ----------------------------------
+run_value = st.one_of(scalars, st.none(), st.lists(scalars, max_size=3))
+
+
+@FUZZ
+@given(st.dictionaries(st.sampled_from(["n_fields", "seed", "latitude_deg", "radius_arcsec", "inner_radius_arcsec",
+                                        "mag_limit", "keepout_arcsec", "max_stars", "max_ngs", "chunk_size",
+                                        "stratify", "details", "pointings"]), run_value, max_size=4))
+def test_run_arguments(kwargs):
+    """coverage.run.configure — what run_coverage checks first — returns a JSON-ready
+    configuration of whole counts and finite angles, or a ValueError naming the argument."""
+    import json
+
+    system = skycov.System.harmoni_ltao()
+    try:
+        cfg = skycov.coverage.run.configure(system, **kwargs)
+    except ValueError as exc:
+        _check_error(exc)
+        return
+    json.dumps(cfg, allow_nan=False)
+    assert cfg["n_fields"] >= 1 and 0 <= cfg["seed"] < 2**64 and 1 <= cfg["chunk_size"]
+    assert 0 <= cfg["inner_radius_arcsec"] < cfg["radius_arcsec"] <= system.field_radius_arcsec

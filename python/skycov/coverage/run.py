@@ -50,6 +50,9 @@ class _Progress:
 MAX_KEEPOUT_ARCSEC = 60.0
 #: fields held in memory per chunk (~1 kB each with their stars)
 MAX_CHUNK = 10_000_000
+#: fields per run: the fields table is returned in memory (~150 B a field) and 10¹² fields would
+#: take months at ~10⁵ fields/s
+MAX_FIELDS = 10**12
 
 
 def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: float | None = None, out_dir=None,
@@ -102,10 +105,10 @@ def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: floa
     if stratify is not None:
         if catalogue is not None:
             raise ValueError("invalid stratify: stratified sampling uses the star-count model, not a catalogue")
-        per = whole("stratify", stratify, lo=1, what="a whole number ≥ 1 of fields per stratum")
+        per = whole("stratify", stratify, lo=1, hi=MAX_FIELDS, what="a whole number of fields per stratum, 1 … 10**12")
         stratified = strata.strata(per, latitude_deg, radius, inner, mag_limit)
         n_fields = per * len(stratified["probabilities"])
-    n_fields = whole("n_fields", n_fields, lo=1)
+    n_fields = whole("n_fields", n_fields, lo=1, hi=MAX_FIELDS)
     if catalogue is None:
         starfield.StarCountModel(latitude_deg)  # validate early
     cfg = dataset.run_config(system, n_fields, seed, latitude_deg, radius, mag_limit, keepout, max_stars,
