@@ -159,6 +159,7 @@ def test_cli_option_lists(files, monkeypatch):
         raise _Reached
 
     monkeypatch.setattr(skycov.System, "prepared", reached)
+    monkeypatch.chdir(files)  # relative paths (e.g. --out harmoni) land in the fuzz directory
     env = dict(os.environ)
 
     @FUZZ
