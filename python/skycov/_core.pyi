@@ -385,3 +385,24 @@ def slope_noise(
 def zernike_covariance_displaced(
     atm: Atmosphere, tel: Telescope, modes: list[int], displacements_m: list[tuple[float, float]]
 ) -> _FloatArray: ...
+
+# --- the slope-space study problem (crates/skycov-py/src/study.rs) ---
+def slope_space_error(
+    cxx: _FloatArray,
+    cyx: _FloatArray,
+    cyy: _FloatArray,
+    d_u: _FloatArray,
+    diameter_m: float,
+    stars: list[tuple[float, float]],
+    science: tuple[float, float],
+    slope_noise: list[float],
+    n_est: int,
+    reconstructor: str,
+    altitude_m: float = 0.0,
+) -> tuple[tuple[tuple[float, float], tuple[float, float]], _FloatArray]: ...
+def least_squares_tilt(d_u: _FloatArray, diameter_m: float) -> tuple[_FloatArray, _FloatArray]: ...
+def frozen_flow_displacements(
+    atm: Atmosphere, star: tuple[float, float], science: tuple[float, float], dt_s: float
+) -> list[tuple[float, float]]: ...
+
+__all__ += ["frozen_flow_displacements", "least_squares_tilt", "slope_space_error"]

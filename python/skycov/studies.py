@@ -24,7 +24,8 @@ from . import _core, control
 from .system import System
 from .system.physics import star_arrays
 from .tomography import open_loop_error
-from .units import RAD_TO_ARCSEC, RAD_TO_MAS, tilt_mas_per_m
+from .units import RAD_TO_ARCSEC, RAD_TO_MAS, one_axis_rms, tilt_mas_per_m
+from .wfs import slope_matrix
 
 PDE_GRID = (10.0, 30.0, 100.0, 300.0, 1e3, 3e3, 1e4, 1e5, 1e6)
 ANGLES = (0.0, 15.0, 30.0, 60.0)
@@ -63,8 +64,9 @@ def _tilt_noise(system: System, arrays):
     prep = system.prepared()
     w = system.lowfs
     rate = float(prep.frame_rates_hz[0])
-    _, tt_inv = system.sensor_geometry()
-    half_d2 = 0.25 * system.telescope.diameter_m**2
+    # the core's least-squares tip/tilt noise per unit slope variance, (D/2)² (D_uᵀD_u)⁻¹
+    du = slope_matrix(system.telescope, w.n_subapertures, (2, 3), w.fill_threshold)
+    _, shape = _core.least_squares_tilt(np.ascontiguousarray(du), system.telescope.diameter_m)
     k = arrays[0].size
     noise = np.zeros((2 * k, 2 * k))
     blocks = []
@@ -73,7 +75,7 @@ def _tilt_noise(system: System, arrays):
                                    w.excess_noise, prep.aliasing_var, arrays[2][i:i + 1] / (rate * prep.n_valid),
                                    prep.background_e_per_s / rate, float(arrays[3][i]), float(arrays[4][i]),
                                    float(arrays[5][i]))
-        blk = var[0] * half_d2 * tt_inv
+        blk = var[0] * shape
         noise[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blk
         blocks.append(blk)
     return noise, blocks
@@ -178,12 +180,12 @@ def reconstructors_vs_distance(system: System | None = None, distances=(0.0, 10.
         cyx = zernike_covariance(atm, tel, [2, 3], [sci], stars)
         cyy = zernike_covariance(atm, tel, [2, 3], [sci], [sci])
         (a, n), _ = _core.tomography_terms(cxx, cyx, cyy, noise)
-        out["mmse"].append(math.sqrt(0.5 * (sum(a) + sum(n)) * m2))
+        out["mmse"].append(one_axis_rms((a[0] + n[0]) * m2, (a[1] + n[1]) * m2))
         for kind in ("glao", "virtual_dm"):
             r = _core.tilt_reconstructor(kind, dirs, tilt_noise, (sci[0] / RAD_TO_ARCSEC, 0.0),
                                          0.5 * tel.diameter_m, prep.vdm_range_m)
             (a, n), _ = _core.tomography_terms(cxx, cyx, cyy, noise, None, r)
-            out[kind].append(math.sqrt(0.5 * (sum(a) + sum(n)) * m2))
+            out[kind].append(one_axis_rms((a[0] + n[0]) * m2, (a[1] + n[1]) * m2))
     return {"distances": np.asarray(distances), "stars": stars, "pde": pde,
             **{k: np.asarray(v) for k, v in out.items()}}
 
@@ -205,9 +207,9 @@ def jitter_map(system: System | None = None, mag: float = 17.0, band: str | None
     idx = np.arange(x.size, dtype=np.int64)
     b = system.prepared().core.evaluate_batch(arrays, np.arange(x.size + 1, dtype=np.int64), idx, np.zeros(1),
                                               np.zeros(1))
-    tot = sum(b[f"{k}_x"] + b[f"{k}_y"] for k in ("tomography", "noise", "atmosphere", "windshake", "vibration"))
+    keys = ("tomography", "noise", "atmosphere", "windshake", "vibration")
     out = np.full(xx.shape, np.nan)
-    out[inside] = np.sqrt(0.5 * tot)
+    out[inside] = one_axis_rms(sum(b[f"{k}_x"] for k in keys), sum(b[f"{k}_y"] for k in keys))
     return {"x_arcsec": g, "y_arcsec": g, "jitter_mas": out, "mag": mag, "band": band}
 
 

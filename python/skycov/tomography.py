@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _core
 from .covariance import zernike_covariance
-from .units import RAD_TO_ARCSEC, RAD_TO_MAS, tilt_mas_per_m
+from .units import RAD_TO_ARCSEC, RAD_TO_MAS, one_axis_rms, tilt_mas_per_m
 from .wfs import slope_matrix
 
 
@@ -32,7 +32,8 @@ class OpenLoopError:
     @property
     def total_mas(self) -> float:
         """One-axis rms √(mean over the axes of tomography + noise)."""
-        return math.sqrt(0.5 * (sum(self.tomography_mas2) + sum(self.noise_mas2)))
+        return one_axis_rms(self.tomography_mas2[0] + self.noise_mas2[0],
+                            self.tomography_mas2[1] + self.noise_mas2[1])
 
 
 def slope_noise_rad2(system, photons, distance_arcsec, n_subapertures: int | None = None):
@@ -91,12 +92,11 @@ def open_loop_error(system, stars_arcsec, science=(0.0, 0.0), *, n_subapertures:
     if k == 0:
         raise ValueError("invalid stars_arcsec: at least one star")
     truth = list(range(2, nt + 1))
-    ntm = len(truth)
-    nest = int(n_modes) - 1
     tel, atm = system.telescope, system.atmosphere
     d = tel.diameter_m
-    du = slope_matrix(tel, n_subapertures, truth, system.lowfs.fill_threshold)
-    ns = du.shape[0]
+    du = np.ascontiguousarray(slope_matrix(tel, n_subapertures, truth, system.lowfs.fill_threshold))
+    if reconstructor not in ("mmse", "glao"):
+        raise ValueError(f"invalid reconstructor = {reconstructor!r}: 'mmse' or 'glao'")
     if slope_noise is None:
         if photons is None:
             raise ValueError("invalid noise: give photons (per sub-aperture per frame) or slope_noise (rad²)")
@@ -104,46 +104,29 @@ def open_loop_error(system, stars_arcsec, science=(0.0, 0.0), *, n_subapertures:
         slope_noise = [float(slope_noise_rad2(system, ph[i], math.hypot(*stars[i]), n_subapertures)[0][0])
                        for i in range(k)]
     sn = np.broadcast_to(np.asarray(slope_noise, dtype=float), (k,))
+    sci = (float(science[0]), float(science[1]))
     cxx = zernike_covariance(atm, tel, truth, stars, stars)
     if prediction_s:
         dt = float(prediction_s)
         if not (math.isfinite(dt) and dt > 0):
             raise ValueError(f"invalid prediction_s = {prediction_s}: a delay > 0 s (0: no prediction)")
-        ranges = atm.heights_m / math.cos(math.radians(atm.zenith_deg))
-        wind = np.radians(atm.wind_dir_deg)
-        vx, vy = atm.wind_speed_mps * np.cos(wind), atm.wind_speed_mps * np.sin(wind)
-        blocks = []
-        for sx, sy in stars:
-            ddx = (sx - science[0]) / RAD_TO_ARCSEC
-            ddy = (sy - science[1]) / RAD_TO_ARCSEC
-            disp = [(float(h * ddx + u * dt), float(h * ddy + w * dt)) for h, u, w in zip(ranges, vx, vy, strict=True)]
-            blocks.append(_core.zernike_covariance_displaced(atm._core, tel._core, truth, disp)[:2])
-        cyx = np.ascontiguousarray(np.hstack(blocks))
+        # Σ_yx of the science tilt Δt later: per star, the layers' frozen-flow displacements
+        blocks = [_core.zernike_covariance_displaced(
+            atm._core, tel._core, truth,
+            _core.frozen_flow_displacements(atm._core, _rad(star), _rad(sci), dt))[:2] for star in stars]
+        cyx = np.hstack(blocks)
     else:
-        cyx = np.ascontiguousarray(zernike_covariance(atm, tel, truth, [tuple(science)], stars)[:2])
-    cyy = np.ascontiguousarray(zernike_covariance(atm, tel, [2, 3], [tuple(science)], [tuple(science)]))
-    h = np.zeros((k * ns, k * ntm))
-    noise = np.zeros((k * ns, k * ns))
-    for i in range(k):
-        h[i * ns:(i + 1) * ns, i * ntm:(i + 1) * ntm] = (2.0 / d) * du
-        noise[i * ns:(i + 1) * ns, i * ns:(i + 1) * ns] = np.eye(ns) * sn[i]
-    if reconstructor == "glao":
-        # least-squares tip/tilt of each star from its slopes (tip/tilt columns only), averaged
-        dtt = (2.0 / d) * du[:, :2]
-        e = np.linalg.solve(dtt.T @ dtt, dtt.T)
-        r = np.hstack([e / k for _ in range(k)])
-    elif reconstructor == "mmse":
-        # the estimator's model: the first n_modes − 1 modes of every star
-        keep = np.concatenate([np.arange(i * ntm, i * ntm + nest) for i in range(k)])
-        _, r = _core.tomography_terms(np.ascontiguousarray(cxx[np.ix_(keep, keep)]),
-                                      np.ascontiguousarray(cyx[:, keep]), cyy, noise,
-                                      np.ascontiguousarray(h[:, keep]), None)
-    else:
-        raise ValueError(f"invalid reconstructor = {reconstructor!r}: 'mmse' or 'glao'")
-    (aniso, noise_t), rec = _core.tomography_terms(np.ascontiguousarray(cxx), cyx, cyy, noise,
-                                                   np.ascontiguousarray(h), np.ascontiguousarray(r))
+        cyx = zernike_covariance(atm, tel, truth, [sci], stars)[:2]
+    cyy = zernike_covariance(atm, tel, [2, 3], [sci], [sci])
+    (aniso, noise_t), rec = _core.slope_space_error(
+        np.ascontiguousarray(cxx), np.ascontiguousarray(cyx), np.ascontiguousarray(cyy), du, d,
+        [_rad(s) for s in stars], _rad(sci), [float(v) for v in sn], int(n_modes) - 1, reconstructor)
     m2 = tilt_mas_per_m(d) ** 2
     return OpenLoopError(tuple(a * m2 for a in aniso), tuple(n * m2 for n in noise_t), rec)
+
+
+def _rad(direction_arcsec):
+    return (direction_arcsec[0] / RAD_TO_ARCSEC, direction_arcsec[1] / RAD_TO_ARCSEC)
 
 
 __all__ = ["OpenLoopError", "open_loop_error", "slope_noise_rad2"]

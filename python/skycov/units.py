@@ -40,3 +40,13 @@ def tilt_mas_per_m(diameter_m: float) -> float:
 def tilt_rms_mas(variance_m2: float, diameter_m: float) -> float:
     """Rms image motion per axis (mas) of a Zernike tilt coefficient of variance ``variance_m2``."""
     return 4.0 * math.sqrt(variance_m2) / diameter_m * RAD_TO_MAS
+
+
+def one_axis_rms(var_x, var_y):
+    """One-axis rms √((σx² + σy²)/2) of per-axis variances (the jitter convention of
+    docs/conventions.md; scalars or arrays, in the variances' unit squared-rooted)."""
+    if isinstance(var_x, (int, float)) and isinstance(var_y, (int, float)):
+        return math.sqrt(0.5 * (var_x + var_y))
+    import numpy as np
+
+    return np.sqrt(0.5 * (var_x + var_y))

@@ -30,6 +30,7 @@ mod covariance;
 mod error;
 mod noise;
 mod psd;
+mod study;
 mod system;
 mod tomography;
 mod tuning;
@@ -48,6 +49,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     control::register(m)?;
     tuning::register(m)?;
     tomography::register(m)?;
+    study::register(m)?;
     system::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())

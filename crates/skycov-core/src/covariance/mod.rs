@@ -27,9 +27,11 @@
 //! Files: [`model`] (the prepared model and its mode-pair terms), [`quadrature`] (the radial
 //! integrals and the block assembly), [`exact`] (blocks and matrices by quadrature),
 //! [`table`] (the tabulated [`CovarianceTable`]), [`predicted`] (the frozen-flow
-//! [`PredictedCrossTable`] of the loop horizon), [`checks`] (input checks).
+//! [`PredictedCrossTable`] of the loop horizon), [`displacement`] (the frozen-flow footprint
+//! displacement h_l (θ_star − θ_sci) + v_l Δt), [`checks`] (input checks).
 
 pub mod checks;
+pub mod displacement;
 pub mod exact;
 pub mod model;
 pub mod predicted;

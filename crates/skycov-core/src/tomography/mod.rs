@@ -11,16 +11,20 @@
 //!   any reconstructor;
 //! - [`tilt`]: reconstructors built from each star's own tip/tilt estimate — the GLAO average
 //!   and the two-layer virtual DM [Correia et al. 2013; seed §4.2];
+//! - [`study`]: the general slope-space problem of trade studies (N×N Shack-Hartmann, any
+//!   modes, MMSE on the modelled modes or the GLAO average / virtual DM) [seed Fig. 8];
 //! - [`cholesky`]: the small dense Cholesky both use (2K × 2K for tip/tilt sensors), run from
 //!   per-thread workspaces without allocation once sized.
 
 pub mod cholesky;
 pub mod problem;
+pub mod study;
 pub mod tilt;
 
 pub use cholesky::{cholesky, cholesky_solve};
 pub use problem::{ErrorTerms, Problem, Workspace};
-pub use tilt::{tilt_reconstructor, StarTilt};
+pub use study::{slope_space_error, SlopeStudy};
+pub use tilt::{least_squares_tilt, tilt_reconstructor, StarTilt};
 
 /// Choice of estimator.
 #[derive(Clone, Copy, Debug, PartialEq)]

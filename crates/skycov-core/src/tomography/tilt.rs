@@ -157,3 +157,53 @@ fn inv2(m: &[f64; 4]) -> Option<[f64; 4]> {
     let det = m[0] * m[3] - m[1] * m[2];
     (det > 0.0 && det.is_finite() && m[0] > 0.0).then(|| [m[3] / det, -m[1] / det, -m[2] / det, m[0] / det])
 }
+
+/// Relative pivot below which D_ttᵀD_tt counts as singular (as for the budget's sensor).
+const PIVOT_TOL: f64 = 1e-10;
+
+/// Least-squares tip/tilt of one star from its own slopes s = (2/D) D_u a + η [seed §4.3]:
+/// â_tt = (D/2)(D_ttᵀD_tt)⁻¹ D_ttᵀ s on the tip/tilt columns of the dimensionless D_u
+/// ((2 n_valid) × n_modes, tip and tilt first). Returns the 2 × (2 n_valid) operator (m per
+/// rad of slope) and the estimate's noise per unit slope-noise variance, (D/2)²(D_ttᵀD_tt)⁻¹
+/// (m² per rad², 2 × 2 row-major): the per-star ingredients of the GLAO average and the
+/// virtual DM ([`StarTilt`]).
+pub fn least_squares_tilt(d_u: &[f64], n_modes: usize, diameter_m: f64) -> Result<(Vec<f64>, [f64; 4])> {
+    if n_modes < 2 || d_u.is_empty() || d_u.len() % n_modes != 0 || (d_u.len() / n_modes) % 2 != 0 {
+        return Err(Error::invalid(
+            "slope_matrix",
+            format!("{} values for {n_modes} modes", d_u.len()),
+            "(2 n_valid) × n_modes, n_modes ≥ 2 (tip, tilt first)",
+        ));
+    }
+    if !(diameter_m.is_finite() && diameter_m > 0.0) {
+        return Err(Error::invalid("diameter_m", diameter_m, "a diameter > 0 m"));
+    }
+    let ns = d_u.len() / n_modes;
+    let mut g = [0.0; 4];
+    for i in 0..2 {
+        for j in 0..2 {
+            g[i * 2 + j] = (0..ns).map(|r| d_u[r * n_modes + i] * d_u[r * n_modes + j]).sum();
+        }
+    }
+    let tt_inv = super::cholesky::spd_inverse(&g, 2, PIVOT_TOL).ok_or_else(|| {
+        Error::invalid(
+            "slope_matrix",
+            "tip/tilt columns",
+            "the sensor must see tip and tilt",
+        )
+    })?;
+    let k = 0.5 * diameter_m;
+    let mut e = vec![0.0; 2 * ns];
+    for a in 0..2 {
+        for r in 0..ns {
+            e[a * ns + r] = k * (tt_inv[a * 2] * d_u[r * n_modes] + tt_inv[a * 2 + 1] * d_u[r * n_modes + 1]);
+        }
+    }
+    let shape = [
+        tt_inv[0] * k * k,
+        tt_inv[1] * k * k,
+        tt_inv[2] * k * k,
+        tt_inv[3] * k * k,
+    ];
+    Ok((e, shape))
+}
