@@ -6,7 +6,7 @@ import numpy as np
 import pyarrow as pa
 
 from ..system.physics import star_arrays
-from ..units import RAD_TO_ARCSEC
+from ..units import RAD_TO_ARCSEC, one_axis_rms
 
 TERMS = (("var_tomo", "tomography"), ("var_noise", "noise"), ("var_temporal", "atmosphere"),
          ("var_windshake", "windshake"), ("var_vibration", "vibration"))
@@ -75,7 +75,7 @@ def evaluate_fields(system, stars: pa.Table, field_ids: np.ndarray, *, keepout_a
         "n_usable": pa.array(b["n_usable"].astype(np.uint32)),
         "best_n_ngs": pa.array(n_ngs.astype(np.uint32)),
         "best_star_ids": ids,
-        "jitter_mas": pa.array(np.sqrt(0.5 * (vx + vy))),
+        "jitter_mas": pa.array(one_axis_rms(vx, vy)),
         "jitter_x_mas": pa.array(np.sqrt(vx)),
         "jitter_y_mas": pa.array(np.sqrt(vy)),
     }
