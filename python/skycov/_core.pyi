@@ -299,7 +299,7 @@ class ControllerTable:
         f_hz: _FloatArray,
         components: list[_FloatArray],
         delay_frames: float,
-        mirrors: tuple[float, float, float, float] | None,
+        mirrors: Mirrors | None,
         turbulence: int | None = None,
     ) -> ControllerTable: ...
 
@@ -350,8 +350,7 @@ class PreparedSystem:
         max_stars: int,
         max_ngs: int,
     ) -> dict[str, npt.NDArray[Any]]: ...
-    def node_controller(self, axis: int, node: int) -> tuple[str, list[float]] | None: ...
-    def controller_at_node(self, axis: int, node: int) -> Controller | None: ...
+    def node_controller(self, axis: int, node: int) -> Controller | None: ...
 
 def tomography_terms(
     cxx: _FloatArray,

@@ -23,7 +23,7 @@ import pyarrow as pa
 
 from . import photometry
 from ._validate import pair
-from .control import _controller_from_spec
+from .control import _from_core
 from .system.physics import star_arrays
 from .units import RAD_TO_ARCSEC
 
@@ -148,8 +148,10 @@ def _science(science) -> tuple[float, float]:
 
 
 def _controller(prep, axis: int, node: int):
-    spec = prep.core.node_controller(axis, int(node))
-    return None if spec is None else _controller_from_spec(spec[0], spec[1], None)
+    """The controller of a table node, decoded with the table's template (which keeps what the
+    core does not carry, e.g. an LQG's ``identified_from``)."""
+    c = prep.core.node_controller(axis, int(node))
+    return None if c is None else _from_core(c, prep.tables["xy"[axis]]._template)
 
 
 def evaluate_asterism(system, stars, science=(0.0, 0.0)):

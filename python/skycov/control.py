@@ -163,10 +163,6 @@ class EltM4M5:
     def _to_core(self) -> _core.Mirrors:
         return _core.Mirrors(float(self.low_pass_hz), float(self.m4_hz), float(self.m4_damping), float(self.m5_hz))
 
-    def _spec(self):
-        # the legacy tuple skycov.system still passes to _core.ControllerTable.with_components
-        return (float(self.low_pass_hz), float(self.m4_hz), float(self.m4_damping), float(self.m5_hz))
-
 
 @dataclass(frozen=True)
 class Margins:
@@ -314,21 +310,6 @@ def _from_core(c: _core.Controller, template=None):
         inner = _from_core(c.instrument, getattr(template, "instrument", None))
         return CascadedHandover(c.variant, inner, c.gamma, c.g4, c.g5)
     raise AssertionError(f"unreachable: core controller kind {c.kind!r}")
-
-
-def _controller_from_spec(kind: str, params, template):
-    # legacy (kind, params) of _core.PreparedSystem.node_controller, read by skycov.asterism;
-    # goes once asterism reads _from_core(prep.core.controller_at_node(axis, node))
-    if kind.startswith("cascaded:"):
-        inner = _controller_from_spec(kind.split(":", 1)[1], params[4:], getattr(template, "instrument", None))
-        return CascadedHandover(int(params[0]), inner, params[1], params[2], params[3])
-    if kind == "integrator":
-        return Integrator(params[0], params[1])
-    if kind == "di_lead":
-        return DoubleIntegratorLead(params[0], params[1], params[2])
-    if kind == "double_stage":
-        return DoubleStage(params[0], params[1])
-    return LQG(tuple(params[2:]), params[1], params[0], identified_from=getattr(template, "identified_from", "given"))
 
 
 @dataclass(frozen=True)

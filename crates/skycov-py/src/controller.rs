@@ -254,39 +254,6 @@ fn repr(c: &Controller) -> String {
     }
 }
 
-/// The (kind, params) codec PreparedSystem.node_controller still returns for
-/// skycov.asterism (read by skycov.control._controller_from_spec). Remove both once
-/// asterism.py reads PreparedSystem.controller_at_node (typed).
-pub fn legacy_spec(c: &Controller) -> (&'static str, Vec<f64>) {
-    match c {
-        Controller::Integrator { gain, leak } => ("integrator", vec![*gain, *leak]),
-        Controller::DoubleIntegratorLead { gain, nu0_hz, a } => ("di_lead", vec![*gain, *nu0_hz, *a]),
-        Controller::Lqg { model, noise_var } => {
-            let mut v = vec![*noise_var, model.noise_var];
-            v.extend(&model.coefs);
-            ("lqg", v)
-        }
-        Controller::DoubleStage { g4, g5 } => ("double_stage", vec![*g4, *g5]),
-        Controller::Cascaded {
-            variant,
-            gamma,
-            instrument,
-            g4,
-            g5,
-        } => {
-            let (ik, ip) = legacy_spec(instrument);
-            let kind = match ik {
-                "integrator" => "cascaded:integrator",
-                "di_lead" => "cascaded:di_lead",
-                _ => "cascaded:lqg",
-            };
-            let mut v = vec![f64::from(*variant), *gamma, *g4, *g5];
-            v.extend(ip);
-            (kind, v)
-        }
-    }
-}
-
 /// ELT M4/M5 dynamics and the M4/M5 low-pass split (seed eqs. 1–3).
 #[pyclass(name = "Mirrors", module = "skycov._core", frozen, eq)]
 #[derive(Clone, Copy, PartialEq)]
@@ -344,17 +311,6 @@ impl PyMirrors {
 /// Optional mirrors → the core's.
 pub fn mirrors(m: Option<&PyMirrors>) -> Option<core::control::Mirrors> {
     m.map(|m| m.inner)
-}
-
-/// The legacy (low_pass_hz, m4_hz, m4_damping, m5_hz) tuple ControllerTable.with_components
-/// still takes (skycov.system passes EltM4M5._spec()); remove with it.
-pub fn mirrors_from_tuple(m: Option<(f64, f64, f64, f64)>) -> Option<core::control::Mirrors> {
-    m.map(|(low_pass_hz, m4_hz, m4_damping, m5_hz)| core::control::Mirrors {
-        low_pass_hz,
-        m4_hz,
-        m4_damping,
-        m5_hz,
-    })
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -3,7 +3,9 @@
 //! and the chunked, interruptible runner of long batch calls.
 
 use std::ops::Range;
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc;
+use std::time::{Duration, Instant};
 
 use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3};
@@ -148,5 +150,80 @@ where
         };
         size = want.clamp(1, size.saturating_mul(4));
         start = end;
+    }
+}
+
+/// How often a thread waiting on a long core build checks for Ctrl-C.
+const POLL_SIGNALS: Duration = Duration::from_millis(50);
+
+/// Run one long, unchunkable core build (a table's preparation) so that Ctrl-C stops it: the
+/// build runs on a scoped thread with the GIL released while this thread waits for it,
+/// re-acquiring the GIL every [`POLL_SIGNALS`] to check for signals. On a signal the build's
+/// [`core::budget::Cancel`] hook turns true, the build stops at its next poll and the signal's
+/// exception (KeyboardInterrupt) is raised once the thread has joined.
+pub fn interruptible<T, F>(py: Python<'_>, work: F) -> Result<T>
+where
+    T: Send,
+    F: FnOnce(core::budget::Cancel<'_>) -> core::Result<T> + Send,
+{
+    let stop = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let (done_tx, mut done_rx) = mpsc::channel::<()>();
+        let stop = &stop;
+        let handle = s.spawn(move || {
+            let out = work(&|| stop.load(Ordering::Relaxed));
+            // the waiting thread wakes on this or on the sender's drop (a panic)
+            let _ = done_tx.send(());
+            out
+        });
+        let mut signal = None;
+        loop {
+            let (waited, rx) = py.detach(move || (done_rx.recv_timeout(POLL_SIGNALS), done_rx));
+            done_rx = rx;
+            if !matches!(waited, Err(mpsc::RecvTimeoutError::Timeout)) {
+                break;
+            }
+            if let Err(e) = py.check_signals() {
+                stop.store(true, Ordering::Relaxed);
+                signal = Some(e);
+                break;
+            }
+        }
+        let out = py.detach(move || handle.join());
+        let out = match out {
+            Ok(out) => out,
+            Err(panic) => std::panic::resume_unwind(panic),
+        };
+        match signal {
+            Some(e) => Err(e.into()),
+            None => Ok(out?),
+        }
+    })
+}
+
+/// Run a long core function that has no cancellation hook (a pure computation on owned
+/// inputs) on its own thread with the GIL released, checking for signals every
+/// [`POLL_SIGNALS`]: on Ctrl-C the signal's exception is raised at once and the thread is
+/// left to finish and drop its result (it holds nothing of the caller's).
+pub fn abandonable<T, F>(py: Python<'_>, work: F) -> Result<T>
+where
+    T: Send + 'static,
+    F: FnOnce() -> core::Result<T> + Send + 'static,
+{
+    let (tx, mut rx) = mpsc::channel::<core::Result<T>>();
+    std::thread::spawn(move || {
+        // a send fails only when the caller has given up on the result
+        let _ = tx.send(work());
+    });
+    loop {
+        let (got, back) = py.detach(move || (rx.recv_timeout(POLL_SIGNALS), rx));
+        rx = back;
+        match got {
+            Ok(out) => return Ok(out?),
+            Err(mpsc::RecvTimeoutError::Disconnected) => {
+                return Err(pyo3::exceptions::PyRuntimeError::new_err("the core computation panicked").into())
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => py.check_signals()?,
+        }
     }
 }

@@ -6,7 +6,9 @@ use pyo3::prelude::*;
 use skycov_core as core;
 
 use crate::atmosphere::{PyAtmosphere, PyTelescope};
-use crate::convert::{chunked, count, directions, reshape2, reshape3, Array2Py, Array3Py, MAX_ELEMENTS};
+use crate::convert::{
+    chunked, count, directions, interruptible, reshape2, reshape3, Array2Py, Array3Py, MAX_ELEMENTS,
+};
 use crate::error::Result;
 
 /// Exact covariance matrix (m² OPD) between direction sets given as flat [x0, y0, x1, y1, …]
@@ -113,7 +115,8 @@ impl PyCovarianceTable {
         n_nodes: Option<Bound<'_, PyAny>>,
     ) -> Result<Self> {
         let n_nodes = n_nodes.map(|n| count("n_nodes", &n, MAX_ELEMENTS)).transpose()?;
-        let inner = py.detach(|| {
+        // seconds for a wide field: Ctrl-C stops it
+        let inner = interruptible(py, |cancel| {
             let model = core::CovarianceModel::new(
                 &atm.inner,
                 &tel.inner,
@@ -121,7 +124,7 @@ impl PyCovarianceTable {
                 source_height_m,
                 source_height_b_m,
             )?;
-            model.table(max_separation_rad, n_nodes)
+            model.table_interruptible(max_separation_rad, n_nodes, cancel)
         })?;
         Ok(PyCovarianceTable { inner, modes })
     }

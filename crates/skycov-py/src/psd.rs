@@ -6,7 +6,7 @@ use pyo3::prelude::*;
 use skycov_core as core;
 
 use crate::atmosphere::{PyAtmosphere, PyTelescope};
-use crate::convert::{count, seed_u64, Array1Py, SeriesPair, MAX_ELEMENTS};
+use crate::convert::{abandonable, count, seed_u64, Array1Py, SeriesPair, MAX_ELEMENTS};
 use crate::error::Result;
 
 /// Frozen-flow tip and tilt PSDs (mas²/Hz, one-sided) and the static-layer variance (mas²).
@@ -17,8 +17,9 @@ fn turbulence_tilt<'py>(
     tel: &PyTelescope,
     f_hz: PyReadonlyArray1<'py, f64>,
 ) -> Result<(SeriesPair<'py>, f64)> {
-    let f = f_hz.as_slice()?;
-    let r = py.detach(|| core::psd::turbulence_tilt(&atm.inner, &tel.inner, f))?;
+    // seconds on a fine frequency grid (a system's preparation): Ctrl-C returns at once
+    let (a, t, f) = (atm.inner.clone(), tel.inner.clone(), f_hz.as_slice()?.to_vec());
+    let r = abandonable(py, move || core::psd::turbulence_tilt(&a, &t, &f))?;
     Ok((
         (r.tip.into_pyarray(py), r.tilt.into_pyarray(py)),
         r.static_variance_mas2,

@@ -7,8 +7,8 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use skycov_core as core;
 
-use crate::controller::{legacy_spec, PyController};
-use crate::convert::{chunked, count, integer, offsets, MAX_ELEMENTS};
+use crate::controller::PyController;
+use crate::convert::{chunked, count, integer, interruptible, offsets, MAX_ELEMENTS};
 use crate::covariance::PyCovarianceTable;
 use crate::error::{invalid, Result};
 use crate::noise::centroider;
@@ -170,7 +170,16 @@ impl PyPreparedSystem {
                 let smax = covariance.inner.max_separation();
                 let (ax, bx) = table_x.inner.horizon_range_s();
                 let (ay, by) = table_y.inner.horizon_range_s();
-                Some(py.detach(|| model.predicted_cross_table(&wind, ax.min(ay), bx.max(by), smax, None))?)
+                Some(interruptible(py, |cancel| {
+                    model.predicted_cross_table_interruptible(
+                        &wind,
+                        ax.min(ay),
+                        bx.max(by),
+                        smax,
+                        None,
+                        cancel,
+                    )
+                })?)
             }
         };
         let inner = core::budget::System {
@@ -302,17 +311,8 @@ impl PyPreparedSystem {
         d.set_item("n_usable", ints(&|f| f.n_usable).into_pyarray(py))?;
         Ok(d)
     }
-    /// Legacy (kind, params) of a table node's controller for axis 0 (tip) or 1 (tilt);
-    /// see [`Self::controller_at_node`] (typed), which replaces it after the merge.
-    fn node_controller(
-        &self,
-        axis: Bound<'_, PyAny>,
-        node: Bound<'_, PyAny>,
-    ) -> Result<Option<(&'static str, Vec<f64>)>> {
-        Ok(self.node(&axis, &node)?.map(legacy_spec))
-    }
     /// The controller of a table node for axis 0 (tip) or 1 (tilt), or None if infeasible.
-    fn controller_at_node(
+    fn node_controller(
         &self,
         axis: Bound<'_, PyAny>,
         node: Bound<'_, PyAny>,

@@ -6,8 +6,8 @@ use pyo3::prelude::*;
 use skycov_core as core;
 
 use crate::control::PyMargins;
-use crate::controller::{mirrors, mirrors_from_tuple, PyController, PyMirrors};
-use crate::convert::{count, integer, SeriesTriple, MAX_ELEMENTS};
+use crate::controller::{mirrors, PyController, PyMirrors};
+use crate::convert::{count, integer, interruptible, SeriesTriple, MAX_ELEMENTS};
 use crate::error::{invalid, Result};
 
 /// A tuned controller with the budget it achieves (variances in signal units²).
@@ -112,8 +112,9 @@ impl PyControllerTable {
         let n_noise = count("n_noise", &n_noise, MAX_ELEMENTS)?;
         let (f, p) = (f_hz.as_slice()?, psd.as_slice()?);
         let mirrors = self::mirrors(mirrors);
-        let inner = py.detach(|| {
-            core::control::ControllerTable::build(
+        // seconds per table (tuned at every node for multi-parameter controllers): Ctrl-C stops it
+        let inner = interruptible(py, |cancel| {
+            core::control::ControllerTable::build_interruptible(
                 &controller.inner,
                 f,
                 p,
@@ -125,6 +126,7 @@ impl PyControllerTable {
                 noise_min,
                 noise_max,
                 n_noise,
+                cancel,
             )
         })?;
         Ok(PyControllerTable { inner })
@@ -176,7 +178,6 @@ impl PyControllerTable {
     }
     /// A copy with every node's residual split over the disturbance components (PSDs on f_hz);
     /// `turbulence` (the atmosphere's index) books the first-order lag at each node's horizon.
-    /// `mirrors` is still the legacy (low_pass_hz, m4_hz, m4_damping, m5_hz) tuple.
     #[pyo3(signature = (f_hz, components, delay_frames, mirrors, turbulence=None))]
     fn with_components(
         &self,
@@ -184,7 +185,7 @@ impl PyControllerTable {
         f_hz: PyReadonlyArray1<'_, f64>,
         components: Vec<PyReadonlyArray1<'_, f64>>,
         delay_frames: f64,
-        mirrors: Option<(f64, f64, f64, f64)>,
+        mirrors: Option<&PyMirrors>,
         turbulence: Option<Bound<'_, PyAny>>,
     ) -> Result<Self> {
         let turbulence = turbulence
@@ -196,11 +197,11 @@ impl PyControllerTable {
             .map(|c| c.as_slice())
             .collect::<std::result::Result<_, _>>()?;
         let comps: Vec<Vec<f64>> = comps.iter().map(|c| c.to_vec()).collect();
-        let mir = mirrors_from_tuple(mirrors);
+        let mir = self::mirrors(mirrors);
         let t = self.inner.clone();
-        let inner = py.detach(|| match turbulence {
-            Some(c) => t.with_turbulence_horizon(f, &comps, c, delay_frames, mir),
-            None => t.with_components(f, &comps, delay_frames, mir),
+        let inner = interruptible(py, |cancel| match turbulence {
+            Some(c) => t.with_turbulence_horizon_interruptible(f, &comps, c, delay_frames, mir, cancel),
+            None => t.with_components_interruptible(f, &comps, delay_frames, mir, cancel),
         })?;
         Ok(PyControllerTable { inner })
     }

@@ -61,20 +61,19 @@ fn zernike_grid<'py>(
         return Err(invalid("n_pix", n, "need at least one pixel"));
     }
     let n_pix = usize::try_from(n).map_err(|_| invalid("n_pix", n, "too large"))?;
+    // the binding's wording of the size bound (pinned by tests/test_core_stubs.py); the core's
+    // `grid` checks the same 2^28 bound, the side (≤ 8192) and the obstruction
     elements(
         "n_pix",
         n_pix,
         &[modes.len(), n_pix, n_pix],
         "the grid (n_modes × n_pix²)",
     )?;
-    if !(obstruction.is_finite() && (0.0..1.0).contains(&obstruction)) {
-        return Err(invalid("obstruction", obstruction, "must be in [0, 1)"));
-    }
     let ms: Vec<core::Mode> = modes
         .iter()
         .map(|&j| core::Mode::from_noll(j))
         .collect::<core::Result<_>>()?;
-    let v = py.detach(|| core::zernike::eval_grid(&ms, n_pix, obstruction));
+    let v = py.detach(|| core::zernike::grid(&ms, n_pix, obstruction))?;
     Ok(reshape3(v, (ms.len(), n_pix, n_pix)).into_pyarray(py))
 }
 

@@ -77,7 +77,7 @@ class Prepared:
             # component 0, the frozen-flow atmosphere, is booked at each node's loop horizon
             # (wind shake and vibrations are not frozen flow)
             t._core = t._core.with_components(f, [np.ascontiguousarray(c) for c in comps], w.delay_frames,
-                                              None if mir is None else mir._spec(), 0)
+                                              None if mir is None else mir._to_core(), 0)
             self.tables[axis] = t
             static = psd.turbulence_static_variance(s.atmosphere, s.telescope)
             self.open_loop.append([psd.rms(f, comps[0]) ** 2 + static, psd.rms(f, comps[1]) ** 2,

@@ -4,6 +4,7 @@
 
 use super::tables::{min_per_rate, ControllerTable, HORIZON_CAP_FRAMES};
 use super::{Loop, Mirrors};
+use crate::budget::prepare::{never, poll, Cancel};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -12,13 +13,26 @@ impl ControllerTable {
     /// to the table's PSD): ∫|RTF|²·PSD_c of the node's controller, for the budget's separate
     /// atmosphere / wind-shake / vibration terms.
     pub fn with_components(
-        mut self,
+        self,
         f_hz: &[f64],
         components: &[Vec<f64>],
         delay_frames: f64,
         mirrors: Option<Mirrors>,
     ) -> Result<Self> {
-        let parts = self.split_components(f_hz, components, None, delay_frames, mirrors)?;
+        self.with_components_interruptible(f_hz, components, delay_frames, mirrors, &never)
+    }
+
+    /// [`ControllerTable::with_components`], stopped with an "interrupted" error once
+    /// `cancel` says so (polled per node).
+    pub fn with_components_interruptible(
+        mut self,
+        f_hz: &[f64],
+        components: &[Vec<f64>],
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+        cancel: Cancel<'_>,
+    ) -> Result<Self> {
+        let parts = self.split_components(f_hz, components, None, delay_frames, mirrors, cancel)?;
         self.n_components = components.len();
         self.components = parts.into_iter().flat_map(|p| p.1).collect();
         self.horizon_frames.clear();
@@ -32,12 +46,33 @@ impl ControllerTable {
     /// Each node's residual (which the node choice and the rate pruning use) becomes the sum
     /// of its components. docs/system.md §Loop horizon.
     pub fn with_turbulence_horizon(
+        self,
+        f_hz: &[f64],
+        components: &[Vec<f64>],
+        turbulence: usize,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Result<Self> {
+        self.with_turbulence_horizon_interruptible(
+            f_hz,
+            components,
+            turbulence,
+            delay_frames,
+            mirrors,
+            &never,
+        )
+    }
+
+    /// [`ControllerTable::with_turbulence_horizon`], stopped with an "interrupted" error once
+    /// `cancel` says so (polled per node).
+    pub fn with_turbulence_horizon_interruptible(
         mut self,
         f_hz: &[f64],
         components: &[Vec<f64>],
         turbulence: usize,
         delay_frames: f64,
         mirrors: Option<Mirrors>,
+        cancel: Cancel<'_>,
     ) -> Result<Self> {
         if turbulence >= components.len() {
             return Err(Error::invalid(
@@ -49,7 +84,8 @@ impl ControllerTable {
                 ),
             ));
         }
-        let parts = self.split_components(f_hz, components, Some(turbulence), delay_frames, mirrors)?;
+        let parts =
+            self.split_components(f_hz, components, Some(turbulence), delay_frames, mirrors, cancel)?;
         for (node, (_, p)) in parts.iter().enumerate() {
             if self.controllers[node].is_some() {
                 self.residual[node] = p.iter().sum();
@@ -71,6 +107,7 @@ impl ControllerTable {
         turbulence: Option<usize>,
         delay_frames: f64,
         mirrors: Option<Mirrors>,
+        cancel: Cancel<'_>,
     ) -> Result<Vec<(f64, Vec<f64>)>> {
         for (i, c) in components.iter().enumerate() {
             crate::psd::check_psd(&format!("components[{i}]"), f_hz, c)?;
@@ -82,6 +119,9 @@ impl ControllerTable {
             .par_iter()
             .enumerate()
             .map(|(node, ctl)| {
+                if cancel() {
+                    return (f64::NAN, Vec::new());
+                }
                 let rate = rates[node / n_noise];
                 let lp = ctl
                     .as_ref()
@@ -105,6 +145,7 @@ impl ControllerTable {
                 (best.map_or(f64::NAN, |b| b.0), comps)
             })
             .collect();
+        poll(cancel)?;
         // a feasible node's split must be finite (NaN only where no controller exists)
         for (node, (h, comps)) in parts.iter().enumerate() {
             if self.controllers[node].is_some() {

@@ -3,6 +3,7 @@
 
 use super::tuning::{tune, Evaluator, TuneProblem};
 use super::{ArModel, Controller, Loop, Mirrors};
+use crate::budget::prepare::{never, poll, Cancel};
 use crate::error::{positive, Error, Result};
 use rayon::prelude::*;
 
@@ -105,6 +106,8 @@ struct TableSpec<'a> {
     mirrors: Option<Mirrors>,
     min_gain_margin_db: f64,
     min_phase_margin_deg: f64,
+    /// polled per node (tuned tables) or per noise node of a rate's column (families)
+    cancel: Cancel<'a>,
 }
 
 /// Members of a one-parameter family scanned per rate (uniform in ln θ).
@@ -152,6 +155,9 @@ impl TableSpec<'_> {
         let nodes: Vec<(f64, f64, Option<Controller>)> = (0..frame_rates_hz.len() * n_noise)
             .into_par_iter()
             .map(|j| {
+                if (self.cancel)() {
+                    return (f64::NAN, f64::NAN, None);
+                }
                 let problem = self.problem(frame_rates_hz[j / n_noise], grid.var(j % n_noise));
                 match tune(template, &problem) {
                     Ok(t) => (t.residual_var, t.noise_propagation, Some(t.controller)),
@@ -159,6 +165,7 @@ impl TableSpec<'_> {
                 }
             })
             .collect();
+        poll(self.cancel)?;
         if nodes.iter().all(|n| n.2.is_none()) {
             return Err(Error::invalid(
                 "controller",
@@ -188,6 +195,7 @@ impl TableSpec<'_> {
     /// family once, locate its margin cuts, then per noise level choose the best member and
     /// store that controller's exact budget.
     fn family_column(&self, rate: f64, grid: NoiseGrid, ln_lo: f64, ln_hi: f64) -> Result<RateColumn> {
+        poll(self.cancel)?;
         let template = self.template;
         let model = match template {
             Controller::Lqg { model, .. } => {
@@ -202,13 +210,18 @@ impl TableSpec<'_> {
         let xs: Vec<f64> = (0..N_FAMILY)
             .map(|i| ln_lo + (ln_hi - ln_lo) * i as f64 / (N_FAMILY - 1) as f64)
             .collect();
-        let fam: Vec<Option<(f64, f64)>> = xs.iter().map(|&x| eval(x)).collect();
+        let fam: Vec<Option<(f64, f64)>> = xs
+            .iter()
+            .map(|&x| poll(self.cancel).map(|()| eval(x)))
+            .collect::<Result<_>>()?;
         let edges = margin_cuts(&eval, &xs, &fam);
+        poll(self.cancel)?;
         let n_noise = grid.n;
         let mut res = vec![f64::NAN; n_noise];
         let mut npc = vec![f64::NAN; n_noise];
         let mut ctl = vec![None; n_noise];
         for k in 0..n_noise {
+            poll(self.cancel)?;
             let s2 = grid.var(k);
             let Some(best) = best_member(&eval, &xs, &fam, &edges, s2) else {
                 continue;
@@ -324,6 +337,39 @@ impl ControllerTable {
         noise_max: f64,
         n_noise: usize,
     ) -> Result<Self> {
+        Self::build_interruptible(
+            template,
+            f_hz,
+            psd,
+            frame_rates_hz,
+            delay_frames,
+            mirrors,
+            min_gain_margin_db,
+            min_phase_margin_deg,
+            noise_min,
+            noise_max,
+            n_noise,
+            &never,
+        )
+    }
+
+    /// [`ControllerTable::build`], stopped with an "interrupted" error once `cancel` says so
+    /// (polled between nodes).
+    #[allow(clippy::too_many_arguments)]
+    pub fn build_interruptible(
+        template: &Controller,
+        f_hz: &[f64],
+        psd: &[f64],
+        frame_rates_hz: &[f64],
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+        min_gain_margin_db: f64,
+        min_phase_margin_deg: f64,
+        noise_min: f64,
+        noise_max: f64,
+        n_noise: usize,
+        cancel: Cancel<'_>,
+    ) -> Result<Self> {
         crate::psd::check_psd("psd", f_hz, psd)?;
         // the parameter range of a one-parameter family (ln θ)
         let family = match template {
@@ -364,6 +410,7 @@ impl ControllerTable {
             mirrors,
             min_gain_margin_db,
             min_phase_margin_deg,
+            cancel,
         };
         let Some((ln_lo, ln_hi)) = family else {
             return spec.tuned_nodes(frame_rates_hz, grid)?.require_loops(&spec);
@@ -581,6 +628,47 @@ mod tests {
         let integ = Controller::Integrator { gain: 0.3, leak: 0.0 };
         let t = table(&integ, 1.5, 6.0).unwrap();
         assert!((0..8).all(|n| t.node(n).0.is_finite() && t.node(n).1.is_finite()));
+    }
+
+    #[test]
+    fn a_cancelled_build_stops_with_interrupted() {
+        let (f, psd) = tilt_psd();
+        let stop = || true;
+        for template in [
+            Controller::Integrator { gain: 0.3, leak: 0.0 },
+            Controller::DoubleStage { g4: 0.4, g5: 0.01 },
+        ] {
+            let err = ControllerTable::build_interruptible(
+                &template,
+                &f,
+                &psd,
+                &[200.0, 500.0],
+                2.0,
+                Some(Mirrors::elt(10.0)),
+                6.0,
+                30.0,
+                1e-2,
+                1e2,
+                4,
+                &stop,
+            )
+            .unwrap_err();
+            assert_eq!(err, crate::budget::interrupted(), "{}", template.name());
+        }
+        // the components' split polls too; a hook that never fires changes nothing
+        let integ = Controller::Integrator { gain: 0.3, leak: 0.0 };
+        let t = table(&integ, 2.0, 6.0).unwrap();
+        let comps = vec![psd.clone()];
+        let err = t
+            .clone()
+            .with_turbulence_horizon_interruptible(&f, &comps, 0, 2.0, Some(Mirrors::elt(10.0)), &stop)
+            .unwrap_err();
+        assert_eq!(err, crate::budget::interrupted());
+        let a = t
+            .clone()
+            .with_components(&f, &comps, 2.0, Some(Mirrors::elt(10.0)))
+            .unwrap();
+        assert!((0..8).all(|n| a.component(n, 0).is_finite() || a.node_controller(n).is_none()));
     }
 
     #[test]

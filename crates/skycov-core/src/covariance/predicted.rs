@@ -1,6 +1,7 @@
 //! Frozen-flow science–star covariances over loop horizons (docs/system.md §Loop horizon).
 
 use super::model::CovarianceModel;
+use crate::budget::prepare::{never, poll, Cancel};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -17,6 +18,20 @@ impl CovarianceModel {
         dt_max_s: f64,
         max_separation: f64,
         step: Option<f64>,
+    ) -> Result<PredictedCrossTable> {
+        self.predicted_cross_table_interruptible(wind_mps, dt_min_s, dt_max_s, max_separation, step, &never)
+    }
+
+    /// [`CovarianceModel::predicted_cross_table`], stopped with an "interrupted" error once
+    /// `cancel` says so (polled per grid row).
+    pub fn predicted_cross_table_interruptible(
+        &self,
+        wind_mps: &[(f64, f64)],
+        dt_min_s: f64,
+        dt_max_s: f64,
+        max_separation: f64,
+        step: Option<f64>,
+        cancel: Cancel<'_>,
     ) -> Result<PredictedCrossTable> {
         self.check_per_layer("wind", "(vx, vy) in m/s", wind_mps)?;
         if !(dt_min_s.is_finite() && dt_max_s.is_finite() && dt_max_s >= dt_min_s) {
@@ -55,7 +70,7 @@ impl CovarianceModel {
         unit.n_profile_layers = 1;
         let dt_abs = dt_min_s.abs().max(dt_max_s.abs());
         let rho_max = hmax * half_width * std::f64::consts::SQRT_2 + vmax * dt_abs;
-        let utab = unit.table(rho_max.max(1e-3) * 1.001, None)?;
+        let utab = unit.table_interruptible(rho_max.max(1e-3) * 1.001, None, cancel)?;
         let nm = self.n_modes();
         let layers: Vec<(f64, f64, (f64, f64))> = self
             .layers
@@ -67,6 +82,9 @@ impl CovarianceModel {
         let rows: Vec<Vec<f64>> = (0..n)
             .into_par_iter()
             .map(|iy| {
+                if cancel() {
+                    return Vec::new();
+                }
                 let ty = iy as f64 * step - half_width;
                 let mut scratch = vec![0.0; unit.scratch_len()];
                 let mut blk = vec![0.0; nm * nm];
@@ -89,6 +107,7 @@ impl CovarianceModel {
                 row
             })
             .collect();
+        poll(cancel)?;
         Ok(PredictedCrossTable {
             n_modes: nm,
             half_width,
@@ -237,6 +256,29 @@ impl PredictedCrossTable {
 mod tests {
     use super::*;
     use crate::atmosphere::{Atmosphere, Telescope};
+
+    #[test]
+    fn cancelled_tables_stop_with_interrupted() {
+        let atm = Atmosphere::new(
+            &[0.0, 8000.0],
+            &[0.7, 0.3],
+            &[10.0, 20.0],
+            &[0.0, 90.0],
+            0.15,
+            25.0,
+            0.0,
+        )
+        .unwrap();
+        let m = CovarianceModel::new(&atm, &Telescope::elt(), &[2, 3], f64::INFINITY, f64::INFINITY).unwrap();
+        let stop = || true;
+        let err = m.table_interruptible(1e-4, None, &stop).unwrap_err();
+        assert_eq!(err, crate::budget::interrupted());
+        let wind = [(10.0, 0.0), (0.0, 20.0)];
+        let err = m
+            .predicted_cross_table_interruptible(&wind, 0.0, 0.01, 1e-4, None, &stop)
+            .unwrap_err();
+        assert_eq!(err, crate::budget::interrupted());
+    }
 
     #[test]
     fn predicted_cross_table_matches_exact_displaced_blocks() {

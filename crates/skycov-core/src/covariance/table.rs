@@ -4,6 +4,7 @@
 use super::checks::check_directions;
 use super::exact::scatter_blocks;
 use super::model::CovarianceModel;
+use crate::budget::prepare::{never, poll, Cancel};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -12,6 +13,17 @@ impl CovarianceModel {
     /// `n_nodes` defaults to a spacing of 1/40 of D/h_max (cubic Hermite error ≲ 1e-6 of the
     /// variance, see docs/validation.md).
     pub fn table(&self, max_separation: f64, n_nodes: Option<usize>) -> Result<CovarianceTable> {
+        self.table_interruptible(max_separation, n_nodes, &never)
+    }
+
+    /// [`CovarianceModel::table`], stopped with an "interrupted" error once `cancel` says so
+    /// (polled per table node).
+    pub fn table_interruptible(
+        &self,
+        max_separation: f64,
+        n_nodes: Option<usize>,
+        cancel: Cancel<'_>,
+    ) -> Result<CovarianceTable> {
         if !(max_separation.is_finite() && max_separation > 0.0) {
             return Err(Error::invalid(
                 "max_separation_arcsec",
@@ -34,12 +46,16 @@ impl CovarianceModel {
         let rows: Vec<(Vec<f64>, Vec<f64>)> = (0..n_nodes)
             .into_par_iter()
             .map(|i| {
+                if cancel() {
+                    return (Vec::new(), Vec::new());
+                }
                 let mut v = vec![0.0; nk];
                 let mut d = vec![0.0; nk];
                 self.radial(&prep, i as f64 * ds, &mut v, Some(&mut d));
                 (v, d)
             })
             .collect();
+        poll(cancel)?;
         let mut values = Vec::with_capacity(n_nodes * nk);
         let mut slopes = Vec::with_capacity(n_nodes * nk);
         for (v, d) in rows {
