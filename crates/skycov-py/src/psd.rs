@@ -18,7 +18,7 @@ fn turbulence_tilt<'py>(
     f_hz: PyReadonlyArray1<'py, f64>,
 ) -> Result<(SeriesPair<'py>, f64)> {
     // seconds on a fine frequency grid (a system's preparation): Ctrl-C returns at once
-    let (a, t, f) = (atm.inner.clone(), tel.inner.clone(), f_hz.as_slice()?.to_vec());
+    let (a, t, f) = (atm.inner.clone(), tel.inner, f_hz.as_slice()?.to_vec());
     let r = abandonable(py, move || core::psd::turbulence_tilt(&a, &t, &f))?;
     Ok((
         (r.tip.into_pyarray(py), r.tilt.into_pyarray(py)),
