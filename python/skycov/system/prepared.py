@@ -95,7 +95,7 @@ class Prepared:
             # component 0, the frozen-flow atmosphere, is booked at each node's loop horizon
             # (wind shake and vibrations are not frozen flow)
             t._core = t._core.with_components(f, [np.ascontiguousarray(c) for c in comps], w.delay_frames,
-                                              None if mir is None else mir._spec(), 0)
+                                              None if mir is None else mir._to_core(), 0)
             check_table(s, axis, t)
             self.tables[axis] = t
             static = psd.turbulence_static_variance(s.atmosphere, s.telescope)
