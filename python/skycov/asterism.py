@@ -26,7 +26,7 @@ from ._validate import indices as row_indices
 from ._validate import pair
 from .control import _from_core
 from .system.physics import star_arrays
-from .units import RAD_TO_ARCSEC
+from .units import RAD_TO_ARCSEC, one_axis_rms
 
 TERMS = ("tomography", "noise", "temporal", "windshake", "vibration")
 _KERNEL = {"tomography": "tomography", "noise": "noise", "temporal": "atmosphere", "windshake": "windshake",
@@ -207,7 +207,7 @@ def _evaluate_one(prep, x, y, arrays, science) -> AsterismResult:
     infos = [StarInfo(float(x[i]), float(y[i]), float(nph[i]), float(snr[i]), float(sig[i]) * RAD_TO_ARCSEC * 1e3,
                       bool(usable[i])) for i in range(x.size)]
     return AsterismResult(
-        jitter_mas=math.sqrt(0.5 * (vx + vy)), jitter_x_mas=math.sqrt(vx), jitter_y_mas=math.sqrt(vy),
+        jitter_mas=one_axis_rms(vx, vy), jitter_x_mas=math.sqrt(vx), jitter_y_mas=math.sqrt(vy),
         terms={k: 0.5 * (tx[k] + ty[k]) for k in TERMS}, terms_x=tx, terms_y=ty, frame_rate_hz=rate,
         controller=ctl, stars=infos, n_used=int(b["n_used"][0]), valid=valid,
         horizon_ms={a: float(b[f"horizon_s_{a}"][0]) * 1e3 if valid else float("nan") for a in ("x", "y")})
@@ -243,7 +243,7 @@ def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], s
         "n_stars": pa.array(np.diff(offsets).astype(np.uint32)),
         "n_used": pa.array(b["n_used"].astype(np.uint32)),
         "valid": pa.array(valid),
-        "jitter_mas": pa.array(np.sqrt(0.5 * (vx + vy))),
+        "jitter_mas": pa.array(one_axis_rms(vx, vy)),
         "jitter_x_mas": pa.array(np.sqrt(vx)),
         "jitter_y_mas": pa.array(np.sqrt(vy)),
     }

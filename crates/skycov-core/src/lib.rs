@@ -11,6 +11,8 @@
 pub mod atmosphere;
 /// The closed-loop jitter budget of one asterism at the best frame rate.
 pub mod budget;
+/// The cancellation hook of the long builds (Ctrl-C from Python).
+pub mod cancel;
 /// Tip/tilt loops: controllers, LQG, mirrors, margins, closed loops, tuning, controller tables.
 pub mod control;
 /// Spatio-angular Zernike covariances between directions, exact and tabulated.

@@ -159,12 +159,12 @@ const POLL_SIGNALS: Duration = Duration::from_millis(50);
 /// Run one long, unchunkable core build (a table's preparation) so that Ctrl-C stops it: the
 /// build runs on a scoped thread with the GIL released while this thread waits for it,
 /// re-acquiring the GIL every [`POLL_SIGNALS`] to check for signals. On a signal the build's
-/// [`core::budget::Cancel`] hook turns true, the build stops at its next poll and the signal's
+/// [`core::cancel::Cancel`] hook turns true, the build stops at its next poll and the signal's
 /// exception (KeyboardInterrupt) is raised once the thread has joined.
 pub fn interruptible<T, F>(py: Python<'_>, work: F) -> Result<T>
 where
     T: Send,
-    F: FnOnce(core::budget::Cancel<'_>) -> core::Result<T> + Send,
+    F: FnOnce(core::cancel::Cancel<'_>) -> core::Result<T> + Send,
 {
     let stop = AtomicBool::new(false);
     std::thread::scope(|s| {

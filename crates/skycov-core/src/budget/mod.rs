@@ -37,7 +37,6 @@ pub mod batch;
 pub mod covariances;
 pub mod evaluate;
 pub mod horizon;
-pub mod prepare;
 pub mod rate;
 pub mod reconstruct;
 pub mod sensor;
@@ -47,7 +46,6 @@ pub mod terms;
 
 pub(crate) use batch::check_offsets;
 pub use evaluate::Scratch;
-pub use prepare::{interrupted, Cancel};
 pub use sensor::{MeasurementModel, Sensor, TiltExtraction};
 pub use star::{Star, StarReport};
 pub use system::System;

@@ -4,7 +4,7 @@
 
 use super::tables::{min_per_rate, ControllerTable, HORIZON_CAP_FRAMES};
 use super::{Loop, Mirrors};
-use crate::budget::prepare::{never, poll, Cancel};
+use crate::cancel::{never, poll, Cancel};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 

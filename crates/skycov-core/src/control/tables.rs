@@ -3,7 +3,7 @@
 
 use super::tuning::{tune, Evaluator, TuneProblem};
 use super::{ArModel, Controller, Loop, Mirrors};
-use crate::budget::prepare::{never, poll, Cancel};
+use crate::cancel::{never, poll, Cancel};
 use crate::error::{positive, Error, Result};
 use rayon::prelude::*;
 
@@ -653,7 +653,7 @@ mod tests {
                 &stop,
             )
             .unwrap_err();
-            assert_eq!(err, crate::budget::interrupted(), "{}", template.name());
+            assert_eq!(err, crate::cancel::interrupted(), "{}", template.name());
         }
         // the components' split polls too; a hook that never fires changes nothing
         let integ = Controller::Integrator { gain: 0.3, leak: 0.0 };
@@ -663,7 +663,7 @@ mod tests {
             .clone()
             .with_turbulence_horizon_interruptible(&f, &comps, 0, 2.0, Some(Mirrors::elt(10.0)), &stop)
             .unwrap_err();
-        assert_eq!(err, crate::budget::interrupted());
+        assert_eq!(err, crate::cancel::interrupted());
         let a = t
             .clone()
             .with_components(&f, &comps, 2.0, Some(Mirrors::elt(10.0)))

@@ -1,7 +1,7 @@
 //! Frozen-flow science–star covariances over loop horizons (docs/system.md §Loop horizon).
 
 use super::model::CovarianceModel;
-use crate::budget::prepare::{never, poll, Cancel};
+use crate::cancel::{never, poll, Cancel};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -272,12 +272,12 @@ mod tests {
         let m = CovarianceModel::new(&atm, &Telescope::elt(), &[2, 3], f64::INFINITY, f64::INFINITY).unwrap();
         let stop = || true;
         let err = m.table_interruptible(1e-4, None, &stop).unwrap_err();
-        assert_eq!(err, crate::budget::interrupted());
+        assert_eq!(err, crate::cancel::interrupted());
         let wind = [(10.0, 0.0), (0.0, 20.0)];
         let err = m
             .predicted_cross_table_interruptible(&wind, 0.0, 0.01, 1e-4, None, &stop)
             .unwrap_err();
-        assert_eq!(err, crate::budget::interrupted());
+        assert_eq!(err, crate::cancel::interrupted());
     }
 
     #[test]

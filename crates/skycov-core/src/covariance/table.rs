@@ -4,7 +4,7 @@
 use super::checks::check_directions;
 use super::exact::scatter_blocks;
 use super::model::CovarianceModel;
-use crate::budget::prepare::{never, poll, Cancel};
+use crate::cancel::{never, poll, Cancel};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 

@@ -1,6 +1,5 @@
-//! Preparing a system for the asterism kernel, and the cancellation hook of the long builds
-//! (seconds each: covariance tables, controller tables, the loop-horizon table) that lets a
-//! caller stop them (Ctrl-C in Python, issue 14).
+//! The cancellation hook of the long builds (seconds each: covariance tables, controller
+//! tables, the loop-horizon table), so that a caller can stop them (Ctrl-C in Python).
 
 use crate::error::{Error, Result};
 
