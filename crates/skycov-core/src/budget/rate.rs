@@ -54,52 +54,65 @@ impl System {
         ws: &mut Workspace,
         r: &mut Vec<f64>,
     ) -> Result<Option<Budget>> {
+        // the buffers as separate locals: the optimiser then keeps their lengths and
+        // pointers in registers across the steps (measured: kbench.py, see the commit)
+        let RateBuffers {
+            slope,
+            used,
+            cxx,
+            cyx,
+            noise,
+            noise_cl,
+            h,
+            cyx_pred,
+            cyx_h,
+        } = buf;
         let rate = self.frame_rates_hz()[ri];
         let m2 = self.mas2_per_m2();
         let nmod = self.covariance.model().n_modes();
         // 1. per-star noise → used stars
-        self.star_noise(stars, rate, &mut buf.slope);
-        self.used_stars(&buf.slope, &mut buf.used);
-        if buf.used.is_empty() {
+        self.star_noise(stars, rate, slope);
+        self.used_stars(slope, used);
+        if used.is_empty() {
             return Ok(None);
         }
         // 2. the used stars' estimates
-        let (n, nm) = self.star_estimates(ac, buf);
+        let (n, nm) = self.star_estimates(ac, slope, used, cxx, cyx, noise, h);
         let has_h = matches!(self.sensor.model, MeasurementModel::Slopes { .. });
         let p1 = Problem {
             nx: n,
             nm,
-            cxx: &buf.cxx,
-            cyx: &buf.cyx,
+            cxx,
+            cyx,
             cyy: &ac.cyy,
-            h: if has_h { Some(&buf.h) } else { None },
-            noise: &buf.noise,
+            h: if has_h { Some(h) } else { None },
+            noise,
         };
         // 3. pass 1: open-loop noise → controller choice → NPC per axis
-        let t1 = self.reconstruct(&p1, &buf.used, stars, science, ws, r, &buf.slope)?;
+        let t1 = self.reconstruct(&p1, used, stars, science, ws, r, slope)?;
         let Some((nodes1, npc)) = self.pass1_nodes(ri, &t1, m2) else {
             return Ok(None);
         };
         // 4. loop-filtered noise
-        self.loop_filtered_noise(npc, &buf.noise, nm, &mut buf.noise_cl);
+        self.loop_filtered_noise(npc, noise, nm, noise_cl);
         // 5. pass 2
         let p2 = match (&self.horizon, self.predict) {
             (Some(tab), true) => {
                 // temporal prediction: estimate the science tilt at pass 1's horizons
                 let dts = self.horizons_s(nodes1, rate);
-                horizon_cyx(tab, hcols, &buf.used, dts, nmod, &mut buf.cyx_pred)?;
+                horizon_cyx(tab, hcols, used, dts, nmod, cyx_pred)?;
                 Problem {
-                    noise: &buf.noise_cl,
-                    cyx: &buf.cyx_pred,
+                    noise: noise_cl,
+                    cyx: cyx_pred,
                     ..p1
                 }
             }
             _ => Problem {
-                noise: &buf.noise_cl,
+                noise: noise_cl,
                 ..p1
             },
         };
-        self.reconstruct(&p2, &buf.used, stars, science, ws, r, &buf.slope)?;
+        self.reconstruct(&p2, used, stars, science, ws, r, slope)?;
         // p1 and p2 differ only by their noise and target: the projection in ws serves both
         let t = p1.terms_with_projection(r, ws);
         // 6. the controller nodes for pass 2's noise
@@ -109,65 +122,74 @@ impl System {
         }
         // 7. the tomography at each axis's loop horizon
         let dts = self.horizons_s(nodes, rate);
-        let aniso = self.tomography_at_horizon(&p1, r, ws, &t, hcols, &buf.used, dts, &mut buf.cyx_h)?;
+        let aniso = self.tomography_at_horizon(&p1, r, ws, &t, hcols, used, dts, cyx_h)?;
         // 8. the terms
-        Ok(self.terms_at_nodes(ri, buf.used.len(), nodes, dts, &t, aniso, m2))
+        Ok(self.terms_at_nodes(ri, used.len(), nodes, dts, &t, aniso, m2))
     }
 
     /// Step 2: Σ_xx, Σ_yx, the measurement noise and (slopes model) the block-diagonal
     /// H = diag((2/D) D_u) of the used stars, from the asterism's covariances. Returns the
     /// numbers of unknowns and of measurements.
+    #[allow(clippy::too_many_arguments)]
     #[inline]
-    fn star_estimates(&self, ac: &AsterismCovariances, buf: &mut RateBuffers) -> (usize, usize) {
+    fn star_estimates(
+        &self,
+        ac: &AsterismCovariances,
+        slope: &[(f64, f64)],
+        used: &[usize],
+        cxx: &mut Vec<f64>,
+        cyx: &mut Vec<f64>,
+        noise: &mut Vec<f64>,
+        h_used: &mut Vec<f64>,
+    ) -> (usize, usize) {
         let nmod = self.covariance.model().n_modes();
         let rows = self.sensor.rows(nmod);
         let nx = ac.nx;
-        let ku = buf.used.len();
+        let ku = used.len();
         let n = nmod * ku;
         let nm = rows * ku;
-        buf.cxx.resize(n * n, 0.0);
-        buf.cyx.resize(2 * n, 0.0);
-        buf.noise.clear();
-        buf.noise.resize(nm * nm, 0.0);
-        for (a, &i) in buf.used.iter().enumerate() {
-            for (b, &j) in buf.used.iter().enumerate() {
+        cxx.resize(n * n, 0.0);
+        cyx.resize(2 * n, 0.0);
+        noise.clear();
+        noise.resize(nm * nm, 0.0);
+        // rows copied as slices: one bounds check per row, not per element
+        for (a, &i) in used.iter().enumerate() {
+            for (b, &j) in used.iter().enumerate() {
                 for r in 0..nmod {
-                    for c in 0..nmod {
-                        buf.cxx[(nmod * a + r) * n + nmod * b + c] =
-                            ac.cxx[(nmod * i + r) * nx + nmod * j + c];
-                    }
+                    let dst = (nmod * a + r) * n + nmod * b;
+                    let src = (nmod * i + r) * nx + nmod * j;
+                    cxx[dst..dst + nmod].copy_from_slice(&ac.cxx[src..src + nmod]);
                 }
             }
             for r in 0..2 {
-                for c in 0..nmod {
-                    buf.cyx[r * n + nmod * a + c] = ac.cyx[r * nx + nmod * i + c];
-                }
+                let (dst, src) = (r * n + nmod * a, r * nx + nmod * i);
+                cyx[dst..dst + nmod].copy_from_slice(&ac.cyx[src..src + nmod]);
             }
             // star i's estimate noise: σ² (D/2)² (D_uᵀD_u)⁻¹ (modal) or σ² I (slopes)
-            let var = buf.slope[i].0;
+            let var = slope[i].0;
             match &self.sensor.model {
                 MeasurementModel::Modal { shape } => {
-                    for r in 0..nmod {
-                        for c in 0..nmod {
-                            buf.noise[(nmod * a + r) * nm + nmod * a + c] = var * shape[r * nmod + c];
+                    for (r, sh) in shape.chunks_exact(nmod).enumerate() {
+                        let dst = (nmod * a + r) * nm + nmod * a;
+                        for (o, &v) in noise[dst..dst + nmod].iter_mut().zip(sh) {
+                            *o = var * v;
                         }
                     }
                 }
                 MeasurementModel::Slopes { .. } => {
                     for r in 0..rows {
-                        buf.noise[(rows * a + r) * nm + rows * a + r] = var;
+                        noise[(rows * a + r) * nm + rows * a + r] = var;
                     }
                 }
             }
         }
         if let MeasurementModel::Slopes { h, n_slopes } = &self.sensor.model {
-            buf.h.clear();
-            buf.h.resize(nm * n, 0.0);
+            h_used.clear();
+            h_used.resize(nm * n, 0.0);
             for a in 0..ku {
-                for r in 0..*n_slopes {
-                    for c in 0..nmod {
-                        buf.h[(rows * a + r) * n + nmod * a + c] = h[r * nmod + c];
-                    }
+                for (r, hr) in h.chunks_exact(nmod).take(*n_slopes).enumerate() {
+                    let dst = (rows * a + r) * n + nmod * a;
+                    h_used[dst..dst + nmod].copy_from_slice(hr);
                 }
             }
         }
@@ -196,18 +218,23 @@ impl System {
     #[inline]
     fn loop_filtered_noise(&self, npc: [f64; 2], noise: &[f64], nm: usize, out: &mut Vec<f64>) {
         let rows = self.sensor.rows(self.covariance.model().n_modes());
-        let npc_of = |row: usize| -> f64 {
-            match self.sensor.axis_of(row % rows) {
-                0 => npc[0],
-                1 => npc[1],
-                _ => 0.5 * (npc[0] + npc[1]),
+        let npc_axis = [npc[0], npc[1], 0.5 * (npc[0] + npc[1])];
+        // √(NPC_row·NPC_col) per pair of axes: 9 square roots instead of nm², the same bits
+        let mut scale = [[0.0; 3]; 3];
+        for (sr, &pr) in scale.iter_mut().zip(&npc_axis) {
+            for (s, &pc) in sr.iter_mut().zip(&npc_axis) {
+                *s = (pr * pc).sqrt();
             }
-        };
+        }
         out.clear();
         out.extend_from_slice(noise);
-        for row in 0..nm {
-            for col in 0..nm {
-                out[row * nm + col] *= (npc_of(row) * npc_of(col)).sqrt();
+        // every element is scaled (zeros too: a NaN scale must reach them as before)
+        for (row, out_row) in out.chunks_exact_mut(nm).take(nm).enumerate() {
+            let sr = &scale[self.sensor.axis_of(row % rows).min(2)];
+            for star_cols in out_row.chunks_mut(rows) {
+                for (c, v) in star_cols.iter_mut().enumerate() {
+                    *v *= sr[self.sensor.axis_of(c).min(2)];
+                }
             }
         }
     }
