@@ -35,6 +35,7 @@ impl System {
                 format!("give one direction or one per asterism ({n})"),
             ));
         }
+        let (order, nr) = self.rates_by_lower_bound();
         (0..n)
             .into_par_iter()
             .map_init(
@@ -51,7 +52,10 @@ impl System {
                     } else {
                         science[a]
                     };
-                    self.evaluate(buf, sci, sc, None)
+                    // as System::evaluate without reports, the rate order sorted once
+                    Ok(self
+                        .evaluate_in_order(buf, sci, sc, f64::INFINITY, None, &order[..nr])?
+                        .unwrap_or_else(|| self.open_loop_budget()))
                 },
             )
             .collect()

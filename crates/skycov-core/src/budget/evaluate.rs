@@ -67,14 +67,29 @@ impl System {
         bound: f64,
         cols: Option<&[f64]>,
     ) -> Result<Option<Budget>> {
+        let (order, nr) = self.rates_by_lower_bound();
+        self.evaluate_in_order(stars, science, sc, bound, cols, &order[..nr])
+    }
+
+    /// [`System::evaluate_bounded_with`] trying the rates in `order` (that of
+    /// [`System::rates_by_lower_bound`]): the batch driver sorts them once per batch, not
+    /// once per asterism.
+    pub(super) fn evaluate_in_order(
+        &self,
+        stars: &[Star],
+        science: (f64, f64),
+        sc: &mut Scratch,
+        bound: f64,
+        cols: Option<&[f64]>,
+        order: &[usize],
+    ) -> Result<Option<Budget>> {
         check_stars(stars)?;
         self.asterism_covariances(stars, science, &mut sc.covariances, cols.is_none())?;
         // the horizon columns: the caller's, or those just read
         let hcols: &[f64] = cols.unwrap_or(&sc.covariances.hcols);
-        let (order, nr) = self.rates_by_lower_bound();
         let mut best: Option<Budget> = None;
         let mut best_total = bound;
-        for &ri in &order[..nr] {
+        for &ri in order {
             if self.rate_lower_bound(ri) >= best_total {
                 continue;
             }
@@ -109,7 +124,7 @@ impl System {
     /// Rate indices in order of their lower bound, so that a good budget is found early and
     /// rates that cannot beat it are skipped; and how many there are.
     #[inline]
-    fn rates_by_lower_bound(&self) -> ([usize; MAX_RATES], usize) {
+    pub(super) fn rates_by_lower_bound(&self) -> ([usize; MAX_RATES], usize) {
         let mut order = [0; MAX_RATES];
         let nr = self.frame_rates_hz().len().min(MAX_RATES);
         for (i, o) in order.iter_mut().enumerate().take(nr) {
