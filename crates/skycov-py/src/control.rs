@@ -6,7 +6,9 @@ use pyo3::prelude::*;
 use skycov_core as core;
 
 use crate::controller::{mirrors, PyController, PyMirrors};
-use crate::convert::{complex_array, count, reshape2, Array2Py, ComplexArray, SeriesPair, MAX_ELEMENTS};
+use crate::convert::{
+    abandonable, complex_array, count, reshape2, Array2Py, ComplexArray, SeriesPair, MAX_ELEMENTS,
+};
 use crate::error::{invalid, Result};
 
 /// Stability margins of an open-loop response (the seed's Table 1 quantities).
@@ -145,8 +147,9 @@ impl PyLoop {
         disturbance: PyReadonlyArray1<'py, f64>,
         noise: PyReadonlyArray1<'py, f64>,
     ) -> Result<SeriesPair<'py>> {
-        let (d, n) = (disturbance.as_slice()?, noise.as_slice()?);
-        let (r, u) = py.detach(|| self.inner.simulate(d, n))?;
+        let (d, n) = (disturbance.as_slice()?.to_vec(), noise.as_slice()?.to_vec());
+        let lp = self.inner.clone();
+        let (r, u) = abandonable(py, move || lp.simulate(&d, &n))?;
         Ok((r.into_pyarray(py), u.into_pyarray(py)))
     }
     /// Controller realisation (A, B, C, D).

@@ -56,7 +56,8 @@ fn offload_transient<'py>(
     start_s: f64,
 ) -> Result<Array1Py<'py>> {
     let n = count("n", &n, MAX_ELEMENTS)?;
-    let x = py.detach(|| {
+    // up to 2^27 samples: seconds of work, so Ctrl-C abandons it rather than waits
+    let x = abandonable(py, move || {
         core::control::offload_transient(n, frame_rate_hz, amplitude, rise_s, period_s, start_s)
     })?;
     Ok(x.into_pyarray(py))
@@ -75,8 +76,10 @@ fn psd_timeseries<'py>(
 ) -> Result<Array1Py<'py>> {
     let n = count("n", &n, MAX_ELEMENTS)?;
     let seed = seed_u64(&seed)?;
-    let (f, p) = (f_hz.as_slice()?, psd.as_slice()?);
-    let x = py.detach(|| core::psd::timeseries(f, p, frame_rate_hz, n, seed, frame_average))?;
+    let (f, p) = (f_hz.as_slice()?.to_vec(), psd.as_slice()?.to_vec());
+    let x = abandonable(py, move || {
+        core::psd::timeseries(&f, &p, frame_rate_hz, n, seed, frame_average)
+    })?;
     Ok(x.into_pyarray(py))
 }
 
