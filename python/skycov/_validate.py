@@ -9,6 +9,8 @@ are Python's to name.
 from __future__ import annotations
 
 import math
+import os
+from pathlib import Path
 
 import numpy as np
 
@@ -177,3 +179,18 @@ def noll_modes(modes) -> list[int]:
     if not out:
         raise ValueError("invalid modes = []: at least one Noll index is needed")
     return out
+
+
+def directory(key: str, path) -> Path:
+    """The directory an option or argument ``key`` writes into, created if missing; a file there,
+    or a place that cannot be written, is refused naming the key (checked before any computation)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise bad(key, str(path), "an existing file; give a directory (it is created if missing)")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise bad(key, str(path), f"cannot create the directory ({exc.strerror or exc})") from None
+    if not os.access(p, os.W_OK | os.X_OK):
+        raise bad(key, str(path), "a directory you cannot write into")
+    return p

@@ -1,10 +1,9 @@
-"""What the commands share: the one-line error form, output directories, the system and profile
+"""What the commands share: the one-line error form, the system and profile
 loaders, and CSV tables."""
 
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 from .._validate import bad
@@ -13,21 +12,6 @@ from ..atmosphere import Atmosphere
 PROFILES = "eso-median, eso-q1..eso-q4, harmoni-jq1, harmoni-jq4"
 BUNDLED_PROFILES = ("eso-median", "eso-q1", "eso-q2", "eso-q3", "eso-q4", "harmoni-jq1", "harmoni-jq4")
 ARCSEC = "''"
-
-
-def output_dir(option: str, path) -> Path:
-    """The directory an option writes into, created if missing; a file there, or a place that
-    cannot be written, is refused naming the option (checked before any computation)."""
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise bad(option, str(path), "an existing file; give a directory (it is created if missing)")
-    try:
-        p.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise bad(option, str(path), f"cannot create the directory ({exc.strerror or exc})") from None
-    if not os.access(p, os.W_OK | os.X_OK):
-        raise bad(option, str(path), "a directory you cannot write into")
-    return p
 
 
 def bounded(option: str, value: float, lo: float, hi: float, unit: str) -> float:

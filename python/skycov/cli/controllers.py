@@ -6,10 +6,10 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from .._validate import number
+from .._validate import directory, number
 from ..atmosphere import Atmosphere
 from ..telescope import Telescope
-from .common import bounded, output_dir
+from .common import bounded
 
 #: longest simulated off-load transient (s): two of the seed's 300 s off-load periods
 MAX_TRANSIENT_S = 600.0
@@ -81,7 +81,7 @@ def run(args) -> int:
     # allocation (frames = duration × rate)
     bounded("--transient-duration", args.transient_duration, 0.0, MAX_TRANSIENT_S, "s")
     number("--noise", args.noise, lo=0.0, unit="mas rms per frame")
-    out = output_dir("--plot", args.plot) if args.plot else None
+    out = directory("--plot", args.plot) if args.plot else None
     fs, delay = args.frame_rate, args.delay
     f = np.geomspace(1e-3, fs / 2, 3000)
     atm, turb, ws = _harmoni_tilt_disturbance(args, f)

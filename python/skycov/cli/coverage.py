@@ -9,8 +9,8 @@ import time
 from pathlib import Path
 
 from .. import __version__
-from .._validate import bad, number, pair, positive, seed, whole
-from .common import load_system, output_dir
+from .._validate import bad, directory, number, pair, positive, seed, whole
+from .common import load_system
 
 #: how long to wait for a dask scheduler before giving up by name
 SCHEDULER_TIMEOUT_S = 10.0
@@ -157,7 +157,7 @@ def run(args) -> int:
     from ..coverage.run import configure
 
     if args.out:
-        output_dir("--out", args.out)
+        directory("--out", args.out)
     system = load_system(args)
     catalogue = None
     if args.catalogue:

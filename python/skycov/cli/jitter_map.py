@@ -6,7 +6,8 @@ from __future__ import annotations
 import argparse
 
 from .. import __version__
-from .common import ARCSEC, load_system, output_dir, write_csv
+from .._validate import directory
+from .common import ARCSEC, load_system, write_csv
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -39,7 +40,7 @@ def run(args) -> int:
 
     from .. import studies
 
-    out = output_dir("--out", args.out) if args.out else None
+    out = directory("--out", args.out) if args.out else None
     system = load_system(args)
     print(f"skycov {__version__} — asterism studies, {system!r}")
     fig10 = studies.seed_fig10_system(system)

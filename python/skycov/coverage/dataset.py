@@ -28,7 +28,7 @@ import pyarrow.parquet as pq
 import tomllib
 
 from .._core import __version__
-from .._validate import bad
+from .._validate import bad, directory
 
 try:  # POSIX; elsewhere the directory is not locked (docs/guarantees.md)
     import fcntl
@@ -151,13 +151,7 @@ def prepare_out_dir(out_dir, cfg: dict, key: str = "out_dir", *, write_marker: b
     marker with no part written yet is replaced). A path that is a file or cannot be created is
     refused by name. Returns the held lock (the caller releases it when the run ends);
     ``write_marker=False`` only checks (the CLI, before the preparation)."""
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise bad(key, str(out), "an existing file; give a directory (it is created if missing)")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise bad(key, str(out), f"cannot create the directory ({exc.strerror or exc})") from None
+    out = directory(key, out_dir)
     lock = DirectoryLock(out, key)
     try:
         try:
