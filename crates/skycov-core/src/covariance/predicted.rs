@@ -1,5 +1,6 @@
 //! Frozen-flow science–star covariances over loop horizons (docs/system.md §Loop horizon).
 
+use super::displacement::footprint_displacement;
 use super::model::CovarianceModel;
 use crate::cancel::{never, poll, Cancel};
 use crate::error::{Error, Result};
@@ -95,8 +96,9 @@ impl CovarianceModel {
                         let dt = dt_min_s + it as f64 * ddt;
                         let o = (ix * n_dt + it) * 2 * nm;
                         let cell = &mut row[o..o + 2 * nm];
-                        for &(h, w, (vx, vy)) in &layers {
-                            utab.block(h * tx + vx * dt, h * ty + vy * dt, &mut blk, &mut scratch)
+                        for &(h, w, v) in &layers {
+                            let (dx, dy) = footprint_displacement(h, v, (tx, ty), dt);
+                            utab.block(dx, dy, &mut blk, &mut scratch)
                                 .expect("within the unit table by construction");
                             for (c, b) in cell.iter_mut().zip(&blk[..2 * nm]) {
                                 *c += w * b;
