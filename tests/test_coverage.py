@@ -14,18 +14,7 @@ import pytest
 
 import skycov
 from skycov import coverage, starfield
-
-
-def same_table(a: pa.Table, b: pa.Table) -> bool:
-    """Bitwise-equal tables, NaN equal to NaN (pyarrow's equals treats NaN as unequal)."""
-    if a.schema.names != b.schema.names or a.num_rows != b.num_rows:
-        return False
-    for name in a.schema.names:
-        x, y = a[name].to_pylist(), b[name].to_pylist()
-        for u, v in zip(x, y, strict=True):
-            if u != v and not (isinstance(u, float) and isinstance(v, float) and u != u and v != v):
-                return False
-    return True
+from tables import same_table
 
 
 def test_sampler_counts_match_the_tables():

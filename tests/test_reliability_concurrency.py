@@ -11,7 +11,6 @@ import threading
 import time
 
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
@@ -19,6 +18,7 @@ import skycov
 from skycov import coverage
 from skycov.cli import main
 from skycov.coverage import dataset
+from tables import same_table
 
 N, CHUNK, ROUNDS = 120, 30, 20
 
@@ -99,18 +99,6 @@ def test_the_cli_holds_the_lock_across_the_preparation(harmoni, tmp_path, monkey
     monkeypatch.setattr(skycov.System, "prepared", real)
     assert seen and f"invalid out_dir = '{out}': another skycov run (process " in seen[0]
     assert len(list((out / "fields").glob("part-*.parquet"))) == 2
-
-
-def same_table(a: pa.Table, b: pa.Table) -> bool:
-    """Equal values, NaN equal to NaN (pyarrow's equals treats NaN as unequal), whatever the
-    schema metadata and list field names (parquet reads lists back as 'element')."""
-    if a.schema.names != b.schema.names or a.num_rows != b.num_rows:
-        return False
-    for name in a.schema.names:
-        for u, v in zip(a[name].to_pylist(), b[name].to_pylist(), strict=True):
-            if u != v and not (isinstance(u, float) and isinstance(v, float) and u != u and v != v):
-                return False
-    return True
 
 
 def _cheap_system():
