@@ -5,11 +5,17 @@ batches through the same Rust kernel (``crates/skycov-core/src/budget.rs``).
     system = skycov.System.harmoni_ltao()
     stars = [(30.0, 0.0, {"H": 17.0, "J": 17.6}), (-20.0, 40.0, {"H": 18.5})]  # arcsec, mags
     r = skycov.evaluate_asterism(system, stars, science=(0.0, 0.0))
-    r.jitter_mas, r.terms, r.frame_rate_hz, r.stars
+    r.jitter_mas, r.terms, r.frame_rate_hz, r.stars, r.science["K"]["strehl"]
 
 Jitter convention (docs/conventions.md): per-axis rms ``jitter_x_mas`` (tip), ``jitter_y_mas``
 (tilt) and the one-axis rms ``jitter_mas = √((σx² + σy²)/2)``; budget terms are variances in
 mas², ``terms`` the mean of the two axes (so that Σ terms = jitter_mas²).
+
+Science metrics (``[science]``, skycov.system.science): ``AsterismResult.science`` is
+{band: {strehl, ee, fwhm_mas}} of the science PSF in the science direction (the HO residual PSD
+there, tilt kept) convolved with the asterism's jitter ellipse (σx, σy), by a direct long
+exposure; the batch's table gets ``strehl_<band>``, ``ee_<band>`` columns interpolated in the
+system's jitter table of that direction (cached per direction).
 """
 
 from __future__ import annotations
@@ -62,6 +68,9 @@ class AsterismResult:
     #: controller's correction, at which the tomography is assessed (and, with
     #: reconstruction.prediction, predicted); docs/system.md §Loop horizon
     horizon_ms: dict | None = None
+    #: science metrics per band {band: {"strehl", "ee", "fwhm_mas"}} with this jitter ellipse
+    #: (ee: energy in the science.spaxel_mas square; see the module docstring)
+    science: dict | None = None
 
     def __str__(self) -> str:
         t = ", ".join(f"{k} {v:.3g}" for k, v in self.terms.items())
@@ -189,11 +198,12 @@ def evaluate_asterism(system, stars, science=(0.0, 0.0)):
     arrays = kernel_stars(system, x, y, mags)
     sci = np.asarray(science, dtype=float) if not isinstance(science, str) else None
     if sci is not None and sci.ndim == 2:
-        return [_evaluate_one(prep, x, y, arrays, d) for d in sci]
-    return _evaluate_one(prep, x, y, arrays, science)
+        return [_evaluate_one(system, prep, x, y, arrays, d) for d in sci]
+    return _evaluate_one(system, prep, x, y, arrays, science)
 
 
-def _evaluate_one(prep, x, y, arrays, science) -> AsterismResult:
+def _evaluate_one(system, prep, x, y, arrays, science) -> AsterismResult:
+    from .system import science as sci
     sx, sy = _science(science)
     b, (nph, snr, sig, usable) = prep.core.evaluate(arrays, (sx / RAD_TO_ARCSEC, sy / RAD_TO_ARCSEC))
     valid = bool(b["valid"][0])
@@ -210,7 +220,8 @@ def _evaluate_one(prep, x, y, arrays, science) -> AsterismResult:
         jitter_mas=one_axis_rms(vx, vy), jitter_x_mas=math.sqrt(vx), jitter_y_mas=math.sqrt(vy),
         terms={k: 0.5 * (tx[k] + ty[k]) for k in TERMS}, terms_x=tx, terms_y=ty, frame_rate_hz=rate,
         controller=ctl, stars=infos, n_used=int(b["n_used"][0]), valid=valid,
-        horizon_ms={a: float(b[f"horizon_s_{a}"][0]) * 1e3 if valid else float("nan") for a in ("x", "y")})
+        horizon_ms={a: float(b[f"horizon_s_{a}"][0]) * 1e3 if valid else float("nan") for a in ("x", "y")},
+        science=sci.direct(system, math.sqrt(vx), math.sqrt(vy), (sx, sy)))
 
 
 def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], science=(0.0, 0.0)) -> pa.Table:
@@ -218,7 +229,8 @@ def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], s
     ``star_table`` (pyarrow/astropy table or list as for :func:`evaluate_asterism`). Returns a
     pyarrow Table, one row per asterism: asterism_id, n_stars, n_used, valid, jitter_mas,
     jitter_x_mas, jitter_y_mas, var_<term> (mean of the axes, mas²) and var_<term>_x/_y,
-    frame_rate_hz, horizon_ms_x/_y (the loop horizon of each axis's controller)."""
+    frame_rate_hz, horizon_ms_x/_y (the loop horizon of each axis's controller), and the science
+    metrics strehl_<band>, ee_<band> (skycov.system.science, interpolated)."""
     prep = system.prepared()
     x, y, mags = stars_from(star_table)
     arrays = kernel_stars(system, x, y, mags)
@@ -255,4 +267,6 @@ def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], s
     cols["frame_rate_hz"] = pa.array(rate)
     for a in ("x", "y"):
         cols[f"horizon_ms_{a}"] = pa.array(np.where(valid, b[f"horizon_s_{a}"] * 1e3, np.nan))
-    return pa.table(cols)
+    from .coverage.evaluate import with_science
+
+    return with_science(system, pa.table(cols), (sx, sy))

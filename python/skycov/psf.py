@@ -9,6 +9,8 @@ works — the Fourier model's, a von Kármán one, a test's. Angles are mas at t
   optionally without the global Z-tilt (Noll 1976); ``.strehl``, ``.fwhm_mas``,
   ``.encircled_energy``, ``.psf``, ``.otf``.
 - :func:`spot_table` — the same metrics for many PSDs × wavelengths at once (parallel).
+- :class:`JitterTable` — Strehl and energy in a square of one OTF tabulated over jitter
+  ellipses (σx, σy) and interpolated for many fields (the science metrics of a coverage run).
 
 Definitions (docs/conventions.md, "Long-exposure PSF and its metrics"): Strehl = ∫OTF/∫OTF_dl;
 FWHM = mean of the full widths at half maximum of the x and y cuts through the peak; the
@@ -25,7 +27,7 @@ from ._validate import bad, boolean, number, pair, positive, whole
 from .telescope import Telescope
 from .units import mas_to_rad, rad_to_mas
 
-__all__ = ["LongExposure", "spot_table"]
+__all__ = ["JitterTable", "LongExposure", "spot_table"]
 
 _SHAPES = ("circle", "square")
 
@@ -189,3 +191,74 @@ def spot_table(
     )
     fx, fy = rad_to_mas(fx), rad_to_mas(fy)
     return {"strehl": s, "fwhm_x_mas": fx, "fwhm_y_mas": fy, "fwhm_mas": 0.5 * (fx + fy), "energy": e}
+
+
+#: the jitter table's nodes, mas per axis: 0 and 63 nodes geometric from 0.25 to 200 mas (dense
+#: where the metrics vary fastest, the PSF core's scale λ/D ≈ 9–12 mas in H–K)
+JITTER_NODES_MAS = np.concatenate([[0.0], np.geomspace(0.25, 200.0, 63)])
+
+
+class JitterTable:
+    """Strehl and energy in a centred square of side ``square_mas`` of a long exposure
+    (:class:`LongExposure`) convolved with Gaussian jitter ellipses (σx, σy), tabulated once
+    exactly (:meth:`LongExposure.jitter_grid`) on :data:`JITTER_NODES_MAS` × the same, and
+    interpolated: bilinearly in (σx², σy²) of 1/metric². For a Gaussian core of rms s the Strehl
+    is S₀/√((1 + σx²/s²)(1 + σy²/s²)) (the convolution of two Gaussians), whose 1/S² is exactly
+    bilinear in (σx², σy²); measured on the HARMONI on-axis PSD this keeps the interpolation
+    within 4e-5 in Strehl and 2e-5 in energy at H and K (linear interpolation in σ on the same
+    nodes: 5e-4; tests/test_coverage_science.py pins it).
+
+    Beyond the last node σ_m (200 mas, ≫ λ/D and any HARMONI spaxel), each axis is scaled by
+    σ_m/σ: for σ ≫ the PSF's core and the window, only the OTF's zero frequency along that axis
+    contributes and both metrics fall as 1/σ per axis (∫ exp(−2π²σ²f²) df = 1/(√(2π) σ)) — the
+    exact asymptote, continuous at σ_m; no NaN. (The OTF grid itself cannot hold jitters much
+    beyond λ/(2π·dx), ~300 mas in H for HARMONI's grid: the Gaussian's Fourier transform would be
+    sampled too coarsely, hence the rule rather than a longer grid.)
+    """
+
+    def __init__(self, exposure: LongExposure, *, square_mas: float, nodes_mas=None):
+        if not isinstance(exposure, LongExposure):
+            raise bad("exposure", type(exposure).__name__, "a skycov.psf.LongExposure")
+        nodes = JITTER_NODES_MAS if nodes_mas is None else np.asarray(nodes_mas, dtype=float)
+        if nodes.ndim != 1 or nodes.size < 2 or nodes[0] != 0.0 or np.any(np.diff(nodes) <= 0):
+            raise bad("nodes_mas", nodes_mas, "an increasing list of at least 2 jitters starting at 0 mas")
+        self.square_mas = positive("square_mas", square_mas, "mas")
+        self.nodes_mas = nodes
+        s, e = exposure.jitter_grid(nodes, nodes, square_mas=self.square_mas)
+        #: exact tables [σy index, σx index]
+        self.strehl_table, self.energy_table = np.asarray(s), np.asarray(e)
+        if not (np.all(self.strehl_table > 0) and np.all(self.energy_table > 0)):
+            raise ValueError("invalid exposure: a jitter table with a Strehl or energy ≤ 0 (PSF grid too coarse?)")
+        self._u = nodes * nodes
+        self._inv2 = (1.0 / self.strehl_table ** 2, 1.0 / self.energy_table ** 2)
+
+    @property
+    def sigma_max_mas(self) -> float:
+        return float(self.nodes_mas[-1])
+
+    def __call__(self, sigma_x_mas, sigma_y_mas) -> tuple[np.ndarray, np.ndarray]:
+        """(Strehl, energy) for per-axis jitters (arrays, mas, finite ≥ 0)."""
+        sx = np.asarray(sigma_x_mas, dtype=float)
+        sy = np.asarray(sigma_y_mas, dtype=float)
+        if sx.shape != sy.shape:
+            raise bad("sigma_y_mas", f"shape {sy.shape}", f"the shape of sigma_x_mas {sx.shape}")
+        for key, v in (("sigma_x_mas", sx), ("sigma_y_mas", sy)):
+            if not np.all(np.isfinite(v) & (v >= 0)):
+                i = int(np.argmax(~(np.isfinite(v) & (v >= 0))))
+                raise bad(f"{key}[{i}]", v.flat[i], "a finite jitter ≥ 0 (mas)")
+        m = self.sigma_max_mas
+        cx, cy = np.minimum(sx, m), np.minimum(sy, m)
+        # the 1/σ asymptote per axis beyond the last node (1 inside the grid)
+        scale = np.where(sx > m, m / np.where(sx > m, sx, 1.0), 1.0) * \
+            np.where(sy > m, m / np.where(sy > m, sy, 1.0), 1.0)
+        u = self._u
+        ux, uy = cx * cx, cy * cy
+        i = np.clip(np.searchsorted(u, ux, side="right") - 1, 0, u.size - 2)
+        j = np.clip(np.searchsorted(u, uy, side="right") - 1, 0, u.size - 2)
+        tx = (ux - u[i]) / (u[i + 1] - u[i])
+        ty = (uy - u[j]) / (u[j + 1] - u[j])
+        out = []
+        for f in self._inv2:
+            v = (1 - ty) * ((1 - tx) * f[j, i] + tx * f[j, i + 1]) + ty * ((1 - tx) * f[j + 1, i] + tx * f[j + 1, i + 1])
+            out.append(scale / np.sqrt(v))
+        return out[0], out[1]

@@ -25,9 +25,14 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "stars, every asterism of 1 to 3 stars, frame rate and controller chosen per asterism), and print the "
         "coverage: the fraction of fields whose tip/tilt jitter is below a threshold. With --out, writes a "
         "resumable parquet dataset (one part per chunk, configuration in the schema metadata) and coverage.png. "
-        "With no arguments: HARMONI LTAO at the galactic pole, 100 000 fields.",
+        "With no arguments: HARMONI LTAO at the galactic pole, 100 000 fields. Every field also gets the science "
+        "PSF's Strehl and ensquared energy ([science] bands and spaxel, with the field's LO jitter ellipse): "
+        "--metric strehl or ee reports the coverage as the fraction of fields at or above a Strehl / energy "
+        "threshold instead.",
         epilog="Examples:\n  skycov coverage\n  skycov coverage --fields 1000000 --out runs/ngp --threads 2\n"
-        "  skycov coverage --latitude 30 --seed 7 --system my_system.toml",
+        "  skycov coverage --latitude 30 --seed 7 --system my_system.toml\n"
+        "  skycov coverage --metric strehl --band K   # fraction of fields with Strehl_K >= 0.1 ... 0.7\n"
+        "  skycov coverage --metric ee --band H --out runs/ngp --detail-fields 50   # + every asterism of 50 fields",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     v.add_argument("--system", default="harmoni", metavar="harmoni|FILE.toml", help="system (default: HARMONI LTAO)")
@@ -55,6 +60,16 @@ def add_parser(sub) -> argparse.ArgumentParser:
     v.add_argument("--out", metavar="DIR", help="write the parquet dataset and coverage.png into DIR (resumable)")
     v.add_argument("--details", action="store_true",
                    help="with --out, also write the stars of every field (DIR/stars/)")
+    v.add_argument("--metric", choices=("jitter", "strehl", "ee"), default="jitter",
+                   help="what the coverage counts: jitter <= 1, 2, 3, 5, 10 mas (default); strehl >= 0.1, 0.2, 0.3, "
+                   "0.5, 0.7 or ee (energy in the [science] spaxel, 10 mas for HARMONI) >= 0.05, 0.1, 0.15, 0.2, 0.3 "
+                   "in --band, the science PSF convolved with each field's jitter")
+    v.add_argument("--band", default=None, metavar="B",
+                   help="science band of --metric strehl/ee, one of the system's [science] bands (HARMONI: H, K; "
+                   "default the last, K)")
+    v.add_argument("--detail-fields", type=int, default=None, metavar="K",
+                   help="also evaluate every asterism the search considers in the first K fields (field_id, "
+                   "star_ids, terms, chosen): result.details and, with --out, DIR/details/")
     v.add_argument("--threads", type=int, default=None, metavar="T",
                    help="worker threads (default: all cores; not with --scheduler: its workers have their own)")
     v.add_argument("--chunk", type=int, default=20_000, metavar="N", help="fields per chunk / parquet part")
@@ -124,11 +139,16 @@ def check_options(args) -> None:
     if args.radius is not None:
         positive("--radius", args.radius, unit="arcsec")
     number("--inner-radius", args.inner_radius, lo=0.0, unit="arcsec")
-    from ..coverage.run import MAX_CHUNK
+    from ..coverage.run import MAX_CHUNK, MAX_DETAIL_FIELDS
 
     whole("--chunk", args.chunk, lo=1, hi=MAX_CHUNK)
     if args.details and not args.out:
         raise bad("--details", True, "only with --out (the star tables are written into the dataset)")
+    if args.band is not None and args.metric == "jitter":
+        raise bad("--band", args.band, "only with --metric strehl or ee (the jitter has no band)")
+    if args.detail_fields is not None:
+        whole("--detail-fields", args.detail_fields, lo=1, hi=MAX_DETAIL_FIELDS,
+              what=f"a whole number of fields 1 … {MAX_DETAIL_FIELDS}")
 
 
 def check_catalogue(args, catalogue) -> None:
@@ -168,7 +188,9 @@ def run(args) -> int:
     kw = dict(n_fields=100_000 if args.fields is None else args.fields, seed=args.seed or 0,
               latitude_deg=args.latitude, out_dir=args.out, catalogue=catalogue, pointings=pointings,
               radius_arcsec=args.radius, inner_radius_arcsec=args.inner_radius, chunk_size=args.chunk,
-              stratify=args.stratify, details=args.details)
+              stratify=args.stratify, details=args.details, detail_fields=args.detail_fields)
+    if args.metric != "jitter" and args.band is not None and args.band not in system.science.bands:
+        raise bad("--band", args.band, f"one of the system's [science] bands: {', '.join(system.science.bands)}")
     cfg = configure(system, **kw)
     # the directory's lock, marker and parts, checked before the preparation; the lock is held from
     # here to the end of the run (run_coverage re-enters it)
@@ -198,9 +220,17 @@ def run(args) -> int:
     print(f"\n  {s['n_fields']:,} fields in {dt:.1f} s ({s['n_fields'] / dt:,.0f} fields/s)")
     print(f"  fields with a usable star: {100 * s['fraction_valid']:.1f} %; "
           f"median jitter {s['median_jitter_mas']:.2f} mas")
-    print("  coverage (jitter <= threshold, one axis), 95 % interval:")
-    for t, (c, lo, hi) in s["coverage"].items():
-        print(f"    <= {t:>4g} mas: {100 * c:5.1f} %  [{100 * lo:.1f}, {100 * hi:.1f}]")
+    if args.metric == "jitter":
+        print("  coverage (jitter <= threshold, one axis), 95 % interval:")
+        for t, (c, lo, hi) in s["coverage"].items():
+            print(f"    <= {t:>4g} mas: {100 * c:5.1f} %  [{100 * lo:.1f}, {100 * hi:.1f}]")
+    else:
+        ms = res.metric_summary(args.metric, args.band)
+        name = {"strehl": "Strehl", "ee": f"energy in a {system.science.spaxel_mas:g} mas spaxel"}[args.metric]
+        print(f"  coverage ({name} in {ms['band']} >= threshold, the science PSF with each field's jitter), "
+              f"95 % interval; median {ms['median']:.3f}:")
+        for t, (c, lo, hi) in ms["coverage"].items():
+            print(f"    >= {t:>4g}: {100 * c:5.1f} %  [{100 * lo:.1f}, {100 * hi:.1f}]")
     if res.dropped and any(res.dropped.values()):
         print(f"  stars dropped for lacking a sensed magnitude: {res.dropped}")
     print("  asterism size of the best asterism: " + ", ".join(f"{k} NGS {100 * v:.1f} %"
@@ -212,6 +242,10 @@ def run(args) -> int:
         print(f"    H <= {mh:g}: {100 * c:5.1f} %  ({100 * p:.1f} %)")
     print("  seed: about 70 % at the galactic pole over 1' radius (its Fig. 11); see docs/coverage.md")
     if args.out:
-        p = res.plot(Path(args.out) / "coverage.png")
+        p = res.plot(Path(args.out) / "coverage.png", metric=args.metric, band=args.band)
         print(f"\n  wrote the parquet dataset {args.out}/fields/ and {p}")
+    if res.details is not None:
+        d = res.details
+        print(f"  per-asterism details: {d.num_rows:,} asterisms of {len(set(d['field_id'].to_pylist())):,} fields"
+              + (f" in {args.out}/details/" if args.out else ""))
     return 0

@@ -13,7 +13,8 @@ import pyarrow as pa
 
 from .. import starfield
 from . import dataset, strata
-from .evaluate import evaluate_fields
+from ..system import science
+from .evaluate import detail_table, evaluate_fields, with_science
 
 _SYSTEMS: dict = {}
 
@@ -64,7 +65,9 @@ def run_chunk(system, cfg: dict, c: int, out_dir: str | None, catalogue=None) ->
     first, n = dataset.chunk_rows(cfg, c)
     part = dataset.part_path(out_dir, c) if out_dir else None
     if part is not None:
-        done = dataset.read_part(part, cfg, c)
+        # a part written before the science metrics gets them from its own jitter columns
+        done = dataset.read_part(part, cfg, c, (science.column_names(system.science),
+                                                lambda t: with_science(system, t)))
         if done is not None:
             return done
     stars = chunk_stars(cfg, catalogue, first, n)
@@ -81,3 +84,24 @@ def run_chunk(system, cfg: dict, c: int, out_dir: str | None, catalogue=None) ->
     if part is not None:
         dataset.write_part(part, fields, cfg, dropped)
     return fields
+
+
+def run_details(system, cfg: dict, c: int, out_dir: str | None, catalogue=None) -> pa.Table:
+    """The per-asterism detail table of chunk c's detail fields (cfg["detail_fields"]): read back
+    from ``out_dir/details/part-<c>.parquet`` when it exists (verified like the star parts), else
+    computed from the chunk's stars (reproducible per field) and written atomically. A part is
+    written only once its chunk's fields are, and recomputed if it is missing, so an interrupted
+    run resumes to the same table."""
+    first, n = dataset.chunk_rows(cfg, c)
+    ids = cfg["detail_fields"]
+    ids = np.arange(min(ids, first + n)) if isinstance(ids, int) else np.asarray(ids, dtype=np.int64)
+    ids = ids[(ids >= first) & (ids < first + n)].astype(np.uint64)
+    part = dataset.detail_path(out_dir, c) if out_dir else None
+    if part is not None and part.exists():
+        return dataset.read_detail_part(part, cfg, first, n)
+    stars = drop_without(system, chunk_stars(cfg, catalogue, first, n), {})
+    table = detail_table(system, stars, ids, keepout_arcsec=cfg["keepout_arcsec"], max_stars=cfg["max_stars"],
+                         max_ngs=cfg["max_ngs"])
+    if part is not None:
+        dataset.write_detail_part(part, table, cfg)
+    return table

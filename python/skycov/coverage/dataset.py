@@ -43,6 +43,10 @@ _PART = re.compile(r"^part-(\d{6,})\.parquet$")
 #: fields-table columns renamed since the first datasets: old name → current name
 #: (docs/coverage.md "Schema changes"); a resumed run migrates its old parts
 RENAMED = {"var_tomo": "var_tomography"}
+#: system keys added after datasets were written, with the value every older dataset had: left
+#: out of the configuration hash at that value, so an older dataset keeps its hash (docs/coverage.md
+#: "Schema changes"); any other value changes the hash
+ADDED_DEFAULTS = {("ho", "cone"): "stretched", ("science",): {"bands": ["H", "K"], "spaxel_mas": 10.0}}
 
 
 def run_config(system, n_fields, seed, latitude_deg, radius_arcsec, mag_limit, keepout_arcsec, max_stars, max_ngs,
@@ -67,6 +71,17 @@ def _canonical(v):
     return v
 
 
+def _drop_added_defaults(doc: dict) -> dict:
+    """The canonical system document without the keys of :data:`ADDED_DEFAULTS` at their value."""
+    for path, value in ADDED_DEFAULTS.items():
+        parent = doc
+        for k in path[:-1]:
+            parent = parent.get(k) if isinstance(parent, dict) else None
+        if isinstance(parent, dict) and path[-1] in parent and parent[path[-1]] == _canonical(value):
+            del parent[path[-1]]
+    return doc
+
+
 def config_hash(cfg: dict) -> str:
     """Hash of everything but the number of fields. The system enters as its parsed TOML
     document in canonical form (keys sorted, numbers as floats), not as its text: a run written
@@ -75,7 +90,7 @@ def config_hash(cfg: dict) -> str:
     keep = {k: v for k, v in cfg.items() if k not in ("n_fields",)}
     if isinstance(keep.get("system_toml"), str):
         try:
-            keep["system_toml"] = _canonical(tomllib.loads(keep["system_toml"]))
+            keep["system_toml"] = _drop_added_defaults(_canonical(tomllib.loads(keep["system_toml"])))
         except tomllib.TOMLDecodeError:
             pass  # hash the text: it cannot match a valid system's
     return hashlib.sha256(json.dumps(keep, sort_keys=True).encode()).hexdigest()[:16]
@@ -294,10 +309,23 @@ def _migrate(part: Path, t: pa.Table) -> pa.Table:
     return t
 
 
-def read_part(part: Path, cfg: dict, c: int) -> pa.Table | None:
+def _add_columns(part: Path, t: pa.Table, names, complete) -> pa.Table:
+    """A part written before columns derived from its own (the science metrics, from the jitter)
+    existed, completed by ``complete(table)`` and rewritten in place like :func:`_migrate`."""
+    if complete is None or all(c in t.column_names for c in names):
+        return t
+    meta = t.schema.metadata
+    t = complete(t.replace_schema_metadata(None)).replace_schema_metadata(meta)
+    _write_table(t, part)
+    return t
+
+
+def read_part(part: Path, cfg: dict, c: int, derived: tuple = ((), None)) -> pa.Table | None:
     """The finished, verified part of chunk c, or None (absent); a part that does not match
     the run raises ValueError naming the file. A part with a column's old name is migrated
-    (:data:`RENAMED`); one lacking a column of the fields table is refused by name."""
+    (:data:`RENAMED`); one lacking a column of the fields table is refused by name. ``derived``
+    = (names, complete): columns computed from the part's own (the science metrics), added by
+    ``complete(table)`` to a part written before them."""
     if not part.exists():
         return None
     first, n = chunk_rows(cfg, c)
@@ -306,6 +334,7 @@ def read_part(part: Path, cfg: dict, c: int) -> pa.Table | None:
     missing = [c for c in FIELDS_SCHEMA.names if c not in t.column_names]
     if missing:
         raise _refuse(part, f"no column {', '.join(missing)} (written by another skycov version?)")
+    t = _add_columns(part, t, *derived)
     meta = t.schema.metadata or {}
     return t.replace_schema_metadata({b"dropped_without_band": meta.get(b"dropped_without_band", b"{}")})
 
@@ -341,3 +370,20 @@ def write_part(part: Path, fields: pa.Table, cfg: dict, dropped: dict) -> None:
             b"seed": str(cfg["seed"]).encode(), b"system_toml": cfg["system_toml"].encode(),
             HASH_KEY: config_hash(cfg).encode()}
     _write_table(fields.replace_schema_metadata(meta), part)
+
+
+def detail_path(out_dir, c: int) -> Path:
+    return Path(out_dir) / "details" / f"part-{c:06d}.parquet"
+
+
+def write_detail_part(part: Path, table: pa.Table, cfg: dict) -> None:
+    """A per-asterism detail part (``out_dir/details/``) with the run's configuration hash."""
+    part.parent.mkdir(exist_ok=True)
+    _write_table(table.replace_schema_metadata({b"skycov_version": __version__.encode(),
+                                                HASH_KEY: config_hash(cfg).encode()}), part)
+
+
+def read_detail_part(part: Path, cfg: dict, first: int, n: int) -> pa.Table:
+    """A detail part checked like a star part (configuration hash, sorted field ids in the chunk)."""
+    verify_part(part, cfg, first, n, stars=True)
+    return pq.read_table(part).replace_schema_metadata(None)

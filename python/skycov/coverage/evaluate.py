@@ -1,4 +1,6 @@
-"""The best asterism of each star field (the Rust search) and the fields table (docs/coverage.md)."""
+"""The best asterism of each star field (the Rust search) and the fields table (docs/coverage.md):
+:data:`FIELDS_SCHEMA`, then the science metrics of the system's ``[science]`` bands
+(:func:`with_science`: ``strehl_<band>``, ``ee_<band>``)."""
 
 from __future__ import annotations
 
@@ -85,4 +87,127 @@ def evaluate_fields(system, stars: pa.Table, field_ids: np.ndarray, *, keepout_a
     cols["best_mag_H"] = pa.array(best_h)
     cols["controller"] = pa.array(np.where(valid, system.loop.controller, "none").astype(object), pa.string())
     cols["valid"] = pa.array(valid)
-    return pa.table(cols, schema=FIELDS_SCHEMA)
+    return with_science(system, pa.table(cols, schema=FIELDS_SCHEMA), science)
+
+
+def with_science(system, fields: pa.Table, science=(0.0, 0.0)) -> pa.Table:
+    """``fields`` with the science metrics of each field's jitter ellipse appended (or replaced):
+    ``strehl_<band>`` and ``ee_<band>`` (energy in the ``science.spaxel_mas`` square) for every band
+    of ``system.science``, interpolated in :meth:`skycov.System.science_table` (science PSF in the
+    direction ``science``, arcsec). An invalid field has its open-loop jitter, hence its metrics."""
+    from ..system import science as sci
+
+    cols = sci.columns(system, fields["jitter_x_mas"].to_numpy(), fields["jitter_y_mas"].to_numpy(),
+                       (float(science[0]), float(science[1])))
+    for name, v in cols.items():
+        i = fields.schema.get_field_index(name)
+        col = pa.array(np.asarray(v, dtype=np.float64))
+        fields = fields.set_column(i, name, col) if i >= 0 else fields.append_column(name, col)
+    return fields
+
+
+def _merge_keepout(x, y, flux, keepout_rad: float):
+    """The search's keep-out merging (crates/skycov-core/src/search.rs, ``merge_keepout``): stars
+    in order of decreasing flux (ties: input order); a star strictly within the keep-out of a
+    brighter kept star adds its flux to it. Returns (kept input indices, their summed fluxes)."""
+    order = sorted(range(x.size), key=lambda i: (-flux[i], i))
+    kept, fluxes = [], []
+    k2 = keepout_rad * keepout_rad
+    for i in order:
+        for j, m in enumerate(kept):
+            if (x[m] - x[i]) ** 2 + (y[m] - y[i]) ** 2 < k2:
+                fluxes[j] += flux[i]
+                break
+        else:
+            kept.append(i)
+            fluxes.append(float(flux[i]))
+    return kept, fluxes
+
+
+def field_asterisms(system, arrays, keepout_arcsec: float, max_stars: int, max_ngs: int):
+    """The asterisms the search evaluates in one field (its kernel star arrays): the merged stars'
+    arrays, and the subsets (indices into them) in the search's order — k = 1 … max_ngs stars,
+    lexicographic in the brightness ranking of the ``max_stars`` brightest usable merged stars.
+    Usable = SNR above threshold at the slowest rate (the best SNR a star has) ⇔ the star alone
+    forms a valid asterism. Returns (merged arrays, kept input indices, subsets)."""
+    import itertools
+
+    prep = system.prepared()
+    x, y, flux = arrays[0], arrays[1], arrays[2]
+    kept, fluxes = _merge_keepout(x, y, flux, keepout_arcsec / RAD_TO_ARCSEC)
+    merged = tuple(np.ascontiguousarray(a[kept], dtype=float) for a in arrays)
+    merged[2][:] = fluxes
+    n = len(kept)
+    if n == 0:
+        return merged, kept, []
+    single = prep.core.evaluate_batch(merged, np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int64),
+                                      np.zeros(1), np.zeros(1))
+    cand = [i for i in range(n) if single["valid"][i]][:max_stars]
+    subsets = [list(c) for k in range(1, max_ngs + 1) for c in itertools.combinations(cand, k)]
+    return merged, kept, subsets
+
+
+DETAIL_SCHEMA_HEAD = [("field_id", pa.uint64()), ("asterism_id", pa.uint32()), ("star_ids", pa.list_(pa.uint32())),
+                      ("n_stars", pa.uint32()), ("n_used", pa.uint32()), ("valid", pa.bool_()),
+                      ("jitter_mas", pa.float64()), ("jitter_x_mas", pa.float64()), ("jitter_y_mas", pa.float64())]
+
+
+def detail_table(system, stars: pa.Table, field_ids, *, keepout_arcsec: float = 2.0, max_stars: int = 8,
+                 max_ngs: int = 3, science=(0.0, 0.0)) -> pa.Table:
+    """Every asterism the search evaluates in the fields ``field_ids`` of ``stars`` (issue #13):
+    one row per (field, asterism) with field_id, asterism_id (the search's order), star_ids (the
+    fields table's ids: a merged star carries the id of its brightest member), n_stars, n_used,
+    valid, jitter_mas/_x/_y, var_<term> (mean of the axes, mas²), frame_rate_hz, the science
+    metrics and ``chosen`` (the search's best: the first smallest x + y variance). A field
+    without a usable star has no row."""
+    prep = system.prepared()
+    fid = stars["field_id"].to_numpy() if stars.num_rows else np.zeros(0, dtype=np.uint64)
+    sid = stars["star_id"].to_numpy() if stars.num_rows else np.zeros(0, dtype=np.uint32)
+    rows = {"field_id": [], "asterism_id": [], "star_ids": []}
+    merged_all, offsets, indices = [], [0], []
+    base = 0
+    for f in np.asarray(field_ids, dtype=np.uint64):
+        lo, hi = np.searchsorted(fid, f, side="left"), np.searchsorted(fid, f, side="right")
+        if hi == lo:
+            continue
+        arrays = kernel_arrays(system, stars.slice(lo, hi - lo))
+        merged, kept, subsets = field_asterisms(system, arrays, keepout_arcsec, max_stars, max_ngs)
+        if not subsets:
+            continue
+        merged_all.append(merged)
+        for a, sub in enumerate(subsets):
+            rows["field_id"].append(int(f))
+            rows["asterism_id"].append(a)
+            rows["star_ids"].append([int(sid[lo + kept[j]]) for j in sub])
+            indices.extend(base + j for j in sub)
+            offsets.append(len(indices))
+        base += len(kept)
+    if not merged_all:
+        empty = {name: pa.array([], t) for name, t in DETAIL_SCHEMA_HEAD}
+        for name, _ in TERMS:
+            empty[name] = pa.array([], pa.float64())
+        empty["frame_rate_hz"] = pa.array([], pa.float64())
+        empty["chosen"] = pa.array([], pa.bool_())
+        return with_science(system, pa.table(empty), science)
+    arrays = tuple(np.ascontiguousarray(np.concatenate([m[k] for m in merged_all])) for k in range(6))
+    b = prep.core.evaluate_batch(arrays, np.array(offsets, dtype=np.int64), np.array(indices, dtype=np.int64),
+                                 np.array([science[0] / RAD_TO_ARCSEC]), np.array([science[1] / RAD_TO_ARCSEC]))
+    vx = sum(b[f"{k}_x"] for _, k in TERMS)
+    vy = sum(b[f"{k}_y"] for _, k in TERMS)
+    field = np.array(rows["field_id"], dtype=np.uint64)
+    chosen = np.zeros(field.size, bool)
+    tot = vx + vy
+    for f in np.unique(field):
+        idx = np.flatnonzero(field == f)
+        chosen[idx[int(np.argmin(tot[idx]))]] = True  # argmin: the first of equal totals, as the search
+    valid = b["valid"]
+    cols = {"field_id": pa.array(field), "asterism_id": pa.array(np.array(rows["asterism_id"], dtype=np.uint32)),
+            "star_ids": pa.array(rows["star_ids"], pa.list_(pa.uint32())),
+            "n_stars": pa.array(np.diff(offsets).astype(np.uint32)), "n_used": pa.array(b["n_used"].astype(np.uint32)),
+            "valid": pa.array(valid), "jitter_mas": pa.array(one_axis_rms(vx, vy)),
+            "jitter_x_mas": pa.array(np.sqrt(vx)), "jitter_y_mas": pa.array(np.sqrt(vy))}
+    for name, k in TERMS:
+        cols[name] = pa.array(0.5 * (b[f"{k}_x"] + b[f"{k}_y"]))
+    cols["frame_rate_hz"] = pa.array(np.where(valid, prep.frame_rates_hz[b["rate_index"]], np.nan))
+    cols["chosen"] = pa.array(chosen)
+    return with_science(system, pa.table(cols), science)

@@ -16,13 +16,14 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 
 from .. import starfield
 from .._validate import bad, boolean, number, pair, positive, whole
 from .._validate import seed as seed_
 from . import dataset, strata
-from .chunks import run_chunk
+from .chunks import run_chunk, run_details
 from .statistics import CoverageResult
 
 
@@ -53,12 +54,34 @@ MAX_CHUNK = 10_000_000
 #: fields per run: the fields table is returned in memory (~150 B a field) and 10¹² fields would
 #: take months at ~10⁵ fields/s
 MAX_FIELDS = 10**12
+#: fields of a per-asterism detail table: ~25–90 asterisms a field (8 stars, 1–3 NGS: 92), held in
+#: memory with the fields table
+MAX_DETAIL_FIELDS = 100_000
+
+
+def detail_ids(detail_fields, n_fields: int) -> list[int] | int | None:
+    """``detail_fields`` checked: K (the first K fields) or a list of field ids (sorted, unique,
+    each below ``n_fields``); None or 0 for none."""
+    if detail_fields is None:
+        return None
+    if isinstance(detail_fields, int | np.integer) and not isinstance(detail_fields, bool):
+        k = whole("detail_fields", detail_fields, lo=0, hi=MAX_DETAIL_FIELDS,
+                  what=f"K (the first K fields, at most {MAX_DETAIL_FIELDS}) or a list of field ids")
+        return min(k, n_fields) or None
+    if isinstance(detail_fields, str | bytes) or not hasattr(detail_fields, "__len__"):
+        raise bad("detail_fields", detail_fields, "K (the first K fields) or a list of field ids")
+    if len(detail_fields) > MAX_DETAIL_FIELDS:
+        raise bad("detail_fields", f"{len(detail_fields)} field ids", f"at most {MAX_DETAIL_FIELDS}")
+    ids = sorted({whole(f"detail_fields[{i}]", v, lo=0, hi=n_fields - 1,
+                        what=f"a field id 0 … {n_fields - 1} of this run") for i, v in enumerate(detail_fields)})
+    return ids or None
 
 
 def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: float | None = None, out_dir=None,
               catalogue=None, *, pointings=None, radius_arcsec: float | None = None, inner_radius_arcsec: float = 0.0,
               mag_limit: float | None = None, keepout_arcsec: float = 2.0, max_stars: int = 8, max_ngs: int = 3,
-              chunk_size: int = 20_000, stratify: int | None = None, details: bool = False) -> dict:
+              chunk_size: int = 20_000, stratify: int | None = None, details: bool = False,
+              detail_fields=None) -> dict:
     """The run's configuration from the arguments of :func:`run_coverage`, every argument checked
     by name — cheap: no preparation of the system, so callers (the CLI) check a run before the
     seconds-long preparation. Arguments a run would ignore are refused."""
@@ -114,6 +137,9 @@ def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: floa
     cfg = dataset.run_config(system, n_fields, seed, latitude_deg, radius, mag_limit, keepout, max_stars,
                              max_ngs, chunk_size, inner, stratified)
     cfg["details"] = details
+    ids = detail_ids(detail_fields, n_fields)
+    if ids is not None:  # the key only when set: a run without it keeps its configuration hash
+        cfg["detail_fields"] = ids
     if catalogue is not None:
         cfg["catalogue"] = {"source": catalogue.source, "report": catalogue.report, "rows": len(catalogue),
                             "area_deg2": catalogue.area_deg2, "frame": catalogue.frame}
@@ -126,7 +152,7 @@ def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: f
                  catalogue=None, client=None, *, pointings=None, radius_arcsec: float | None = None,
                  inner_radius_arcsec: float = 0.0, mag_limit: float | None = None, keepout_arcsec: float = 2.0,
                  max_stars: int = 8, max_ngs: int = 3, chunk_size: int = 20_000, stratify: int | None = None,
-                 details: bool = False, progress: bool = False) -> CoverageResult:
+                 details: bool = False, detail_fields=None, progress: bool = False) -> CoverageResult:
     """Coverage of ``n_fields`` random fields (galactic latitude ``latitude_deg``, default 90;
     field radius ``radius_arcsec``, default the system's technical field; stars to H =
     ``mag_limit``, default 22) for ``system``: best asterism per field, parquet parts in
@@ -143,6 +169,11 @@ def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: f
     without a sensed magnitude) as ``out_dir/stars/part-NNNNNN.parquet`` (schema of
     :func:`skycov.starfield.random_fields`), joinable to the fields on field_id / star_id.
 
+    ``detail_fields``: K (the first K fields) or a list of field ids: every asterism the search
+    evaluates in those fields, with its terms and ``chosen`` (the field's best), as
+    ``result.details`` and, with ``out_dir``, ``out_dir/details/part-NNNNNN.parquet`` per chunk
+    (:func:`skycov.coverage.evaluate.detail_table`; docs/coverage.md).
+
     ``stratify`` (fields per stratum): stratified sampling by number of stars — every count
     k = 0 … k_max (Poisson tail < 1e-7) gets ``stratify`` fields of exactly k stars, weighted by
     P(k)/stratify (column ``weight``); statistics use the weights, so rare counts (empty or
@@ -153,10 +184,11 @@ def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: f
     cfg = configure(system, n_fields, seed, latitude_deg, out_dir, catalogue, pointings=pointings,
                     radius_arcsec=radius_arcsec, inner_radius_arcsec=inner_radius_arcsec, mag_limit=mag_limit,
                     keepout_arcsec=keepout_arcsec, max_stars=max_stars, max_ngs=max_ngs, chunk_size=chunk_size,
-                    stratify=stratify, details=details)
+                    stratify=stratify, details=details, detail_fields=detail_fields)
     lock = dataset.prepare_out_dir(out_dir, cfg) if out_dir is not None else None
     try:
         parts = _run_chunks(system, cfg, out_dir, catalogue, client, progress)
+        detail = _run_details(system, cfg, out_dir, catalogue)
     finally:
         if lock is not None:
             lock.release()
@@ -165,7 +197,19 @@ def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: f
         for b, k in json.loads((t.schema.metadata or {}).get(b"dropped_without_band", b"{}")).items():
             dropped[b] = dropped.get(b, 0) + k
     fields = pa.concat_tables([t.replace_schema_metadata(None) for t in parts])
-    return CoverageResult(fields, cfg, None if out_dir is None else Path(out_dir), dropped)
+    return CoverageResult(fields, cfg, None if out_dir is None else Path(out_dir), dropped, detail)
+
+
+def _run_details(system, cfg: dict, out_dir, catalogue):
+    """The detail table of the run's detail fields, chunk by chunk (read back when its part
+    exists), or None."""
+    ids = cfg.get("detail_fields")
+    if ids is None:
+        return None
+    ids = np.arange(ids) if isinstance(ids, int) else np.asarray(ids)
+    chunks = np.unique(ids // cfg["chunk_size"])
+    return pa.concat_tables([run_details(system, cfg, int(c), None if out_dir is None else str(out_dir), catalogue)
+                             for c in chunks])
 
 
 def _run_chunks(system, cfg: dict, out_dir, catalogue, client, progress: bool) -> list:

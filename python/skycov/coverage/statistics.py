@@ -1,5 +1,7 @@
 """Coverage statistics of a fields table: the coverage curve with its Wilson interval, percentiles,
-the coverage versus the best star's magnitude (seed Fig. 11), weighted for stratified runs."""
+the coverage versus the best star's magnitude (seed Fig. 11), weighted for stratified runs; and the
+coverage against a science metric (Strehl or ensquared energy in a band: the fraction of fields
+whose metric is at least the threshold, :meth:`CoverageResult.metric_curve`)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,14 @@ import numpy as np
 import pyarrow as pa
 
 from .. import starfield
+from .._validate import bad
+
+#: the coverage metrics: the jitter (≤ threshold, mas) and the science metrics (≥ threshold)
+METRICS = ("jitter", "strehl", "ee")
+#: the thresholds a summary reports per metric: jitter in mas; Strehl and ensquared energy as
+#: fractions (HARMONI's on-axis K Strehl without jitter is 0.84, its energy in a 10 mas spaxel 0.33)
+SUMMARY_THRESHOLDS = {"jitter": (1.0, 2.0, 3.0, 5.0, 10.0), "strehl": (0.1, 0.2, 0.3, 0.5, 0.7),
+                      "ee": (0.05, 0.1, 0.15, 0.2, 0.3)}
 
 
 def wilson_interval(k, n, z: float = 1.959963984540054):
@@ -31,6 +41,8 @@ class CoverageResult:
     out_dir: Path | None = None
     #: stars dropped for lacking a sensed band's magnitude, per band
     dropped: dict | None = None
+    #: the per-asterism detail table of the run's ``detail_fields`` (None without)
+    details: pa.Table | None = None
 
     def _weights(self) -> np.ndarray:
         """Per-field weights summing to 1: uniform, or the stratified run's Poisson weights."""
@@ -101,7 +113,98 @@ class CoverageResult:
             if "catalogue" not in self.config else np.full(m.size, np.nan)
         return pa.table({"mag_H": m, "coverage": frac, "p_at_least_one_star": p})
 
-    def plot(self, path) -> Path:
+    # -- coverage against a science metric ---------------------------------------------------
+    def metric_values(self, metric: str = "jitter", band: str | None = None) -> np.ndarray:
+        """Per-field values of ``metric``: ``jitter_mas``, or the column ``strehl_<band>`` /
+        ``ee_<band>`` (``band`` among the run's science bands, default the last, e.g. K)."""
+        if metric not in METRICS:
+            raise bad("metric", metric, f"one of {', '.join(METRICS)}")
+        if metric == "jitter":
+            return self.fields["jitter_mas"].to_numpy()
+        return self.fields[f"{metric}_{self.science_band(band)}"].to_numpy()
+
+    def science_band(self, band: str | None = None) -> str:
+        """``band`` checked against the run's science bands (default: the last, e.g. K)."""
+        bands = [c[len("strehl_"):] for c in self.fields.column_names if c.startswith("strehl_")]
+        band = bands[-1] if band is None and bands else band
+        if band not in bands:
+            raise bad("band", band, f"a science band of this run: {', '.join(bands) or 'none'}")
+        return band
+
+    def coverage_at_metric(self, metric: str, threshold: float, band: str | None = None) -> float:
+        """Fraction of fields with jitter ≤ ``threshold`` (metric "jitter") or with the science
+        metric ≥ ``threshold`` ("strehl", "ee")."""
+        v = self.metric_values(metric, band)
+        return self._fraction(v <= threshold if metric == "jitter" else v >= threshold)
+
+    def metric_curve(self, metric: str = "strehl", band: str | None = None) -> pa.Table:
+        """Coverage against a science metric's threshold: fraction of fields with metric ≥ t for
+        t = 0, 0.005, …, 1 with the 95 % Wilson interval (the jitter's :attr:`curve` for
+        "jitter")."""
+        if metric == "jitter":
+            return self.curve
+        v = self.metric_values(metric, band)
+        w = self._weights()
+        order = np.argsort(v)
+        cw = np.concatenate([[0.0], np.cumsum(w[order])])
+        t = np.round(np.arange(0.0, 1.00001, 0.005), 10)
+        cov = cw[-1] - cw[np.searchsorted(v[order], t, side="left")]
+        ne = self._effective_n()
+        lo, hi = wilson_interval(cov * ne, ne)
+        return pa.table({"threshold": t, "coverage": cov, "coverage_lo": lo, "coverage_hi": hi})
+
+    def metric_summary(self, metric: str = "strehl", band: str | None = None, thresholds=None) -> dict:
+        """{metric, band, median, coverage: {threshold: (fraction, lo, hi)}} with the thresholds of
+        :data:`SUMMARY_THRESHOLDS` by default; the median is weighted like the percentiles."""
+        v = self.metric_values(metric, band)
+        band = None if metric == "jitter" else self.science_band(band)
+        ne = self._effective_n()
+        out = {"metric": metric, "band": band, "coverage": {}}
+        w = self._weights()
+        order = np.argsort(v)
+        cw = np.cumsum(w[order])
+        out["median"] = float(v[order][min(np.searchsorted(cw, 0.5), v.size - 1)]) if v.size else float("nan")
+        for t in SUMMARY_THRESHOLDS[metric] if thresholds is None else thresholds:
+            c = self.coverage_at_metric(metric, float(t), band)
+            lo, hi = wilson_interval(c * ne, ne)
+            out["coverage"][float(t)] = (c, float(lo), float(hi))
+        return out
+
+    def plot(self, path, metric: str = "jitter", band: str | None = None) -> Path:
+        """coverage.png: coverage against the jitter (or, with ``metric``, against the Strehl or
+        the ensquared energy in ``band``) and against the limiting magnitude (seed Fig. 11)."""
         from .. import plots
 
-        return plots.coverage_curve(self, path)
+        if metric == "jitter":
+            return plots.coverage_curve(self, path)
+        return _plot_metric(self, metric, band, Path(path))
+
+
+_LABELS = {"strehl": "Strehl ratio threshold", "ee": "ensquared-energy threshold (spaxel)"}
+
+
+def _plot_metric(result: CoverageResult, metric: str, band: str | None, path: Path) -> Path:
+    """The coverage figure of a science metric: coverage (metric ≥ t) with its Wilson band, and
+    seed Fig. 11 as in :func:`skycov.plots.coverage_curve`."""
+    from .. import plots
+
+    c = result.metric_curve(metric, band)
+    band = result.science_band(band)
+    m = result.coverage_vs_magnitude()
+    plt = plots._plt()
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
+    t = c["threshold"].to_numpy()
+    a.plot(t, 100 * c["coverage"].to_numpy(), color="C0")
+    a.fill_between(t, 100 * c["coverage_lo"].to_numpy(), 100 * c["coverage_hi"].to_numpy(), color="C0", alpha=0.25)
+    cfg = result.config
+    a.set(xlabel=f"{_LABELS[metric]} in {band} (≥)", ylabel="sky coverage [%]", ylim=(0, 100), xlim=(0, 1),
+          title=f"{result.fields.num_rows:,} fields, b = {cfg['latitude_deg']:g}°, r = {cfg['radius_arcsec']:g}''")
+    a.grid(True, alpha=0.3)
+    b.plot(m["mag_H"].to_numpy(), 100 * m["coverage"].to_numpy(), marker="o", label="best asterism's star H ≤ m")
+    b.plot(m["mag_H"].to_numpy(), 100 * m["p_at_least_one_star"].to_numpy(), ls="--",
+           label="P(≥ 1 star with H ≤ m), count tables")
+    b.set(xlabel="limiting H magnitude", ylabel="fraction of fields [%]", ylim=(0, 100),
+          title="coverage versus limiting magnitude (seed Fig. 11)")
+    b.grid(True, alpha=0.3)
+    b.legend(fontsize=8)
+    return plots._save(plt, fig, path)

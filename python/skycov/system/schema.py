@@ -27,6 +27,7 @@ from ..telescope import Telescope
 from ..wfs import slope_matrix
 from . import physics, toml_io
 from .prepared import Prepared
+from .science import ScienceConfig
 from .sections import HighOrderLoopConfig, LoopConfig, LowOrderWFS, NgsSpot, Reconstruction
 
 #: the largest technical field accepted, arcsec (radius): 10′, the widest guide-star patrol field
@@ -49,13 +50,16 @@ class System:
     (:class:`Reconstruction`), ``field_radius_arcsec`` (technical field: stars beyond it are
     refused), ``dm_pitch_m`` (LTAO DM actuator pitch on the pupil: frequencies above 1/(2·pitch)
     are uncorrected and alias into the slopes — the high-flux noise floor), ``name``, ``ho``
-    (:class:`HighOrderLoopConfig`, the high-order LTAO loop; its ``pitch_m`` is ``dm_pitch_m``).
+    (:class:`HighOrderLoopConfig`, the high-order LTAO loop; its ``pitch_m`` is ``dm_pitch_m``),
+    ``science`` (:class:`~skycov.system.science.ScienceConfig`: the bands and spaxel of the science
+    metrics a coverage run reports).
     """
 
     def __init__(self, telescope: Telescope | None = None, atmosphere: Atmosphere | None = None,
                  lowfs: LowOrderWFS | None = None, spot: NgsSpot | None = None, loop: LoopConfig | None = None,
                  reconstruction: Reconstruction | None = None, field_radius_arcsec: float = 60.0,
-                 dm_pitch_m: float = 0.5, name: str = "custom", ho: HighOrderLoopConfig | None = None):
+                 dm_pitch_m: float = 0.5, name: str = "custom", ho: HighOrderLoopConfig | None = None,
+                 science: ScienceConfig | None = None):
         self.telescope = telescope or Telescope.elt()
         self.atmosphere = atmosphere or Atmosphere.eso_median()
         self.lowfs = lowfs or LowOrderWFS()
@@ -78,6 +82,10 @@ class System:
                     raise bad("spot.table", f"band {b}", f"give rows for the sensed band {b}")
         self._prepared = None
         self._spot_table = None
+        if science is not None and not isinstance(science, ScienceConfig):
+            raise bad("science", science, "a ScienceConfig (the [science] section)")
+        self.science = science or ScienceConfig()
+        self._science_tables: dict = {}
 
     def _resolve_ho(self, ho: HighOrderLoopConfig | None) -> HighOrderLoopConfig:
         """The [ho] section with its pitch resolved (one DM pitch: ``dm_pitch_m``) and its rules
@@ -134,6 +142,7 @@ class System:
             dm_pitch_m=0.5,
             name="harmoni_ltao",
             ho=HighOrderLoopConfig(),
+            science=ScienceConfig(),
         )
         kw.update(overrides)
         return cls(**kw)
@@ -143,7 +152,7 @@ class System:
         ``[ho]`` included — and validated again (the :meth:`skycov.Atmosphere.with_` idiom)."""
         kw = dict(telescope=self.telescope, atmosphere=self.atmosphere, lowfs=self.lowfs, spot=self.spot,
                   loop=self.loop, reconstruction=self.reconstruction, field_radius_arcsec=self.field_radius_arcsec,
-                  dm_pitch_m=self.dm_pitch_m, name=self.name, ho=self.ho)
+                  dm_pitch_m=self.dm_pitch_m, name=self.name, ho=self.ho, science=self.science)
         unknown = sorted(set(changes) - set(kw))
         if unknown:
             raise bad(unknown[0], changes[unknown[0]], f"unknown System argument; allowed: {', '.join(kw)}")
@@ -219,7 +228,9 @@ class System:
         h = self.ho
         return {"n_lgs": h.n_lgs, "lgs_radius_arcsec": h.lgs_radius_arcsec, "lgs_height_m": h.lgs_height_m,
                 "pitch_m": h.pitch_m, "frame_rate_hz": h.frame_rate_hz, "delay_frames": h.delay_frames,
-                "gain": h.gain, "lgs_noise_mas": h.lgs_noise_mas, "optimisation_arcsec": h.optimisation_arcsec}
+                "gain": h.gain, "lgs_noise_mas": h.lgs_noise_mas, "optimisation_arcsec": h.optimisation_arcsec,
+                # ho.cone only when it is not HighOrderLoop's own default ("stretched")
+                **({} if h.cone == "stretched" else {"cone": h.cone})}
 
     def psd_grid(self) -> dict:
         """The Fourier grid keywords ``{n, dk}`` of :func:`skycov.fourier.residual_psd`."""
@@ -244,6 +255,18 @@ class System:
             self._spot_table = fourier_spot.tabulate(self)
         return self._spot_table
 
+    def science_table(self, direction=(0.0, 0.0)) -> dict:
+        """{band: :class:`skycov.psf.JitterTable`} of the science PSF in ``direction`` (arcsec; the
+        field centre by default, where a coverage run puts the target): the HO residual PSD with
+        the tilt kept, tabulated over jitter ellipses once per direction
+        (:func:`skycov.system.science.tabulate`; part of :meth:`prepared` on axis)."""
+        key = (float(direction[0]), float(direction[1]))
+        if key not in self._science_tables:
+            from . import science
+
+            self._science_tables[key] = science.tabulate(self, key)
+        return self._science_tables[key]
+
     # -- Rust preparation ----------------------------------------------------------------------
     def disturbance(self, f_hz):
         """Per-axis disturbance PSDs (mas²/Hz) at ``f_hz``: {"x"/"y": (atmosphere, wind shake,
@@ -255,6 +278,7 @@ class System:
         if self._prepared is None:
             if self.spot.model == "fourier":
                 self.spot_table()  # the Fourier spot belongs to the preparation
+            self.science_table()  # so does the on-axis science table (coverage metrics)
             self._prepared = Prepared(self)
         return self._prepared
 
@@ -268,6 +292,8 @@ class System:
     def __setstate__(self, state):
         self.__dict__.update(state)
         self.__dict__.setdefault("_spot_table", None)
+        self.__dict__.setdefault("_science_tables", {})
+        self.__dict__.setdefault("science", ScienceConfig())
 
     def __repr__(self) -> str:
         w = self.lowfs

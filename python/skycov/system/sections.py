@@ -291,8 +291,11 @@ class HighOrderLoopConfig:
     LGS slope noise ``lgs_noise_mas`` (rms per sub-aperture, one axis, one frame; see
     :func:`skycov.system.physics.cog_slope_noise_mas` for photon counts); the PSD grid
     ``psd_n`` × ``psd_n`` at ``psd_dk_per_m`` (1/m); the DM optimisation direction(s)
-    ``optimisation_arcsec`` ((x, y) pairs). Rules needing the telescope, the atmosphere or the
-    pitch (sub-aperture, grid, LGS above the turbulence) are checked by :class:`skycov.System`.
+    ``optimisation_arcsec`` ((x, y) pairs); the tomography's cone-effect model ``cone``
+    (:data:`skycov.fourier.CONE_MODELS`: ``"stretched"``, the default, optimistic, or
+    ``"pupil_correlation"``, pessimistic for an LGS ring; docs/conventions.md). Rules needing the
+    telescope, the atmosphere or the pitch (sub-aperture, grid, LGS above the turbulence) are
+    checked by :class:`skycov.System`.
     """
 
     n_lgs: int = 6
@@ -307,6 +310,7 @@ class HighOrderLoopConfig:
     psd_n: int = 512
     psd_dk_per_m: float = 0.0125
     optimisation_arcsec: tuple = ((0.0, 0.0),)
+    cone: str = "stretched"
 
     def __post_init__(self):
         p = "ho"
@@ -341,6 +345,10 @@ class HighOrderLoopConfig:
         put(self, "psd_n", n)
         put(self, "psd_dk_per_m", number(f"{p}.psd_dk_per_m", self.psd_dk_per_m, lo=0.0, lo_open=True, unit="1/m"))
         put(self, "optimisation_arcsec", _directions(f"{p}.optimisation_arcsec", self.optimisation_arcsec))
+        from ..fourier import CONE_MODELS  # the Fourier model's list is the one list
+
+        if not isinstance(self.cone, str) or self.cone not in CONE_MODELS:
+            raise bad(f"{p}.cone", self.cone, f"one of {', '.join(repr(c) for c in CONE_MODELS)}")
 
     def check(self, diameter_m: float, highest_layer_m: float) -> None:
         """The rules across sections: the pitch no larger than the LGS sub-aperture D/n (the DM
