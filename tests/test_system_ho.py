@@ -141,7 +141,10 @@ def _ho_error(**changes) -> str:
     ({"optimisation_arcsec": []}, "invalid ho.optimisation_arcsec = []: a list of [x, y] directions in arcsec"),
     ({"optimisation_arcsec": [[1.0]]}, "invalid ho.optimisation_arcsec[0] = [1.0]: a list of [x, y] directions"),
     ({"optimisation_arcsec": [["a", 0]]}, "invalid ho.optimisation_arcsec[0][0] = 'a': a number"),
-    ({"radius": 34.0}, "invalid ho.radius = 34.0: unknown key; allowed: delay_frames, frame_rate_hz, gain"),
+    # the key list gained ho.cone (issue #11's [ho].cone key): listed first, sorted
+    ({"radius": 34.0}, "invalid ho.radius = 34.0: unknown key; allowed: cone, delay_frames, frame_rate_hz, gain"),
+    ({"cone": "flat"}, "invalid ho.cone = 'flat': one of 'stretched', 'pupil_correlation'"),
+    ({"cone": 1}, "invalid ho.cone = 1: one of 'stretched', 'pupil_correlation'"),
 ])
 def test_bad_ho_values_name_the_key_the_value_and_what_is_allowed(changes, message):
     """Each loop that cannot be formed (no LGS, pitch larger than the sub-aperture, unstable
@@ -189,3 +192,33 @@ def test_with_keeps_the_high_order_loop():
     assert (u.dm_pitch_m, u.ho.pitch_m, u.ho.n_lgs) == (0.45, 0.45, 4)
     with pytest.raises(ValueError, match=r"^invalid hoo = 1: unknown System argument"):
         s.with_(hoo=1)
+
+
+def test_cone_key_reaches_the_fourier_model_and_round_trips(tmp_path):
+    """[ho].cone: "stretched" by default (not handed over: HighOrderLoop's own default), and
+    "pupil_correlation" written, read back, handed to skycov.fourier.HighOrderLoop, and a
+    different residual: on axis the pupil-correlation cone is the pessimistic one for an LGS
+    ring (docs/conventions.md), its tomography variance above the stretched one's. HARMONI's ring
+    on a 192² grid: 5849 vs 71711 nm² (regression pins at 1 %; the physics checked is the
+    ordering and that the key reaches the model; fitting, independent of the cone, is equal)."""
+    s = skycov.System.harmoni_ltao()
+    assert s.ho.cone == "stretched" and "cone" not in s.high_order_loop_kwargs()
+    assert s.high_order_loop().cone == "stretched"
+    ho = dataclasses.replace(s.ho, cone="pupil_correlation", psd_n=192)
+    t = skycov.System.harmoni_ltao(ho=ho)
+    t.to_toml(tmp_path / "c.toml")
+    back = skycov.System.from_toml(tmp_path / "c.toml")
+    assert back.ho.cone == "pupil_correlation" and back.high_order_loop_kwargs()["cone"] == "pupil_correlation"
+    assert back.high_order_loop().cone == "pupil_correlation"
+    from skycov import fourier
+
+    u = skycov.System.harmoni_ltao(ho=dataclasses.replace(s.ho, psd_n=192))
+    var = {}
+    for name, sys_ in (("stretched", u), ("pupil_correlation", back)):
+        p = fourier.residual_psd(sys_.high_order_loop(), sys_.atmosphere, sys_.telescope, (0.0, 0.0),
+                                 **sys_.psd_grid())
+        var[name] = p.variance_nm2()
+    assert var["pupil_correlation"]["tomography"] > 1.5 * var["stretched"]["tomography"] > 0, var
+    assert var["stretched"]["tomography"] == pytest.approx(5849.0, rel=0.01)
+    assert var["pupil_correlation"]["tomography"] == pytest.approx(71711.0, rel=0.01)
+    assert var["pupil_correlation"]["fitting"] == pytest.approx(var["stretched"]["fitting"], rel=1e-12)

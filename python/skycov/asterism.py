@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pyarrow as pa
@@ -68,9 +68,18 @@ class AsterismResult:
     #: controller's correction, at which the tomography is assessed (and, with
     #: reconstruction.prediction, predicted); docs/system.md §Loop horizon
     horizon_ms: dict | None = None
-    #: science metrics per band {band: {"strehl", "ee", "fwhm_mas"}} with this jitter ellipse
-    #: (ee: energy in the science.spaxel_mas square; see the module docstring)
-    science: dict | None = None
+    #: the science metrics, computed on first use (a direction's PSD takes ~1 s): see
+    #: :attr:`science`
+    _science: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def science(self) -> dict | None:
+        """Science metrics per band {band: {"strehl", "ee", "fwhm_mas"}} with this jitter ellipse
+        (ee: energy in the science.spaxel_mas square; see the module docstring), computed on first
+        use and kept."""
+        if callable(self._science):
+            object.__setattr__(self, "_science", self._science())
+        return self._science
 
     def __str__(self) -> str:
         t = ", ".join(f"{k} {v:.3g}" for k, v in self.terms.items())
@@ -221,7 +230,7 @@ def _evaluate_one(system, prep, x, y, arrays, science) -> AsterismResult:
         terms={k: 0.5 * (tx[k] + ty[k]) for k in TERMS}, terms_x=tx, terms_y=ty, frame_rate_hz=rate,
         controller=ctl, stars=infos, n_used=int(b["n_used"][0]), valid=valid,
         horizon_ms={a: float(b[f"horizon_s_{a}"][0]) * 1e3 if valid else float("nan") for a in ("x", "y")},
-        science=sci.direct(system, math.sqrt(vx), math.sqrt(vy), (sx, sy)))
+        _science=lambda: sci.direct(system, math.sqrt(vx), math.sqrt(vy), (sx, sy)))
 
 
 def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], science=(0.0, 0.0)) -> pa.Table:

@@ -211,7 +211,9 @@ class JitterTable:
     Beyond the last node σ_m (200 mas, ≫ λ/D and any HARMONI spaxel), each axis is scaled by
     σ_m/σ: for σ ≫ the PSF's core and the window, only the OTF's zero frequency along that axis
     contributes and both metrics fall as 1/σ per axis (∫ exp(−2π²σ²f²) df = 1/(√(2π) σ)) — the
-    exact asymptote, continuous at σ_m; no NaN. (The OTF grid itself cannot hold jitters much
+    asymptote, continuous at σ_m; no NaN. At σ_m the exact metrics are still 1–2 % below the
+    asymptote (the Airy halo's second moment: 2.0 % in K, 1.5 % in H for the ELT), so far beyond
+    the rule is low by that much — 1e-6 in absolute Strehl. (The OTF grid itself cannot hold jitters much
     beyond λ/(2π·dx), ~300 mas in H for HARMONI's grid: the Gaussian's Fourier transform would be
     sampled too coarsely, hence the rule rather than a longer grid.)
     """
@@ -259,6 +261,7 @@ class JitterTable:
         ty = (uy - u[j]) / (u[j + 1] - u[j])
         out = []
         for f in self._inv2:
-            v = (1 - ty) * ((1 - tx) * f[j, i] + tx * f[j, i + 1]) + ty * ((1 - tx) * f[j + 1, i] + tx * f[j + 1, i + 1])
+            v = (1 - ty) * ((1 - tx) * f[j, i] + tx * f[j, i + 1]) + \
+                ty * ((1 - tx) * f[j + 1, i] + tx * f[j + 1, i + 1])
             out.append(scale / np.sqrt(v))
         return out[0], out[1]

@@ -12,8 +12,8 @@ import numpy as np
 import pyarrow as pa
 
 from .. import starfield
-from . import dataset, strata
 from ..system import science
+from . import dataset, strata
 from .evaluate import detail_table, evaluate_fields, with_science
 
 _SYSTEMS: dict = {}

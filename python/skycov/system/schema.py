@@ -264,6 +264,8 @@ class System:
         if key not in self._science_tables:
             from . import science
 
+            if len(self._science_tables) >= 8:  # ~2 MB a direction: keep the axis and the 7 latest
+                del self._science_tables[next(k for k in self._science_tables if k != (0.0, 0.0))]
             self._science_tables[key] = science.tabulate(self, key)
         return self._science_tables[key]
 

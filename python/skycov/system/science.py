@@ -81,9 +81,11 @@ def _psd(system, direction):
 
 
 class ScienceTables(dict):
-    """{band: :class:`skycov.psf.JitterTable`}, with ``psd`` the residual PSD they come from."""
+    """{band: :class:`skycov.psf.JitterTable`}, with ``psd`` (n×n total residual PSD, nm²·m²) and
+    ``dk`` (1/m) they come from."""
 
     psd = None
+    dk = None
 
 
 def tabulate(system, direction=(0.0, 0.0)) -> ScienceTables:
@@ -93,7 +95,7 @@ def tabulate(system, direction=(0.0, 0.0)) -> ScienceTables:
 
     p = _psd(system, direction)
     out = ScienceTables()
-    out.psd = p
+    out.psd, out.dk = np.asarray(p.total), float(p.dk)
     for band in system.science.bands:
         e = psf.LongExposure(p.total, p.dk, photometry.band_wavelength_m(band), system.telescope)
         out[band] = psf.JitterTable(e, square_mas=system.science.spaxel_mas)
@@ -122,7 +124,6 @@ def direct(system, jitter_x_mas: float, jitter_y_mas: float, direction=(0.0, 0.0
     from .. import psf
 
     tables = system.science_table(direction)
-    p = tables.psd
     out = {}
     jit = (float(jitter_x_mas), float(jitter_y_mas))
     if not all(math.isfinite(v) and v >= 0 for v in jit):
@@ -131,7 +132,8 @@ def direct(system, jitter_x_mas: float, jitter_y_mas: float, direction=(0.0, 0.0
         return {b: {"strehl": float(tables[b](*jit)[0]), "ee": float(tables[b](*jit)[1]), "fwhm_mas": math.nan}
                 for b in system.science.bands}
     for band in system.science.bands:
-        e = psf.LongExposure(p.total, p.dk, photometry.band_wavelength_m(band), system.telescope, jitter_mas=jit)
+        e = psf.LongExposure(tables.psd, tables.dk, photometry.band_wavelength_m(band), system.telescope,
+                             jitter_mas=jit)
         out[band] = {"strehl": float(e.strehl), "ee": float(e.encircled_energy(system.science.spaxel_mas, "square")),
                      "fwhm_mas": float(e.fwhm_mas)}
     return out
