@@ -91,3 +91,38 @@ def test_unreachable_scheduler_is_a_named_error_within_the_timeout(capsys):
     assert err.startswith("skycov coverage: error: invalid --scheduler = 'tcp://127.0.0.1:9': no dask scheduler "
                           "answered there within 10 s (")
     assert err.endswith("give the address a running scheduler prints, e.g. tcp://host:8786")
+
+
+def test_coverage_command_by_strehl_with_details(capsys, tmp_path):
+    """`--metric strehl --band K` prints the coverage against Strehl thresholds (≥ 0.1 … 0.7), each
+    value the fraction of the dataset's fields with strehl_K ≥ t (recounted here from the parquet,
+    to the printed 0.1 %); `--detail-fields 20` writes the per-asterism table of fields 0 … 19
+    whose chosen rows are the fields' best (jitter equal to 1e-12)."""
+    import numpy as np
+    import pyarrow.parquet as pq
+
+    out = tmp_path / "run"
+    assert main(["coverage", "--fields", "800", "--chunk", "400", "--out", str(out), "--metric", "strehl",
+                 "--band", "K", "--detail-fields", "20", "--no-progress"]) == 0
+    text = capsys.readouterr().out
+    assert "coverage (Strehl in K >= threshold" in text and "per-asterism details:" in text
+    f = pq.read_table(out / "fields").sort_by("field_id")
+    s = f["strehl_K"].to_numpy()
+    for t in (0.1, 0.3, 0.5, 0.7):
+        m = re.search(rf">= +{t:g}: +([0-9.]+) %", text)
+        assert m and float(m.group(1)) == pytest.approx(100 * np.mean(s >= t), abs=0.051), t
+    d = pq.read_table(out / "details")
+    assert set(d["field_id"].to_pylist()) <= set(range(20))
+    best = d.filter(d["chosen"]).to_pylist()
+    assert best and all(abs(r["jitter_mas"] - f["jitter_mas"][r["field_id"]].as_py()) < 1e-12 for r in best)
+    assert (out / "coverage.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--band", "K"], "invalid --band = 'K': only with --metric strehl or ee (the jitter has no band)"),
+    (["--metric", "ee", "--band", "J"], "invalid --band = 'J': one of the system's [science] bands: H, K"),
+    (["--detail-fields", "0"], "invalid --detail-fields = 0: a whole number of fields 1 … 100000"),
+])
+def test_bad_metric_options_are_named(capsys, argv, message):
+    assert main(["coverage", "--fields", "10", *argv, "--no-progress"]) == 2
+    assert capsys.readouterr().err.strip() == f"skycov coverage: error: {message}"

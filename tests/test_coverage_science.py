@@ -29,7 +29,7 @@ def on_axis(harmoni):
 def test_jitter_table_interpolation_against_direct_long_exposures(harmoni, on_axis):
     """The table (bilinear in (σx², σy²) of 1/metric²) against a direct LongExposure with the
     jitter in its OTF at 40 random ellipses over 0–30 mas (8 of them below 3 mas), H and K.
-    Measured max errors: 4e-5 in Strehl, 2e-5 in energy; tolerance 1e-4 / 5e-5 (the brief's
+    Measured max errors: 5.5e-5 in Strehl, 2.2e-5 in energy; tolerance 1e-4 / 5e-5 (the brief's
     1e-3 with a margin of 10). Pins the on-axis K Strehl without jitter (0.8390) and its energy in
     the 10 mas spaxel (0.3342), the first node exact."""
     p, tables = on_axis

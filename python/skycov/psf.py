@@ -205,7 +205,7 @@ class JitterTable:
     interpolated: bilinearly in (σx², σy²) of 1/metric². For a Gaussian core of rms s the Strehl
     is S₀/√((1 + σx²/s²)(1 + σy²/s²)) (the convolution of two Gaussians), whose 1/S² is exactly
     bilinear in (σx², σy²); measured on the HARMONI on-axis PSD this keeps the interpolation
-    within 4e-5 in Strehl and 2e-5 in energy at H and K (linear interpolation in σ on the same
+    within 6e-5 in Strehl and 3e-5 in energy at H and K (linear interpolation in σ on the same
     nodes: 5e-4; tests/test_coverage_science.py pins it).
 
     Beyond the last node σ_m (200 mas, ≫ λ/D and any HARMONI spaxel), each axis is scaled by
@@ -240,28 +240,44 @@ class JitterTable:
 
     def __call__(self, sigma_x_mas, sigma_y_mas) -> tuple[np.ndarray, np.ndarray]:
         """(Strehl, energy) for per-axis jitters (arrays, mas, finite ≥ 0)."""
+        return self.evaluate(self.weights(sigma_x_mas, sigma_y_mas))
+
+    def weights(self, sigma_x_mas, sigma_y_mas) -> tuple:
+        """The interpolation weights of per-axis jitters (mas, finite ≥ 0) on this table's nodes:
+        computed once, they serve every table on the same nodes (:meth:`evaluate`)."""
         sx = np.asarray(sigma_x_mas, dtype=float)
         sy = np.asarray(sigma_y_mas, dtype=float)
         if sx.shape != sy.shape:
             raise bad("sigma_y_mas", f"shape {sy.shape}", f"the shape of sigma_x_mas {sx.shape}")
         for key, v in (("sigma_x_mas", sx), ("sigma_y_mas", sy)):
-            if not np.all(np.isfinite(v) & (v >= 0)):
-                i = int(np.argmax(~(np.isfinite(v) & (v >= 0))))
+            ok = np.isfinite(v) & (v >= 0)
+            if not ok.all():
+                i = int(np.argmax(~ok))
                 raise bad(f"{key}[{i}]", v.flat[i], "a finite jitter ≥ 0 (mas)")
         m = self.sigma_max_mas
         cx, cy = np.minimum(sx, m), np.minimum(sy, m)
         # the 1/σ asymptote per axis beyond the last node (1 inside the grid)
-        scale = np.where(sx > m, m / np.where(sx > m, sx, 1.0), 1.0) * \
-            np.where(sy > m, m / np.where(sy > m, sy, 1.0), 1.0)
+        scale = (cx / np.maximum(sx, 1e-300)) * (cy / np.maximum(sy, 1e-300))
+        scale = np.where((sx > m) | (sy > m), scale, 1.0)
         u = self._u
         ux, uy = cx * cx, cy * cy
         i = np.clip(np.searchsorted(u, ux, side="right") - 1, 0, u.size - 2)
         j = np.clip(np.searchsorted(u, uy, side="right") - 1, 0, u.size - 2)
         tx = (ux - u[i]) / (u[i + 1] - u[i])
         ty = (uy - u[j]) / (u[j + 1] - u[j])
+        return self.nodes_mas, i, j, tx, ty, scale
+
+    def evaluate(self, weights) -> tuple[np.ndarray, np.ndarray]:
+        """(Strehl, energy) from :meth:`weights` of a table on the same nodes."""
+        nodes, i, j, tx, ty, scale = weights
+        if nodes is not self.nodes_mas and not np.array_equal(nodes, self.nodes_mas):
+            raise bad("weights", "weights of other nodes", "weights of a table on the same jitter nodes")
+        k = j * self._u.size + i  # flat index of the lower-left node
+        n = self._u.size
+        w00, w01, w10, w11 = (1 - ty) * (1 - tx), (1 - ty) * tx, ty * (1 - tx), ty * tx
         out = []
         for f in self._inv2:
-            v = (1 - ty) * ((1 - tx) * f[j, i] + tx * f[j, i + 1]) + \
-                ty * ((1 - tx) * f[j + 1, i] + tx * f[j + 1, i + 1])
+            f = f.ravel()
+            v = w00 * f[k] + w01 * f[k + 1] + w10 * f[k + n] + w11 * f[k + n + 1]
             out.append(scale / np.sqrt(v))
         return out[0], out[1]

@@ -289,6 +289,7 @@ class System:
         # spot's table (small, seconds to compute) travels with the system
         state = dict(self.__dict__)
         state["_prepared"] = None
+        state["_science_tables"] = {}  # ~2 MB a direction (its PSD): rebuilt where needed (~1 s)
         return state
 
     def __setstate__(self, state):

@@ -12,7 +12,7 @@ being the high-order loop's long exposure convolved with the field's residual LO
   (:func:`skycov.evaluate_asterism`).
 
 HARMONI's spaxel scales are 4×4, 10×10, 20×20 and 30×60 mas (ESO HARMONI instrument page,
-https://elt.eso.org/instrument/HARMONI/, and Thatte et al. 2016 SPIE 9908 0X); the 30×60 mas
+https://elt.eso.org/instrument/HARMONI/, and Thatte et al. 2016, Proc. SPIE 9908); the 30×60 mas
 scale is rectangular, so a square window of 60 mas (or 30) only brackets it.
 """
 
@@ -108,8 +108,9 @@ def columns(system, jitter_x_mas, jitter_y_mas, direction=(0.0, 0.0)) -> dict[st
     field has its metrics: no NaN."""
     tables = system.science_table(direction)
     out = {}
+    w = tables[system.science.bands[0]].weights(jitter_x_mas, jitter_y_mas)  # the bands share the nodes
     for band in system.science.bands:
-        s, e = tables[band](jitter_x_mas, jitter_y_mas)
+        s, e = tables[band].evaluate(w)
         out[f"strehl_{band}"] = s
         out[f"ee_{band}"] = e
     return out
