@@ -238,7 +238,8 @@ def test_evaluate_asterism_science_is_the_direct_psf_and_off_axis_uses_its_direc
     """AsterismResult.science {band: strehl, ee, fwhm_mas}: on axis a direct long exposure with
     the asterism's jitter (exact, 1e-12); seen from a science target 30″ off axis the PSD of that
     direction (anisoplanatism: the K Strehl drops, pinned 0.84 → below 0.5), and the batch's
-    interpolated columns agree with the direct value within 1e-4."""
+    interpolated columns agree with the direct value within 1e-4; a result pickles with its
+    metrics."""
     stars = [(10.0, 5.0, {"H": 15.0, "J": 15.5, "K": 14.8}), (-20.0, 12.0, {"H": 16.0, "J": 16.4, "K": 15.9})]
     r = skycov.evaluate_asterism(harmoni, stars)
     p = harmoni.science_table()
@@ -247,6 +248,9 @@ def test_evaluate_asterism_science_is_the_direct_psf_and_off_axis_uses_its_direc
     assert r.science["K"]["strehl"] == pytest.approx(e.strehl, abs=1e-12)
     assert r.science["K"]["fwhm_mas"] == pytest.approx(e.fwhm_mas, abs=1e-12)
     assert r.science["K"]["strehl"] == pytest.approx(0.83, abs=0.01)
+    import pickle
+
+    assert pickle.loads(pickle.dumps(r)).science == r.science  # pickled with its metrics computed
     off = skycov.evaluate_asterism(harmoni, stars, science=(30.0, 0.0))
     assert off.science["K"]["strehl"] < 0.5
     b = skycov.evaluate_asterisms(harmoni, stars, [[0, 1]], science=(30.0, 0.0))

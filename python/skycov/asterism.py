@@ -20,6 +20,7 @@ system's jitter table of that direction (cached per direction).
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -80,6 +81,15 @@ class AsterismResult:
         if callable(self._science):
             object.__setattr__(self, "_science", self._science())
         return self._science
+
+    def __getstate__(self):
+        # pickled with its metrics computed (the pending call holds the whole system)
+        state = dict(self.__dict__)
+        state["_science"] = self.science
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     def __str__(self) -> str:
         t = ", ".join(f"{k} {v:.3g}" for k, v in self.terms.items())
@@ -230,7 +240,7 @@ def _evaluate_one(system, prep, x, y, arrays, science) -> AsterismResult:
         terms={k: 0.5 * (tx[k] + ty[k]) for k in TERMS}, terms_x=tx, terms_y=ty, frame_rate_hz=rate,
         controller=ctl, stars=infos, n_used=int(b["n_used"][0]), valid=valid,
         horizon_ms={a: float(b[f"horizon_s_{a}"][0]) * 1e3 if valid else float("nan") for a in ("x", "y")},
-        _science=lambda: sci.direct(system, math.sqrt(vx), math.sqrt(vy), (sx, sy)))
+        _science=functools.partial(sci.direct, system, math.sqrt(vx), math.sqrt(vy), (sx, sy)))
 
 
 def evaluate_asterisms(system, star_table, asterisms: Sequence[Sequence[int]], science=(0.0, 0.0)) -> pa.Table:
