@@ -12,6 +12,9 @@
 //! - Bound: the budget of an asterism at a rate is at least the controller tables' smallest
 //!   residual at that rate; rates that cannot beat the field's best so far are skipped
 //!   ([`crate::budget::PreparedSystem::evaluate_bounded`]), and an asterism with no such rate is skipped.
+//! - Hardware limits: at most `max_ngs` stars (the sensor's pick-off arms; HARMONI 2) and no two
+//!   closer than `min_separation` (two arms cannot patrol closer): such asterisms are not
+//!   evaluated.
 //! - A field with no usable star is kept invalid with the open-loop variance.
 
 use crate::budget::{Budget, PreparedSystem, Scratch, Star};
@@ -25,8 +28,12 @@ pub struct SearchConfig {
     pub keepout: f64,
     /// Number of brightest usable stars considered.
     pub max_stars: usize,
-    /// Largest asterism (stars).
+    /// Largest asterism (stars): the pick-off arms of the low-order sensor (HARMONI: 2).
     pub max_ngs: usize,
+    /// Smallest distance between two stars of an asterism (rad): two pick-off arms cannot
+    /// patrol closer than this; asterisms with a closer pair are not evaluated (0: no limit).
+    /// Keep-out merging (an unresolved pair seen as one star) is a different thing and stays.
+    pub min_separation: f64,
 }
 
 impl SearchConfig {
@@ -39,6 +46,13 @@ impl SearchConfig {
         }
         if !(1..=4).contains(&self.max_ngs) {
             return Err(Error::invalid("max_ngs", self.max_ngs, "between 1 and 4"));
+        }
+        if !(self.min_separation.is_finite() && self.min_separation >= 0.0) {
+            return Err(Error::invalid(
+                "min_separation",
+                self.min_separation,
+                "must be finite and ≥ 0 (rad)",
+            ));
         }
         Ok(())
     }
@@ -108,6 +122,12 @@ impl PreparedSystem {
                 *v = j;
             }
             loop {
+                if !separated(&sc.cand, &idx[..k], cfg.min_separation) {
+                    if !next_subset(&mut idx[..k], n) {
+                        break;
+                    }
+                    continue;
+                }
                 sc.ast.clear();
                 sc.ast.extend(idx[..k].iter().map(|&j| sc.cand[j].0));
                 sc.ast_cols.clear();
@@ -219,6 +239,21 @@ fn merge_keepout(
     Ok(())
 }
 
+/// Whether every pair of the candidates `idx` is at least `min_sep` apart (the pick-off arms).
+#[inline]
+fn separated(cand: &[(Star, u32)], idx: &[usize], min_sep: f64) -> bool {
+    if min_sep <= 0.0 {
+        return true;
+    }
+    let m2 = min_sep * min_sep;
+    idx.iter().enumerate().all(|(p, &i)| {
+        idx[p + 1..].iter().all(|&j| {
+            let (a, b) = (&cand[i].0, &cand[j].0);
+            (a.x - b.x).powi(2) + (a.y - b.y).powi(2) >= m2
+        })
+    })
+}
+
 /// Advance `idx` (a strictly increasing k-subset of 0..n) to the next subset in
 /// lexicographic order; false after the last one.
 fn next_subset(idx: &mut [usize], n: usize) -> bool {
@@ -243,16 +278,26 @@ mod tests {
     use crate::budget::fixture::{self, star, OPEN_LOOP};
     use crate::tomography::Reconstructor;
 
-    /// Brute force: every asterism of 1…3 of the field's stars evaluated one by one with
-    /// `evaluate`; the smallest σ²_x + σ²_y and its stars (input indices, sorted).
-    fn brute_force(sys: &PreparedSystem, stars: &[Star]) -> (f64, Vec<u32>) {
+    /// Brute force: every asterism of 1…`max_ngs` of the field's stars whose pairs are all at
+    /// least `min_sep` apart (rad), evaluated one by one with `evaluate`; the smallest
+    /// σ²_x + σ²_y and its stars (input indices, sorted).
+    fn brute_force(sys: &PreparedSystem, stars: &[Star], max_ngs: u32, min_sep: f64) -> (f64, Vec<u32>) {
         let n = stars.len();
         let mut best = (f64::INFINITY, Vec::new());
         for mask in 1u32..(1 << n) {
-            if mask.count_ones() > 3 {
+            if mask.count_ones() > max_ngs {
                 continue;
             }
             let pick: Vec<u32> = (0..n as u32).filter(|i| mask >> i & 1 == 1).collect();
+            let close = pick.iter().any(|&i| {
+                pick.iter().any(|&j| {
+                    let (a, b) = (stars[i as usize], stars[j as usize]);
+                    i < j && ((a.x - b.x).powi(2) + (a.y - b.y).powi(2)).sqrt() < min_sep
+                })
+            });
+            if close {
+                continue;
+            }
             let ast: Vec<Star> = pick.iter().map(|&i| stars[i as usize]).collect();
             let b = sys
                 .evaluate(&ast, (0.0, 0.0), &mut Scratch::default(), None)
@@ -285,11 +330,12 @@ mod tests {
             keepout: fixture::arcsec(0.1),
             max_stars: 8,
             max_ngs: 3,
+            min_separation: 0.0,
         };
         for horizon in [false, true] {
             let sys = fixture::system(Reconstructor::Mmse, horizon);
             let stars = field();
-            let (want, pick) = brute_force(&sys, &stars);
+            let (want, pick) = brute_force(&sys, &stars, 3, 0.0);
             let got = sys
                 .search_field(&stars, (0.0, 0.0), &cfg, &mut SearchScratch::default())
                 .unwrap();
@@ -309,6 +355,64 @@ mod tests {
     }
 
     #[test]
+    fn pickoff_limits_are_the_brute_force_minimum_over_the_allowed_asterisms() {
+        // The hardware limits: at most 2 stars (HARMONI's two pick-off arms) and no pair closer
+        // than 20″ (3 of the field's 10 pairs are closer: 16.4, 18.4, 19.7″). The search's best equals the minimum
+        // over the allowed asterisms evaluated one by one (relative 1e-12, as above); its
+        // stars respect both limits, and the unrestricted best (3 stars) is better or equal, so
+        // the limits do cost something here.
+        let sys = fixture::system(Reconstructor::Mmse, true);
+        let stars = field();
+        let sep = fixture::arcsec(20.0);
+        let cfg = SearchConfig {
+            keepout: fixture::arcsec(0.1),
+            max_stars: 8,
+            max_ngs: 2,
+            min_separation: sep,
+        };
+        let (want, pick) = brute_force(&sys, &stars, 2, sep);
+        let got = sys
+            .search_field(&stars, (0.0, 0.0), &cfg, &mut SearchScratch::default())
+            .unwrap();
+        let tot = got.budget.total_xy();
+        assert!((tot - want).abs() <= 1e-12 * want, "{tot} vs {want}");
+        let mut chosen: Vec<u32> = got.stars[..got.n_ngs].to_vec();
+        chosen.sort();
+        assert_eq!(chosen, pick);
+        assert!(got.n_ngs <= 2);
+        let (free, _) = brute_force(&sys, &stars, 3, 0.0);
+        assert!(free < want, "{free} vs {want}");
+        // a separation larger than the field leaves single stars only
+        let wide = SearchConfig {
+            min_separation: fixture::arcsec(100.0),
+            ..cfg
+        };
+        let got = sys
+            .search_field(&stars, (0.0, 0.0), &wide, &mut SearchScratch::default())
+            .unwrap();
+        assert_eq!(got.n_ngs, 1);
+        let (want, _) = brute_force(&sys, &stars, 1, 0.0);
+        assert!((got.budget.total_xy() - want).abs() <= 1e-12 * want);
+        // bad limits are refused by name
+        for (bad, key) in [
+            (SearchConfig { max_ngs: 0, ..cfg }, "max_ngs"),
+            (
+                SearchConfig {
+                    min_separation: -1e-6,
+                    ..cfg
+                },
+                "min_separation",
+            ),
+        ] {
+            let e = sys
+                .search_fields(&stars, &[0, 5], (0.0, 0.0), &bad)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(&format!("invalid {key}")), "{e}");
+        }
+    }
+
+    #[test]
     fn keepout_merges_and_an_unusable_field_is_invalid_at_the_open_loop() {
         // Two stars 0.05″ apart with keep-out 0.1″ merge into one of the summed flux; a field
         // of stars at 1 e⁻/s (SNR < 3 at every rate) is invalid with the fixture's open-loop
@@ -318,6 +422,7 @@ mod tests {
             keepout: fixture::arcsec(0.1),
             max_stars: 8,
             max_ngs: 3,
+            min_separation: 0.0,
         };
         let mut sc = SearchScratch::default();
         let pair = [star(5.0, 5.0, 1e5, 0.4), star(5.05, 5.0, 3e5, 0.4)];

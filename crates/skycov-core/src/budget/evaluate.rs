@@ -103,7 +103,7 @@ impl PreparedSystem {
                 &mut sc.ws,
                 &mut sc.r,
             )?;
-            if let Some(b) = budget {
+            if let Some(b) = budget.map(|b| self.add_telescope_jitter(b)) {
                 let s = b.total_xy();
                 if s < best_total {
                     best_total = s;
@@ -115,10 +115,12 @@ impl PreparedSystem {
     }
 
     /// Smallest possible σ²_x + σ²_y at rate index `ri`: the controller tables' smallest
-    /// residuals (a budget adds tomography and noise to them).
+    /// residuals and the telescope jitter added after the loop (a budget adds tomography and
+    /// noise to them; the loop-filtered jitter is ≥ 0).
     #[inline]
     fn rate_lower_bound(&self, ri: usize) -> f64 {
-        self.tables[0].min_residual(ri) + self.tables[1].min_residual(ri)
+        let r = self.telescope_jitter.residual;
+        self.tables[0].min_residual(ri) + self.tables[1].min_residual(ri) + (r[0] + r[1])
     }
 
     /// Rate indices in order of their lower bound, so that a good budget is found early and

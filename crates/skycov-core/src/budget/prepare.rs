@@ -123,6 +123,7 @@ impl PreparedSystem {
             open_loop: spec.open_loop,
             horizon,
             predict: spec.predict,
+            telescope_jitter: Default::default(),
         };
         sys.check()?;
         Ok(sys)

@@ -5,7 +5,8 @@ use super::evaluate::MAX_RATES;
 use super::sensor::{MeasurementModel, Sensor, TiltExtraction};
 use super::terms::Budget;
 use crate::atmosphere::tilt_mas2_per_m2;
-use crate::control::ControllerTable;
+use crate::cancel::Cancel;
+use crate::control::{ControllerTable, Mirrors};
 use crate::covariance::{CovarianceTable, PredictedCrossTable};
 use crate::error::{Error, Result};
 use crate::tomography::Reconstructor;
@@ -35,6 +36,32 @@ pub struct PreparedSystem {
     /// Temporal prediction: the MMSE estimates the science tilt at the loop horizon instead of
     /// now [seed §4.2; Correia et al. 2015] (needs `horizon` and the MMSE reconstructor).
     pub predict: bool,
+    /// The unmodelled telescope jitter of the residual floor (none by default;
+    /// [`PreparedSystem::with_telescope_jitter`]).
+    pub telescope_jitter: TelescopeJitter,
+}
+
+/// The unmodelled telescope jitter per axis (mas²) [TIPTOP `jitter_FWHM`: a Gaussian kernel
+/// convolved with the final PSF, σ = FWHM/(2√(2 ln 2)) per axis; docs/system.md "Residual
+/// floor"], in two forms that add: `residual`, a variance added after the loop (as TIPTOP
+/// does), and `filtered[a][node]`, the residual ∫|RTF|²·PSD of a jitter PSD through the
+/// controller of each table node (rejected inside the loop's band, amplified above it; empty:
+/// none). `open_loop`: what an invalid asterism reports.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TelescopeJitter {
+    pub residual: [f64; 2],
+    pub filtered: [Vec<f64>; 2],
+    pub open_loop: [f64; 2],
+}
+
+/// A jitter PSD for the loop-filtered form: per axis (mas²/Hz on `f_hz`), and the loop it goes
+/// through (the controller tables' delay and mirrors).
+#[derive(Clone, Copy, Debug)]
+pub struct JitterPsd<'a> {
+    pub f_hz: &'a [f64],
+    pub psd: [&'a [f64]; 2],
+    pub delay_frames: f64,
+    pub mirrors: Option<Mirrors>,
 }
 
 impl PreparedSystem {
@@ -140,6 +167,63 @@ impl PreparedSystem {
         Ok(())
     }
 
+    /// The system with the telescope jitter of the residual floor: `residual` (mas² per axis,
+    /// added after the loop), optionally a PSD through each table node's controller (its
+    /// residual per node, the same split as the tables' own components
+    /// [`ControllerTable::with_components`]), and `open_loop` (mas² per axis, reported for
+    /// invalid asterisms). The controllers stay tuned on [atmosphere, wind shake, vibrations].
+    pub fn with_telescope_jitter(
+        mut self,
+        residual: [f64; 2],
+        open_loop: [f64; 2],
+        psd: Option<JitterPsd<'_>>,
+        cancel: Cancel<'_>,
+    ) -> Result<Self> {
+        for (name, v) in [("residual", residual), ("open_loop", open_loop)] {
+            for (a, x) in v.iter().enumerate() {
+                if !(x.is_finite() && *x >= 0.0) {
+                    return Err(Error::invalid(
+                        format!("telescope_jitter.{name}[{a}]"),
+                        x,
+                        "a variance in mas², finite and ≥ 0",
+                    ));
+                }
+            }
+        }
+        let mut filtered = [Vec::new(), Vec::new()];
+        if let Some(j) = psd {
+            for (a, t) in self.tables.iter().enumerate() {
+                let split = t.clone().with_components_interruptible(
+                    j.f_hz,
+                    &[j.psd[a].to_vec()],
+                    j.delay_frames,
+                    j.mirrors,
+                    cancel,
+                )?;
+                let n_nodes = t.frame_rates_hz.len() * t.n_noise;
+                // infeasible nodes are NaN and never chosen
+                filtered[a] = (0..n_nodes).map(|n| split.component(n, 0)).collect();
+            }
+        }
+        self.telescope_jitter = TelescopeJitter {
+            residual,
+            filtered,
+            open_loop,
+        };
+        Ok(self)
+    }
+
+    /// `b` with its telescope-jitter term at its chosen nodes (a valid budget).
+    #[inline]
+    pub(super) fn add_telescope_jitter(&self, mut b: Budget) -> Budget {
+        let j = &self.telescope_jitter;
+        for a in 0..2 {
+            let f = j.filtered[a].get(b.nodes[a]).copied().unwrap_or(0.0);
+            b.telescope_jitter[a] = j.residual[a] + f;
+        }
+        b
+    }
+
     pub fn frame_rates_hz(&self) -> &[f64] {
         &self.tables[0].frame_rates_hz
     }
@@ -158,7 +242,133 @@ impl PreparedSystem {
             temporal: [ol[0][0], ol[1][0]],
             windshake: [ol[0][1], ol[1][1]],
             vibration: [ol[0][2], ol[1][2]],
+            telescope_jitter: self.telescope_jitter.open_loop,
             ..Budget::default()
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::fixture::{self, star, DELAY_FRAMES, RATES_HZ};
+    use super::super::{Budget, Scratch};
+    use super::*;
+    use crate::cancel::never;
+    use crate::control::Loop;
+
+    /// TIPTOP's HARMONI_MCAO jitter_FWHM 2.53 mas as a one-axis variance: σ = FWHM/(2√(2 ln 2))
+    /// (a Gaussian's FWHM), σ² = 1.1544 mas², written out here.
+    const SIGMA2_2P53: f64 = (2.53 / 2.354_820_045_030_949) * (2.53 / 2.354_820_045_030_949);
+
+    fn bright(sys: &PreparedSystem) -> Budget {
+        sys.evaluate(
+            &[star(3.0, -2.0, 1e7, 0.5)],
+            (0.0, 0.0),
+            &mut Scratch::default(),
+            None,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn residual_jitter_adds_after_the_loop_and_changes_nothing_else() {
+        // The residual form is a variance added to each axis after the loop: the jitter term is
+        // exactly σ² per axis (1.1544 mas² for 2.53 mas FWHM, 0.3 mas² on y), every other term
+        // is the no-floor budget's bit for bit (same rate, same nodes: a constant cannot change
+        // the rate choice), and the total grows by exactly σ² per axis (to rounding, 1e-12).
+        let sys = fixture::system(Reconstructor::Mmse, false);
+        let before = bright(&sys);
+        let with = sys
+            .clone()
+            .with_telescope_jitter([SIGMA2_2P53, 0.3], [SIGMA2_2P53, 0.3], None, &never)
+            .unwrap();
+        let b = bright(&with);
+        assert!((SIGMA2_2P53 - 1.1544).abs() < 1e-4, "{SIGMA2_2P53}");
+        assert_eq!(b.telescope_jitter, [SIGMA2_2P53, 0.3]);
+        assert_eq!(
+            Budget {
+                telescope_jitter: [0.0; 2],
+                ..b
+            },
+            before
+        );
+        for a in 0..2 {
+            let d = b.total()[a] - before.total()[a];
+            assert!((d - [SIGMA2_2P53, 0.3][a]).abs() < 1e-12 * before.total()[a].max(1.0));
+        }
+        // an invalid asterism (no usable star) reports the open-loop jitter
+        let faint = with
+            .evaluate(
+                &[star(3.0, 0.0, 1.0, 0.5)],
+                (0.0, 0.0),
+                &mut Scratch::default(),
+                None,
+            )
+            .unwrap();
+        assert!(!faint.valid);
+        assert_eq!(faint.telescope_jitter, [SIGMA2_2P53, 0.3]);
+    }
+
+    #[test]
+    fn filtered_jitter_is_the_chosen_controllers_rejection_of_its_psd() {
+        // Independent truth: the chosen node's controller as a `Loop` at the chosen rate,
+        // ∫|RTF|²·PSD of the jitter PSD evaluated directly (relative 1e-12: the same
+        // trapezoid). Two PSDs of ≈ 1 mas² each: a peak at 0.2 Hz, deep inside the loop's band,
+        // is rejected below 1e-3 of its variance (measured 3.2e-6 at 500 Hz); a flat PSD over
+        // 150–250 Hz, above the bandwidth, is not rejected: ≥ 0.5 of it, overshoot allowed up
+        // to 4× (measured 1.83×: amplified, and the rate choice moves to 250 Hz for it).
+        let base = fixture::system(Reconstructor::Mmse, false);
+        let (f, _) = fixture::spectra();
+        let peak: Vec<f64> = f
+            .iter()
+            .map(|&x| (-0.5 * ((x - 0.2) / 0.02).powi(2)).exp())
+            .collect();
+        let norm = crate::psd::integrate(&f, &peak);
+        let peak: Vec<f64> = peak.iter().map(|p| p / norm).collect();
+        let flat: Vec<f64> = f
+            .iter()
+            .map(|&x| {
+                if (150.0..=250.0).contains(&x) {
+                    1.0 / 100.0
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        for (psd, lo, hi) in [(&peak, 0.0, 1e-3), (&flat, 0.5, 4.0)] {
+            let j = JitterPsd {
+                f_hz: &f,
+                psd: [psd, psd],
+                delay_frames: DELAY_FRAMES,
+                mirrors: None,
+            };
+            let sys = base
+                .clone()
+                .with_telescope_jitter([0.0; 2], [1.0; 2], Some(j), &never)
+                .unwrap();
+            let b = bright(&sys);
+            for a in 0..2 {
+                let ctl = sys.tables[a].node_controller(b.nodes[a]).unwrap().clone();
+                let lp = Loop::new(ctl, RATES_HZ[b.rate], DELAY_FRAMES, None).unwrap();
+                let want = lp.residual_variance(&f, psd).unwrap();
+                let got = b.telescope_jitter[a];
+                assert!((got - want).abs() <= 1e-12 * want, "axis {a}: {got} vs {want}");
+                let input = crate::psd::integrate(&f, psd);
+                assert!(
+                    got >= lo * input && got <= hi * input,
+                    "axis {a}: {got} of {input}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn bad_jitter_is_refused_by_name() {
+        let sys = fixture::system(Reconstructor::Mmse, false);
+        let e = sys
+            .with_telescope_jitter([-1.0, 0.0], [0.0; 2], None, &never)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("invalid telescope_jitter.residual[0] = -1"), "{e}");
     }
 }

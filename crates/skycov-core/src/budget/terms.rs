@@ -19,6 +19,9 @@ pub struct Budget {
     pub temporal: [f64; 2],
     pub windshake: [f64; 2],
     pub vibration: [f64; 2],
+    /// The unmodelled telescope jitter (TIPTOP's `jitter_FWHM`): added after the loop and/or
+    /// its residual through the chosen controller ([`super::system::TelescopeJitter`]).
+    pub telescope_jitter: [f64; 2],
 }
 
 impl Budget {
@@ -26,8 +29,13 @@ impl Budget {
     pub fn total(&self) -> [f64; 2] {
         let mut t = [0.0; 2];
         for a in 0..2 {
-            t[a] =
-                self.tomography[a] + self.noise[a] + self.temporal[a] + self.windshake[a] + self.vibration[a];
+            // the jitter last: with none (0.0) the sum is the one without it, bit for bit
+            t[a] = self.tomography[a]
+                + self.noise[a]
+                + self.temporal[a]
+                + self.windshake[a]
+                + self.vibration[a]
+                + self.telescope_jitter[a];
         }
         t
     }
