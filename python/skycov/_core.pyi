@@ -420,8 +420,24 @@ class PreparedSystem:
         keepout_rad: float,
         max_stars: int,
         max_ngs: int,
+        min_separation_rad: float | None = None,
     ) -> dict[str, npt.NDArray[Any]]: ...
     def node_controller(self, axis: int, node: int) -> Controller | None: ...
+    def with_telescope_jitter(
+        self,
+        residual: tuple[float, float] | list[float],
+        open_loop: tuple[float, float] | list[float],
+        f_hz: _FloatArray | None = None,
+        psd_x: _FloatArray | None = None,
+        psd_y: _FloatArray | None = None,
+        delay_frames: float = 1.0,
+        mirrors: Mirrors | None = None,
+    ) -> PreparedSystem: ...
+    def with_min_separation(self, min_separation_rad: float) -> PreparedSystem: ...
+    @property
+    def telescope_jitter(self) -> tuple[list[float], list[float], bool]: ...
+    @property
+    def min_separation_rad(self) -> float: ...
 
 def tomography_terms(
     cxx: _FloatArray,

@@ -28,9 +28,9 @@ from .control import _from_core
 from .system.physics import star_arrays
 from .units import RAD_TO_ARCSEC, one_axis_rms
 
-TERMS = ("tomography", "noise", "temporal", "windshake", "vibration")
+TERMS = ("tomography", "noise", "temporal", "windshake", "vibration", "telescope_jitter")
 _KERNEL = {"tomography": "tomography", "noise": "noise", "temporal": "temporal", "windshake": "windshake",
-           "vibration": "vibration"}
+           "vibration": "vibration", "telescope_jitter": "telescope_jitter"}
 
 
 @dataclass(frozen=True)
@@ -166,6 +166,21 @@ def _check_duplicates(x, y, idx, where="stars"):
         seen[p] = k
 
 
+def _check_pickoff(system, x, y) -> None:
+    """The pick-off arms' limits ([pickoff]): at most ``max_ngs`` stars, no two closer than
+    ``min_separation_arcsec`` (docs/system.md "Hardware limits")."""
+    p = system.pickoff
+    if x.size > p.max_ngs:
+        raise ValueError(f"invalid stars: {x.size} guide stars; the system's pick-off arms track at most "
+                         f"pickoff.max_ngs = {p.max_ngs}")
+    for i in range(x.size):
+        for j in range(i + 1, x.size):
+            d = math.hypot(x[i] - x[j], y[i] - y[j])
+            if d < p.min_separation_arcsec:
+                raise ValueError(f"invalid stars: stars {i} and {j} are {d:.3g}'' apart; two pick-off arms cannot "
+                                 f"come closer than pickoff.min_separation_arcsec = {p.min_separation_arcsec:g}''")
+
+
 def _science(science) -> tuple[float, float]:
     return pair("science", science, "an (x, y) direction in finite arcsec")
 
@@ -186,6 +201,7 @@ def evaluate_asterism(system, stars, science=(0.0, 0.0)):
     prep = system.prepared()
     x, y, mags = stars_from(stars)
     _check_duplicates(x, y, np.arange(x.size))
+    _check_pickoff(system, x, y)
     arrays = kernel_stars(system, x, y, mags)
     sci = np.asarray(science, dtype=float) if not isinstance(science, str) else None
     if sci is not None and sci.ndim == 2:

@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -50,7 +51,8 @@ def _interp_loglog(f, f0, p0):
     return out
 
 
-def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tuple[np.ndarray, np.ndarray]:
+def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max",
+                  file: str | Path | None = None) -> tuple[np.ndarray, np.ndarray]:
     """ELT wind-shake tip (x) and tilt (y) PSDs in mas²/Hz at ``f_hz``.
 
     The bundled table (0.25–250 Hz, 1000 bins) is zero outside that
@@ -58,13 +60,18 @@ def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tupl
     preserves the table's trapezoid integrals. ``rms_mas`` rescales both axes by one
     factor so that the rms of ``axis`` ("x", "y", "max": the larger axis, or "total":
     √(σx² + σy²)) over the bundled band equals it — e.g. 270 mas to match the seed's figure.
+    ``file``: a wind-shake PSD in the bundled file's convention instead
+    (:func:`read_windshake_file`), zero outside its own range.
     """
     f = frequencies("f_hz", f_hz)
-    rows = read_table(data_path(_WINDSHAKE_FILE))
-    f0 = np.array([float(r["freq_Hz"]) for r in rows])
-    k = (tilt_mas_per_m(WINDSHAKE_FILE_DIAMETER_M) * 1e-9) ** 2  # nm² of Zernike → mas²
-    px = np.array([float(r["psd_tip_nm2_per_Hz"]) for r in rows]) * k
-    py = np.array([float(r["psd_tilt_nm2_per_Hz"]) for r in rows]) * k
+    if file is None:
+        rows = read_table(data_path(_WINDSHAKE_FILE))
+        f0 = np.array([float(r["freq_Hz"]) for r in rows])
+        k = (tilt_mas_per_m(WINDSHAKE_FILE_DIAMETER_M) * 1e-9) ** 2  # nm² of Zernike → mas²
+        px = np.array([float(r["psd_tip_nm2_per_Hz"]) for r in rows]) * k
+        py = np.array([float(r["psd_tilt_nm2_per_Hz"]) for r in rows]) * k
+    else:
+        f0, px, py = read_windshake_file(file)
     # Linear interpolation keeps the table's own trapezoid integrals (the header's rms values).
     inside = (f >= f0[0]) & (f <= f0[-1])
     x = np.where(inside, np.interp(f, f0, px), 0.0)
@@ -73,6 +80,80 @@ def windshake_elt(f_hz, rms_mas: float | None = None, axis: str = "max") -> tupl
         scale = _rms_scale(f0, px, py, rms_mas, axis)
         x, y = x * scale, y * scale
     return x, y
+
+
+#: the columns of a wind-shake file, in the bundled file's convention (Zernike nm²/Hz) or in angle
+WINDSHAKE_COLUMNS = {"nm2": ("freq_Hz", "psd_tip_nm2_per_Hz", "psd_tilt_nm2_per_Hz"),
+                     "mas2": ("freq_Hz", "psd_tip_mas2_per_Hz", "psd_tilt_mas2_per_Hz")}
+
+
+def read_windshake_file(path: str | Path, key: str = "loop.windshake_file") -> tuple[np.ndarray, ...]:
+    """A wind-shake PSD file (f Hz, tip mas²/Hz, tilt mas²/Hz) in the bundled file's convention:
+    ``#`` comment lines, then the header ``freq_Hz,psd_tip_nm2_per_Hz,psd_tilt_nm2_per_Hz`` (Zernike
+    tip/tilt wavefront nm²/Hz, converted with the angle 4a/D at D = 38.5 m — the bundled file's —
+    or at the D of a ``# diameter_m = …`` line) or the same with ``_mas2_per_Hz``; then at least two
+    rows of finite values, frequencies > 0 and increasing, PSDs ≥ 0. A bad file raises ValueError
+    naming ``key``, the file and the line."""
+    p = Path(path)
+    where = f"{key} = {str(path)!r}"
+    if not p.is_file():
+        raise ValueError(f"invalid {where}: no such file")
+    diameter = WINDSHAKE_FILE_DIAMETER_M
+    header, rows = None, []
+    with open(p, encoding="utf-8") as fh:
+        for line_no, line in enumerate(fh, 1):
+            text = line.strip()
+            if not text:
+                continue
+            if text.startswith("#"):
+                if "diameter_m" in text and "=" in text:
+                    try:
+                        diameter = float(text.split("=", 1)[1])
+                    except ValueError:
+                        raise ValueError(f"invalid {where}: line {line_no}: diameter_m must be a number") from None
+                continue
+            cells = [c.strip() for c in text.split(",")]
+            if header is None:
+                header = tuple(cells)
+                if header not in WINDSHAKE_COLUMNS.values():
+                    raise ValueError(f"invalid {where}: line {line_no}: header {','.join(cells)!r}; expected "
+                                     f"{','.join(WINDSHAKE_COLUMNS['nm2'])} (Zernike nm²/Hz, the bundled file's "
+                                     f"units) or {','.join(WINDSHAKE_COLUMNS['mas2'])}")
+                continue
+            try:
+                vals = [float(c) for c in cells]
+            except ValueError:
+                raise ValueError(f"invalid {where}: line {line_no}: {text!r} is not three numbers") from None
+            if len(vals) != 3 or not all(np.isfinite(vals)):
+                raise ValueError(f"invalid {where}: line {line_no}: {text!r}: three finite numbers needed")
+            if vals[1] < 0 or vals[2] < 0:
+                raise ValueError(f"invalid {where}: line {line_no}: negative PSD {text!r}; a PSD is ≥ 0")
+            if vals[0] <= 0 or (rows and vals[0] <= rows[-1][1][0]):
+                raise ValueError(f"invalid {where}: line {line_no}: frequency {vals[0]:g} Hz; frequencies must "
+                                 "be > 0 and increasing")
+            rows.append((line_no, vals))
+    if header is None or len(rows) < 2:
+        raise ValueError(f"invalid {where}: needs a header and at least two rows")
+    if not (math.isfinite(diameter) and diameter > 0):
+        raise ValueError(f"invalid {where}: diameter_m = {diameter:g}: must be > 0 (m)")
+    k = (tilt_mas_per_m(diameter) * 1e-9) ** 2 if header == WINDSHAKE_COLUMNS["nm2"] else 1.0
+    a = np.array([v for _, v in rows])
+    return a[:, 0], a[:, 1] * k, a[:, 2] * k
+
+
+def telescope_jitter_white(f_hz, var_mas2: float, band_hz: float) -> np.ndarray:
+    """The "white" telescope jitter: a flat PSD (mas²/Hz) of variance ``var_mas2`` over
+    (0, ``band_hz``], zero above; on a grid the PSD is scaled so that its trapezoid over
+    ``f_hz`` is the variance exactly (the grid starts above 0 Hz)."""
+    f = frequencies("f_hz", f_hz)
+    flat = np.where(f <= band_hz, 1.0, 0.0)
+    area = np.trapezoid(flat, f)
+    if var_mas2 == 0.0:
+        return np.zeros_like(f)
+    if not area > 0:
+        raise ValueError(f"invalid loop.telescope_jitter_band_hz = {band_hz:g}: below the grid's first frequency "
+                         f"({f[0]:g} Hz)")
+    return flat * (var_mas2 / area)
 
 
 def _rms_scale(f0, px, py, rms_mas: float, axis: str) -> float:

@@ -12,7 +12,7 @@ use skycov_core as core;
 use core::budget::{AxisSpec, PrepareSpec};
 
 use crate::atmosphere::{PyAtmosphere, PyTelescope};
-use crate::controller::PyController;
+use crate::controller::{PyController, PyMirrors};
 use crate::convert::{chunked, count, integer, interruptible, offsets, MAX_ELEMENTS};
 use crate::covariance::PyCovarianceTable;
 use crate::error::{invalid, Result};
@@ -23,6 +23,8 @@ use crate::tuning::PyControllerTable;
 #[pyclass(name = "PreparedSystem", module = "skycov._core", frozen)]
 struct PyPreparedSystem {
     inner: core::budget::PreparedSystem,
+    /// The pick-off arms' smallest separation (rad): the default of `search_fields`.
+    min_separation_rad: f64,
 }
 
 /// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad).
@@ -91,12 +93,13 @@ fn budget_dict<'py>(py: Python<'py>, b: &[core::budget::Budget]) -> Result<Bound
     d.set_item("n_used", icol(&|x| x.n_used).into_pyarray(py))?;
     for (a, ax) in ["x", "y"].iter().enumerate() {
         d.set_item(format!("node_{ax}"), icol(&|x| x.nodes[a]).into_pyarray(py))?;
-        let terms: [(&str, &BudgetField<'_>); 6] = [
+        let terms: [(&str, &BudgetField<'_>); 7] = [
             ("tomography", &|x| x.tomography[a]),
             ("noise", &|x| x.noise[a]),
             ("temporal", &|x| x.temporal[a]),
             ("windshake", &|x| x.windshake[a]),
             ("vibration", &|x| x.vibration[a]),
+            ("telescope_jitter", &|x| x.telescope_jitter[a]),
             ("horizon_s", &|x| x.horizon_s[a]),
         ];
         for (name, f) in terms {
@@ -161,7 +164,81 @@ impl PyPreparedSystem {
             predict,
         };
         let inner = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
-        Ok(PyPreparedSystem { inner })
+        Ok(PyPreparedSystem {
+            inner,
+            min_separation_rad: 0.0,
+        })
+    }
+    /// A copy with the telescope jitter of the residual floor (mas² per axis): `residual`
+    /// added after the loop, `open_loop` for invalid asterisms, and optionally a jitter PSD
+    /// per axis (`psd_x`, `psd_y` in mas²/Hz on `f_hz`) through each node's controller with
+    /// the loop's `delay_frames` and `mirrors` (core `PreparedSystem::with_telescope_jitter`).
+    #[pyo3(signature = (residual, open_loop, f_hz=None, psd_x=None, psd_y=None, delay_frames=1.0, mirrors=None))]
+    #[allow(clippy::too_many_arguments)]
+    fn with_telescope_jitter(
+        &self,
+        py: Python<'_>,
+        residual: [f64; 2],
+        open_loop: [f64; 2],
+        f_hz: Option<PyReadonlyArray1<'_, f64>>,
+        psd_x: Option<PyReadonlyArray1<'_, f64>>,
+        psd_y: Option<PyReadonlyArray1<'_, f64>>,
+        delay_frames: f64,
+        mirrors: Option<&PyMirrors>,
+    ) -> Result<Self> {
+        let arrays = match (&f_hz, &psd_x, &psd_y) {
+            (Some(f), Some(x), Some(y)) => Some((f.as_slice()?, x.as_slice()?, y.as_slice()?)),
+            (None, None, None) => None,
+            _ => {
+                return Err(invalid(
+                    "telescope_jitter",
+                    "a partial PSD",
+                    "give f_hz, psd_x and psd_y together (or none of them)",
+                ))
+            }
+        };
+        let mir = crate::controller::mirrors(mirrors);
+        let inner = self.inner.clone();
+        let inner = interruptible(py, |cancel| {
+            let psd = arrays.map(|(f, x, y)| core::budget::system::JitterPsd {
+                f_hz: f,
+                psd: [x, y],
+                delay_frames,
+                mirrors: mir,
+            });
+            inner.with_telescope_jitter(residual, open_loop, psd, cancel)
+        })?;
+        Ok(PyPreparedSystem {
+            inner,
+            min_separation_rad: self.min_separation_rad,
+        })
+    }
+    /// A copy whose `search_fields` refuses asterisms with two stars closer than
+    /// `min_separation_rad` by default (the pick-off arms; 0: no limit).
+    fn with_min_separation(&self, min_separation_rad: f64) -> Result<Self> {
+        if !(min_separation_rad.is_finite() && min_separation_rad >= 0.0) {
+            return Err(invalid(
+                "min_separation_rad",
+                min_separation_rad,
+                "must be finite and ≥ 0",
+            ));
+        }
+        Ok(PyPreparedSystem {
+            inner: self.inner.clone(),
+            min_separation_rad,
+        })
+    }
+    /// The telescope jitter of the residual floor: (residual, open_loop) mas² per axis and
+    /// whether a loop-filtered PSD is included.
+    #[getter]
+    fn telescope_jitter(&self) -> ([f64; 2], [f64; 2], bool) {
+        let j = &self.inner.telescope_jitter;
+        (j.residual, j.open_loop, !j.filtered[0].is_empty())
+    }
+    /// The default smallest separation of `search_fields` (rad).
+    #[getter]
+    fn min_separation_rad(&self) -> f64 {
+        self.min_separation_rad
     }
     /// The (tip, tilt) controller tables, residuals split over the disturbance components.
     #[getter]
@@ -276,6 +353,8 @@ impl PyPreparedSystem {
     /// Best asterism per field (CSR offsets over the stars): budget columns plus best_stars
     /// (n_fields × 4, −1 pads), n_ngs, n_stars (after keep-out merging), n_usable. Fields are
     /// searched in chunks with the GIL released (Ctrl-C is seen between chunks).
+    /// `min_separation_rad`: no two stars of an asterism closer (default: the system's).
+    #[pyo3(signature = (stars, offsets, science, keepout_rad, max_stars, max_ngs, min_separation_rad=None))]
     #[allow(clippy::too_many_arguments)]
     fn search_fields<'py>(
         &self,
@@ -286,6 +365,7 @@ impl PyPreparedSystem {
         keepout_rad: f64,
         max_stars: Bound<'py, PyAny>,
         max_ngs: Bound<'py, PyAny>,
+        min_separation_rad: Option<f64>,
     ) -> Result<Bound<'py, PyDict>> {
         let st = stars_from(&stars)?;
         let off = self::offsets(offsets.as_slice()?, st.len(), "the number of stars")?;
@@ -293,7 +373,9 @@ impl PyPreparedSystem {
             keepout: keepout_rad,
             max_stars: count("max_stars", &max_stars, MAX_ELEMENTS)?,
             max_ngs: count("max_ngs", &max_ngs, MAX_ELEMENTS)?,
+            min_separation: min_separation_rad.unwrap_or(self.min_separation_rad),
         };
+        cfg.check()?;
         // a chunk of fields reads its own stars; offsets rebased to them (results index the
         // field's own stars, so they do not depend on the chunking)
         let out = chunked(py, off.len() - 1, |r| {

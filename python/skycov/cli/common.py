@@ -1,5 +1,5 @@
 """What the commands share: the one-line error form, the system and profile
-loaders, and CSV tables."""
+loaders (with the shared ``--floor`` option), and CSV tables."""
 
 from __future__ import annotations
 
@@ -36,6 +36,15 @@ def load_profile(args) -> Atmosphere:
     return Atmosphere.from_file(name, **kw)
 
 
+FLOOR_HELP = ("residual floor: 'default' (HARMONI: ELT 8 m/s wind shake + TIPTOP's 2.53 mas FWHM telescope "
+              "jitter) or 'none' (wind shake only: the numbers before issue #13); default: the system's own")
+
+
+def add_floor_option(parser) -> None:
+    """``--floor default|none`` (coverage, jitter-map, controllers): :meth:`skycov.System.with_floor`."""
+    parser.add_argument("--floor", choices=("default", "none"), default=None, help=FLOOR_HELP)
+
+
 def load_system(args):
     from ..system import System
 
@@ -50,6 +59,8 @@ def load_system(args):
         import dataclasses
 
         system = system.with_(loop=dataclasses.replace(system.loop, windshake_rms_mas=args.windshake_rms))
+    if getattr(args, "floor", None) is not None:
+        system = system.with_floor(args.floor)
     return system
 
 

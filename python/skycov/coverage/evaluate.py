@@ -9,7 +9,7 @@ from ..system.physics import star_arrays
 from ..units import RAD_TO_ARCSEC, one_axis_rms
 
 TERMS = (("var_tomography", "tomography"), ("var_noise", "noise"), ("var_temporal", "temporal"),
-         ("var_windshake", "windshake"), ("var_vibration", "vibration"))
+         ("var_windshake", "windshake"), ("var_vibration", "vibration"), ("var_telescope_jitter", "telescope_jitter"))
 
 FIELDS_SCHEMA = pa.schema([
     ("field_id", pa.uint64()), ("n_stars", pa.uint32()), ("n_usable", pa.uint32()), ("best_n_ngs", pa.uint32()),

@@ -56,13 +56,19 @@ MAX_FIELDS = 10**12
 
 
 def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: float | None = None, out_dir=None,
-              catalogue=None, *, pointings=None, radius_arcsec: float | None = None, inner_radius_arcsec: float = 0.0,
-              mag_limit: float | None = None, keepout_arcsec: float = 2.0, max_stars: int = 8, max_ngs: int = 3,
+              catalogue=None, *, pointings=None, radius_arcsec: float | None = None,
+              inner_radius_arcsec: float | None = None, mag_limit: float | None = None, keepout_arcsec: float = 2.0,
+              max_stars: int = 8, max_ngs: int | None = None,
               chunk_size: int = 20_000, stratify: int | None = None, details: bool = False) -> dict:
     """The run's configuration from the arguments of :func:`run_coverage`, every argument checked
     by name — cheap: no preparation of the system, so callers (the CLI) check a run before the
     seconds-long preparation. Arguments a run would ignore are refused."""
     has_pos = catalogue is not None and catalogue.has_positions
+    # the hardware limits' defaults come from the system's [pickoff] (docs/system.md "Hardware limits")
+    if inner_radius_arcsec is None:
+        inner_radius_arcsec = 0.0 if has_pos else system.pickoff.field_inner_radius_arcsec
+    if max_ngs is None:
+        max_ngs = system.pickoff.max_ngs
     if catalogue is not None:
         if latitude_deg is not None:
             raise bad("latitude_deg", latitude_deg, "not with a catalogue (its stars are used, not the star counts)")
@@ -98,6 +104,8 @@ def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: floa
     keepout = number("keepout_arcsec", keepout_arcsec, lo=0.0, hi=MAX_KEEPOUT_ARCSEC, unit="arcsec")
     max_stars = whole("max_stars", max_stars, lo=1, hi=16)
     max_ngs = whole("max_ngs", max_ngs, lo=1, hi=4)
+    if max_ngs > system.pickoff.max_ngs:
+        raise bad("max_ngs", max_ngs, f"at most the system's pick-off arms, pickoff.max_ngs = {system.pickoff.max_ngs}")
     chunk_size = whole("chunk_size", chunk_size, lo=1, hi=MAX_CHUNK)
     mag_limit = number("mag_limit", mag_limit, hi=starfield.COMPLETE_H,
                        unit=f"(H: the star-count tables are complete to H = {starfield.COMPLETE_H:g})")
@@ -124,8 +132,8 @@ def configure(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: floa
 
 def run_coverage(system, n_fields: int = 100_000, seed: int = 0, latitude_deg: float | None = None, out_dir=None,
                  catalogue=None, client=None, *, pointings=None, radius_arcsec: float | None = None,
-                 inner_radius_arcsec: float = 0.0, mag_limit: float | None = None, keepout_arcsec: float = 2.0,
-                 max_stars: int = 8, max_ngs: int = 3, chunk_size: int = 20_000, stratify: int | None = None,
+                 inner_radius_arcsec: float | None = None, mag_limit: float | None = None, keepout_arcsec: float = 2.0,
+                 max_stars: int = 8, max_ngs: int | None = None, chunk_size: int = 20_000, stratify: int | None = None,
                  details: bool = False, progress: bool = False) -> CoverageResult:
     """Coverage of ``n_fields`` random fields (galactic latitude ``latitude_deg``, default 90;
     field radius ``radius_arcsec``, default the system's technical field; stars to H =

@@ -14,7 +14,7 @@ from .. import photometry, psd
 from .._validate import bad
 from ..units import RAD_TO_ARCSEC, RAD_TO_MAS
 
-__all__ = ["aliasing_variance_rad2", "background_e_per_s", "cog_slope_noise_mas", "disturbance",
+__all__ = ["aliasing_variance_rad2", "background_e_per_s", "cog_slope_noise_mas", "disturbance", "telescope_jitter",
            "integrator_max_gain", "spot_at", "spot_strehl_fwhm", "star_arrays", "star_flux", "table_strehl_fwhm"]
 
 
@@ -143,7 +143,7 @@ def disturbance(system, f_hz):
     vibrations)}."""
     tip, tilt = psd.turbulence_tilt(system.atmosphere, system.telescope, f_hz)
     if system.loop.windshake:
-        wx, wy = psd.windshake_elt(f_hz, rms_mas=system.loop.windshake_rms_mas)
+        wx, wy = psd.windshake_elt(f_hz, rms_mas=system.loop.windshake_rms_mas, file=system.loop.windshake_file)
     else:
         wx = wy = np.zeros_like(f_hz)
     vx, vy = np.zeros_like(f_hz), np.zeros_like(f_hz)
@@ -154,6 +154,17 @@ def disturbance(system, f_hz):
         if v["axis"] in ("y", "both"):
             vy = vy + p
     return {"x": (tip, wx, vx), "y": (tilt, wy, vy)}
+
+
+def telescope_jitter(system, f_hz):
+    """The telescope jitter of the residual floor (docs/system.md "Residual floor"): (residual
+    mas² per axis added after the loop, PSD mas²/Hz at ``f_hz`` through the loop or None,
+    open-loop mas² per axis), from ``loop.telescope_jitter``."""
+    lp = system.loop
+    var = lp.telescope_jitter_var_mas2
+    if lp.telescope_jitter == "white":
+        return (0.0, 0.0), psd.telescope_jitter_white(f_hz, var, lp.telescope_jitter_band_hz), (var, var)
+    return (var, var), None, (var, var)
 
 
 def star_arrays(system, x_arcsec, y_arcsec, flux, mags) -> tuple[np.ndarray, ...]:

@@ -26,6 +26,7 @@ from ..atmosphere import Atmosphere
 from ..telescope import Telescope
 from ..wfs import slope_matrix
 from . import physics, toml_io
+from .pickoff import Pickoff
 from .prepared import Prepared
 from .sections import HighOrderLoopConfig, LoopConfig, LowOrderWFS, NgsSpot, Reconstruction
 
@@ -38,6 +39,8 @@ _WHY_FIELD = "a technical field radius beyond 10′ is no AO guide-star field: m
 #: controllers whose realisation needs a whole number of frames of delay (core: control/controller.rs,
 #: control/loops.rs)
 WHOLE_DELAY_CONTROLLERS = ("lqg_ar2", "lqg_ar1", "cascaded_3")
+#: the residual floors of System.with_floor (docs/system.md "Residual floor")
+FLOORS = ("default", "none")
 
 
 class System:
@@ -49,13 +52,15 @@ class System:
     (:class:`Reconstruction`), ``field_radius_arcsec`` (technical field: stars beyond it are
     refused), ``dm_pitch_m`` (LTAO DM actuator pitch on the pupil: frequencies above 1/(2·pitch)
     are uncorrected and alias into the slopes — the high-flux noise floor), ``name``, ``ho``
-    (:class:`HighOrderLoopConfig`, the high-order LTAO loop; its ``pitch_m`` is ``dm_pitch_m``).
+    (:class:`HighOrderLoopConfig`, the high-order LTAO loop; its ``pitch_m`` is ``dm_pitch_m``),
+    ``pickoff`` (:class:`~skycov.system.pickoff.Pickoff`, the pick-off arms' hardware limits).
     """
 
     def __init__(self, telescope: Telescope | None = None, atmosphere: Atmosphere | None = None,
                  lowfs: LowOrderWFS | None = None, spot: NgsSpot | None = None, loop: LoopConfig | None = None,
                  reconstruction: Reconstruction | None = None, field_radius_arcsec: float = 60.0,
-                 dm_pitch_m: float = 0.5, name: str = "custom", ho: HighOrderLoopConfig | None = None):
+                 dm_pitch_m: float = 0.5, name: str = "custom", ho: HighOrderLoopConfig | None = None,
+                 pickoff: Pickoff | None = None):
         self.telescope = telescope or Telescope.elt()
         self.atmosphere = atmosphere or Atmosphere.eso_median()
         self.lowfs = lowfs or LowOrderWFS()
@@ -72,6 +77,11 @@ class System:
         self.reconstruction.validate()
         self._check_loop()
         self.ho = self._resolve_ho(ho)
+        self.pickoff = pickoff or Pickoff()
+        if not isinstance(self.pickoff, Pickoff):
+            raise bad("pickoff", pickoff, "a Pickoff (the [pickoff] section)")
+        self.pickoff.validate()
+        self.pickoff.check_system(self.field_radius_arcsec, self.lowfs.frame_rates_hz, self.lowfs.snr_min)
         if self.spot.model == "table":
             for b in self.lowfs.sensed_bands:
                 if not any(r["band"] == b for r in self.spot.table):
@@ -134,6 +144,7 @@ class System:
             dm_pitch_m=0.5,
             name="harmoni_ltao",
             ho=HighOrderLoopConfig(),
+            pickoff=Pickoff(),
         )
         kw.update(overrides)
         return cls(**kw)
@@ -143,7 +154,7 @@ class System:
         ``[ho]`` included — and validated again (the :meth:`skycov.Atmosphere.with_` idiom)."""
         kw = dict(telescope=self.telescope, atmosphere=self.atmosphere, lowfs=self.lowfs, spot=self.spot,
                   loop=self.loop, reconstruction=self.reconstruction, field_radius_arcsec=self.field_radius_arcsec,
-                  dm_pitch_m=self.dm_pitch_m, name=self.name, ho=self.ho)
+                  dm_pitch_m=self.dm_pitch_m, name=self.name, ho=self.ho, pickoff=self.pickoff)
         unknown = sorted(set(changes) - set(kw))
         if unknown:
             raise bad(unknown[0], changes[unknown[0]], f"unknown System argument; allowed: {', '.join(kw)}")
@@ -151,6 +162,22 @@ class System:
             kw["ho"] = dataclasses.replace(self.ho, pitch_m=None)  # the one pitch follows dm_pitch_m
         kw.update(changes)
         return System(**kw)
+
+    def with_floor(self, floor: str) -> System:
+        """A copy with the residual floor ``floor`` (docs/system.md "Residual floor"):
+        "default" — the HARMONI values: the bundled 8 m/s ELT wind shake, no vibrations (none
+        public), the telescope jitter of TIPTOP's HARMONI_MCAO (2.53 mas FWHM per axis, added after
+        the loop); "none" — the floor before issue #13: the bundled wind shake only (no telescope
+        jitter, no vibrations), which reproduces the earlier numbers exactly. Other ``[loop]``
+        keys (controller, margins, a wind-shake rescale) are kept."""
+        if floor not in FLOORS:
+            raise bad("floor", floor, "'default' (the HARMONI residual floor) or 'none' (wind shake only)")
+        d = LoopConfig()
+        lp = dataclasses.replace(self.loop, windshake=True, windshake_file=None, vibrations=[],
+                                 telescope_jitter=d.telescope_jitter if floor == "default" else "none",
+                                 telescope_jitter_fwhm_mas=d.telescope_jitter_fwhm_mas,
+                                 telescope_jitter_band_hz=d.telescope_jitter_band_hz)
+        return self.with_(loop=lp)
 
     def to_toml(self, path: str | Path | None = None) -> str:
         """TOML text (written to ``path`` when given) that :meth:`from_toml` reads back."""
@@ -255,8 +282,26 @@ class System:
         if self._prepared is None:
             if self.spot.model == "fourier":
                 self.spot_table()  # the Fourier spot belongs to the preparation
-            self._prepared = Prepared(self)
+            self._prepared = self._with_floor_and_pickoff(Prepared(self))
         return self._prepared
+
+    def _with_floor_and_pickoff(self, prep):
+        """The prepared system with the telescope jitter (``loop.telescope_jitter``) and the
+        pick-off arms' smallest separation (``pickoff.min_separation_arcsec``, the search's
+        default) — left as prepared when there is none."""
+        residual, jitter_psd, open_loop = physics.telescope_jitter(self, prep.f_hz)
+        core = prep.core
+        if jitter_psd is not None or any(open_loop):
+            kw = {}
+            if jitter_psd is not None:
+                mir = self.loop.mirror_model()
+                kw = dict(f_hz=prep.f_hz, psd_x=jitter_psd, psd_y=jitter_psd,
+                          delay_frames=float(self.lowfs.delay_frames), mirrors=None if mir is None else mir._to_core())
+            core = core.with_telescope_jitter(list(residual), list(open_loop), **kw)
+        if self.pickoff.min_separation_arcsec > 0:
+            core = core.with_min_separation(self.pickoff.min_separation_rad)
+        prep.core = core
+        return prep
 
     def __getstate__(self):
         # the Rust preparation is rebuilt where the system is unpickled (Dask workers); the Fourier

@@ -23,6 +23,9 @@ CONTROLLERS = ("lqg_ar2", "lqg_ar1", "integrator", "di_lead", "double_stage", "c
 RECONSTRUCTORS = ("mmse", "glao", "virtual_dm")
 CENTROIDERS = ("cog", "quad_cell")
 SPOT_MODELS = ("ltao", "table", "fourier")
+TELESCOPE_JITTER = ("residual", "white", "none")
+#: a Gaussian's FWHM per σ, 2√(2 ln 2)
+FWHM_PER_SIGMA = 2.0 * float(np.sqrt(2.0 * np.log(2.0)))
 
 
 def band_table(key: str, value, bands) -> dict[str, float]:
@@ -178,7 +181,18 @@ class LoopConfig:
     ("none"), the wind shake (public ELT PSD, optionally rescaled to ``windshake_rms_mas`` on
     its larger axis), damped ``vibrations`` [{axis: "x"|"y"|"both", f0_hz, rms_mas, damping}],
     margins, and the controller tables' noise grid (per-frame variance of the reconstructed
-    tilt, mas²)."""
+    tilt, mas²).
+
+    The residual floor (docs/system.md "Residual floor"): ``windshake_file`` replaces the
+    bundled 8 m/s wind-shake PSD with a CSV in its convention (freq_Hz, psd_tip_nm2_per_Hz,
+    psd_tilt_nm2_per_Hz; Zernike nm² at D = 38.5 m unless a ``# diameter_m = …`` line says
+    otherwise; ``windshake_rms_mas`` rescales it too). ``telescope_jitter``: the unmodelled
+    telescope jitter of TIPTOP's ``jitter_FWHM`` (a Gaussian of FWHM
+    ``telescope_jitter_fwhm_mas`` per axis, σ = FWHM/(2√(2 ln 2))): "residual" adds σ² per axis
+    after the loop (as TIPTOP does), "white" feeds a flat PSD of variance σ² over
+    (0, ``telescope_jitter_band_hz``] through the loop (rejected inside its band, amplified
+    above), "none" leaves it out. HARMONI default: "residual", 2.53 mas (TIPTOP HARMONI_MCAO.ini).
+    """
 
     controller: str = "lqg_ar2"
     handover_gamma: float = 0.5
@@ -191,6 +205,10 @@ class LoopConfig:
     min_phase_margin_deg: float = 30.0
     noise_var_range_mas2: tuple = (1e-4, 1e5)
     n_noise: int = 64
+    windshake_file: str | None = None
+    telescope_jitter: str = "residual"
+    telescope_jitter_fwhm_mas: float = 2.53
+    telescope_jitter_band_hz: float = 100.0
 
     def validate(self, prefix: str = "loop") -> None:
         if self.controller not in CONTROLLERS:
@@ -226,6 +244,26 @@ class LoopConfig:
             raise bad(f"{prefix}.noise_var_range_mas2", self.noise_var_range_mas2, "(low, high) with high > low")
         self.noise_var_range_mas2 = (lo, hi)
         self.n_noise = number(f"{prefix}.n_noise", self.n_noise, lo=2, integer=True)
+        if self.windshake_file is not None:
+            from .. import psd
+
+            self.windshake_file = str(self.windshake_file)
+            psd.read_windshake_file(self.windshake_file, f"{prefix}.windshake_file")  # refused here, by row
+        if self.telescope_jitter not in TELESCOPE_JITTER:
+            raise bad(f"{prefix}.telescope_jitter", self.telescope_jitter,
+                      "'residual' (added after the loop), 'white' (a flat PSD through the loop) or 'none'")
+        self.telescope_jitter_fwhm_mas = number(f"{prefix}.telescope_jitter_fwhm_mas",
+                                                self.telescope_jitter_fwhm_mas, lo=0.0, hi=1000.0, unit="mas")
+        self.telescope_jitter_band_hz = number(f"{prefix}.telescope_jitter_band_hz", self.telescope_jitter_band_hz,
+                                               lo=0.0, lo_open=True, unit="Hz")
+
+    @property
+    def telescope_jitter_var_mas2(self) -> float:
+        """One-axis variance (mas²) of the telescope jitter: σ = FWHM/(2√(2 ln 2)) [TIPTOP's
+        jitter_FWHM is a Gaussian kernel's FWHM per axis]; 0 when ``telescope_jitter`` is "none"."""
+        if self.telescope_jitter == "none":
+            return 0.0
+        return (self.telescope_jitter_fwhm_mas / FWHM_PER_SIGMA) ** 2
 
     def mirror_model(self):
         return None if self.mirrors == "none" else control.EltM4M5(low_pass_hz=self.low_pass_hz)

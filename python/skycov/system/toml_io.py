@@ -3,9 +3,10 @@
 
 Layout: top-level ``name``, ``field_radius_arcsec``, ``dm_pitch_m``; sections ``[telescope]``,
 ``[atmosphere]`` (with ``[atmosphere.layers]``, the layout of :meth:`skycov.Atmosphere.from_toml`),
-``[lowfs]``, ``[spot]``, ``[loop]``, ``[reconstruction]`` and ``[ho]`` holding the fields of
-:class:`~skycov.LowOrderWFS`, :class:`~skycov.NgsSpot`, :class:`~skycov.LoopConfig`,
-:class:`~skycov.Reconstruction` and :class:`~skycov.system.HighOrderLoopConfig`. A missing section
+``[lowfs]``, ``[spot]``, ``[loop]``, ``[reconstruction]``, ``[ho]`` and ``[pickoff]`` holding the
+fields of :class:`~skycov.LowOrderWFS`, :class:`~skycov.NgsSpot`, :class:`~skycov.LoopConfig`,
+:class:`~skycov.Reconstruction`, :class:`~skycov.system.HighOrderLoopConfig` and
+:class:`~skycov.system.pickoff.Pickoff`. A missing section
 takes the defaults of :meth:`skycov.System.harmoni_ltao`. The DM pitch is written twice, as
 ``dm_pitch_m`` and ``ho.pitch_m`` (one pitch: a file giving only one of them uses it for both).
 """
@@ -21,10 +22,11 @@ import tomllib
 from .._validate import bad, number, table
 from ..atmosphere import Atmosphere
 from ..telescope import Telescope
+from .pickoff import Pickoff
 from .sections import HighOrderLoopConfig, LoopConfig, LowOrderWFS, NgsSpot, Reconstruction
 
 SECTIONS = {"lowfs": LowOrderWFS, "spot": NgsSpot, "loop": LoopConfig, "reconstruction": Reconstruction,
-            "ho": HighOrderLoopConfig}
+            "ho": HighOrderLoopConfig, "pickoff": Pickoff}
 TOP_LEVEL = ("name", "field_radius_arcsec", "dm_pitch_m", "telescope", "atmosphere", *SECTIONS)
 TELESCOPE_KEYS = ("diameter_m", "obstruction")
 

@@ -1,0 +1,159 @@
+"""The residual floor as first-class inputs (issue #13): the telescope jitter of TIPTOP's
+jitter_FWHM (after the loop or through it), the wind-shake file, and ``with_floor("none")`` —
+the floor before the issue. Truths: the Gaussian FWHM/σ closed form and TIPTOP's own
+"10 nm tip rms = 0.505 mas FWHM", the loop's ∫|RTF|²·PSD evaluated by skycov.control.Loop, the
+bundled PSD file read back."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+import skycov
+from skycov import psd
+from skycov.control import Loop
+from skycov.system import physics
+from skycov.system.pickoff import Pickoff
+from skycov.system.sections import LoopConfig
+
+BANDS = ("V", "R", "I", "J", "H", "K")
+BRIGHT = [(0.0, 0.0, {b: 10.0 for b in BANDS})]
+MAS_PER_RAD = 180 / math.pi * 3600e3
+
+
+def test_tiptop_jitter_fwhm_is_a_gaussian_fwhm_per_axis():
+    # TIPTOP's parameter files: "10 nm tip rms = 0.505 mas FWHM" (data/elt_harmoni_parameters.csv):
+    # 10 nm rms of Zernike tip is the angle 4a/D = 0.2143 mas at D = 38.5 m (TIPTOP's ELT
+    # diameter), a Gaussian of that σ has FWHM 2√(2 ln 2)σ = 0.5046 mas — the file's 0.505 to
+    # its 3 digits (tolerance 1e-3 mas). So jitter_FWHM is a per-axis Gaussian FWHM and the
+    # one-axis variance of 2.53 mas (HARMONI_MCAO.ini) is (2.53/2.3548)² = 1.1543 mas².
+    sigma = 4 * 10e-9 / 38.5 * MAS_PER_RAD
+    fwhm = 2 * math.sqrt(2 * math.log(2)) * sigma
+    assert abs(fwhm - 0.505) < 1e-3
+    lp = LoopConfig(telescope_jitter_fwhm_mas=fwhm)
+    assert lp.telescope_jitter_var_mas2 == pytest.approx(sigma**2, rel=1e-12)
+    assert LoopConfig().telescope_jitter_var_mas2 == pytest.approx(1.15432, abs=1e-5)
+    assert LoopConfig(telescope_jitter="none").telescope_jitter_var_mas2 == 0.0
+
+
+def test_residual_jitter_adds_after_the_loop_on_a_bright_star(harmoni):
+    # The HARMONI default adds σ² = 1.1543 mas² per axis after the loop: every other term of a
+    # bright on-axis star is the floor-less budget's bit for bit (a constant changes neither the
+    # rate nor the controller), and jitter² grows by σ² exactly (1e-12). Measured: 0.0934 mas
+    # without, 1.0784 mas with the floor (the seed's Fig. 10 bright-star level ≈ 1.2 mas).
+    assert harmoni.loop.telescope_jitter == "residual"
+    var = harmoni.loop.telescope_jitter_var_mas2
+    with_floor = skycov.evaluate_asterism(harmoni, BRIGHT)
+    none = skycov.evaluate_asterism(harmoni.with_floor("none"), BRIGHT)
+    assert none.terms["telescope_jitter"] == 0.0
+    assert with_floor.terms_x["telescope_jitter"] == with_floor.terms_y["telescope_jitter"] == var
+    for k in skycov.asterism.TERMS[:-1]:
+        assert with_floor.terms_x[k] == none.terms_x[k] and with_floor.terms_y[k] == none.terms_y[k], k
+    assert with_floor.frame_rate_hz == none.frame_rate_hz
+    assert with_floor.jitter_mas**2 - none.jitter_mas**2 == pytest.approx(var, rel=1e-12)
+    assert 0.05 < none.jitter_mas < 0.15 and 1.0 < with_floor.jitter_mas < 1.15
+    # an unusable star reports the open-loop variance, the jitter's σ² included
+    faint = skycov.evaluate_asterism(harmoni, [(0.0, 0.0, {b: 30.0 for b in BANDS})])
+    assert not faint.valid and faint.terms["telescope_jitter"] == var
+
+
+def test_white_jitter_is_rejected_by_the_chosen_controller(harmoni):
+    # The "white" form: a flat PSD of variance σ² over (0, 100 Hz] through the loop. Truth: the
+    # chosen controller of each axis as a skycov.control.Loop at the chosen rate with the
+    # system's delay and mirrors, ∫|RTF|²·PSD on the preparation's grid (relative 1e-9: the
+    # same trapezoid, summed by another caller). Its band reaches beyond the loop's, so it is
+    # partly rejected: between 5 % and 100 % of σ² on a bright star.
+    s = harmoni.with_(loop=dataclasses.replace(harmoni.loop, telescope_jitter="white"))
+    r = skycov.evaluate_asterism(s, BRIGHT)
+    prep = s.prepared()
+    var = s.loop.telescope_jitter_var_mas2
+    white = psd.telescope_jitter_white(prep.f_hz, var, 100.0)
+    assert np.trapezoid(white, prep.f_hz) == pytest.approx(var, rel=1e-12)
+    for a in ("x", "y"):
+        lp = Loop(r.controller[a], r.frame_rate_hz, s.lowfs.delay_frames, s.loop.mirror_model())
+        want = lp.residual_variance(prep.f_hz, white)
+        got = getattr(r, f"terms_{a}")["telescope_jitter"]
+        assert got == pytest.approx(want, rel=1e-9)
+        assert 0.05 * var < got < var
+
+
+def test_floor_none_is_the_budget_before_the_floor():
+    # with_floor("none") with the search of before (up to 3 stars, no separation) against the
+    # default floor on 150 galactic-pole fields: the same best asterisms and every term but the
+    # jitter's equal bit for bit (the residual σ² is one constant: the search's argmin cannot
+    # move), var_telescope_jitter 0 without the floor and σ² with it on valid fields.
+    base = skycov.System.harmoni_ltao(pickoff=Pickoff.none())
+    none = skycov.run_coverage(base.with_floor("none"), n_fields=150, seed=3, max_ngs=3).fields
+    floor = skycov.run_coverage(base, n_fields=150, seed=3, max_ngs=3).fields
+    var = base.loop.telescope_jitter_var_mas2
+    assert none["best_star_ids"].to_pylist() == floor["best_star_ids"].to_pylist()
+    for c in ("var_tomography", "var_noise", "var_temporal", "var_windshake", "var_vibration"):
+        assert np.array_equal(none[c].to_numpy(), floor[c].to_numpy()), c
+    assert np.all(none["var_telescope_jitter"].to_numpy() == 0.0)
+    assert np.allclose(floor["var_telescope_jitter"].to_numpy(), var, rtol=1e-15)
+    j0, j1 = none["jitter_mas"].to_numpy(), floor["jitter_mas"].to_numpy()
+    assert np.allclose(j1**2 - j0**2, var, rtol=1e-9)
+
+
+# -- the wind-shake file ---------------------------------------------------------------------------
+
+def _bundled_rows():
+    path = skycov._data.data_path(psd._WINDSHAKE_FILE)
+    lines = [ln for ln in path.read_text().splitlines() if ln and not ln.startswith("#")]
+    return lines[0], lines[1:]
+
+
+def test_windshake_file_in_the_bundled_convention_gives_the_bundled_psd(tmp_path):
+    # The bundled file's rows written back as a user file give the bundled PSD exactly; the
+    # same rows with the PSDs doubled give twice the PSD (the file is read, not the bundle).
+    header, rows = _bundled_rows()
+    p = tmp_path / "ws.csv"
+    p.write_text("# copy of the bundled 8 m/s file\n" + header + "\n" + "\n".join(rows) + "\n")
+    f = np.geomspace(0.1, 400.0, 300)
+    want = psd.windshake_elt(f)
+    got = psd.windshake_elt(f, file=p)
+    assert np.array_equal(want[0], got[0]) and np.array_equal(want[1], got[1])
+    doubled = [",".join([r.split(",")[0]] + [repr(2 * float(v)) for v in r.split(",")[1:]]) for r in rows]
+    p2 = tmp_path / "ws2.csv"
+    p2.write_text(header + "\n" + "\n".join(doubled) + "\n")
+    s = skycov.System.harmoni_ltao(loop=LoopConfig(windshake_file=str(p2)))
+    d = physics.disturbance(s, f)
+    assert np.allclose(d["y"][1], 2 * want[1], rtol=1e-12) and np.allclose(d["x"][1], 2 * want[0], rtol=1e-12)
+
+
+@pytest.mark.parametrize("text, msg", [
+    ("freq_Hz,tip,tilt\n1,2,3\n2,3,4\n", r"line 1: header 'freq_Hz,tip,tilt'; expected freq_Hz,psd_tip_nm2_per_Hz"),
+    ("freq_Hz,psd_tip_nm2_per_Hz,psd_tilt_nm2_per_Hz\n1,2,3\n2,-3,4\n", r"line 3: negative PSD '2,-3,4'"),
+    ("freq_Hz,psd_tip_nm2_per_Hz,psd_tilt_nm2_per_Hz\n1,2,3\n1,3,4\n", r"line 3: frequency 1 Hz; frequencies must be"),
+    ("# a comment\nfreq_Hz,psd_tip_nm2_per_Hz,psd_tilt_nm2_per_Hz\n1,2,3\n2,x,4\n", r"line 4: '2,x,4' is not three"),
+    ("freq_Hz,psd_tip_nm2_per_Hz,psd_tilt_nm2_per_Hz\n1,2,3\n", r"needs a header and at least two rows"),
+    ("freq_Hz,psd_tip_nm2_per_Hz,psd_tilt_nm2_per_Hz\n0,2,3\n1,2,3\n", r"line 2: frequency 0 Hz"),
+])
+def test_bad_windshake_files_name_the_file_and_the_line(tmp_path, text, msg):
+    p = tmp_path / "bad.csv"
+    p.write_text(text)
+    with pytest.raises(ValueError, match=r"invalid loop.windshake_file = '.*bad.csv': " + msg):
+        skycov.System.harmoni_ltao(loop=LoopConfig(windshake_file=str(p)))
+
+
+def test_bad_floor_inputs_are_named(tmp_path):
+    with pytest.raises(ValueError, match=r"invalid loop.windshake_file = '.*nope.csv': no such file"):
+        LoopConfig(windshake_file=str(tmp_path / "nope.csv")).validate()
+    with pytest.raises(ValueError, match=r"invalid loop.telescope_jitter = 'gauss': 'residual'"):
+        LoopConfig(telescope_jitter="gauss").validate()
+    with pytest.raises(ValueError, match=r"invalid loop.telescope_jitter_fwhm_mas = -1"):
+        LoopConfig(telescope_jitter_fwhm_mas=-1).validate()
+    with pytest.raises(ValueError, match=r"invalid loop.telescope_jitter_band_hz = 0"):
+        LoopConfig(telescope_jitter_band_hz=0).validate()
+    with pytest.raises(ValueError, match=r"invalid floor = 'low': 'default'"):
+        skycov.System.harmoni_ltao().with_floor("low")
+
+
+def test_floor_keys_round_trip_through_toml(tmp_path):
+    s = skycov.System.harmoni_ltao().with_floor("none")
+    p = tmp_path / "s.toml"
+    s.to_toml(p)
+    back = skycov.System.from_toml(p)
+    assert back.loop == s.loop and back.loop.telescope_jitter == "none"
+    assert skycov.System.harmoni_ltao().with_floor("none").with_floor("default").loop == LoopConfig()

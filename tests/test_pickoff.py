@@ -1,0 +1,115 @@
+"""The pick-off arms' hardware limits ([pickoff]): the core search honours max_ngs and the
+smallest separation (checked against an exhaustive enumeration written here), the coverage run
+takes its defaults from the system, evaluate_asterism refuses what the arms cannot do, and bad
+values are named."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+import skycov
+from skycov.coverage import run
+from skycov.system.pickoff import Pickoff
+from skycov.units import RAD_TO_ARCSEC
+
+BANDS = ("V", "R", "I", "J", "H", "K")
+
+
+def _field(rng, n):
+    """n bright stars (H 13–16, usable at every rate) in the 60'' field, ≥ 2.5'' apart (no
+    keep-out merging at 2''), with a pair ≈ 3–4'' apart (closer than the 5'' arms)."""
+    pts = []
+    while len(pts) < n - 1:
+        r, t = 50 * math.sqrt(rng.uniform()), rng.uniform(0, 2 * math.pi)
+        p = (r * math.cos(t), r * math.sin(t))
+        if all(math.dist(p, q) > 2.5 for q in pts):
+            pts.append(p)
+    a = rng.uniform(0, 2 * math.pi)
+    d = rng.uniform(3.0, 4.0)
+    pts.append((pts[0][0] + d * math.cos(a), pts[0][1] + d * math.sin(a)))
+    mags = rng.uniform(13.0, 16.0, size=n)
+    return [(x, y, {b: float(m) for b in BANDS}) for (x, y), m in zip(pts, mags, strict=True)]
+
+
+def test_search_is_the_exhaustive_minimum_over_the_allowed_asterisms(harmoni):
+    # Independent truth: every asterism of 1 … max_ngs = 2 stars with no pair closer than 5''
+    # enumerated here (itertools), evaluated by the batch kernel; the core search's best jitter
+    # equals the minimum to 1e-12 (relative: the search orders an asterism's stars by flux, the
+    # batch by index — the same solve in another order), on 6 random fields of 5 stars each
+    # with one pair at 3–4''. The pair is refused: the search never picks it.
+    system = harmoni
+    assert (system.pickoff.max_ngs, system.pickoff.min_separation_arcsec) == (2, 5.0)
+    prep = system.prepared()
+    rng = np.random.default_rng(5)
+    for _ in range(6):
+        stars = _field(rng, 5)
+        allowed = [c for k in (1, 2) for c in itertools.combinations(range(5), k)
+                   if all(math.dist(stars[i][:2], stars[j][:2]) >= 5.0 for i, j in itertools.combinations(c, 2))]
+        assert (3, 4) not in allowed and (0, 4) not in allowed
+        t = skycov.evaluate_asterisms(system, stars, allowed)
+        jit = t["jitter_mas"].to_numpy()
+        want = float(np.min(jit))
+        x, y, mags = skycov.asterism.stars_from(stars)
+        arrays = skycov.asterism.kernel_stars(system, x, y, mags)
+        b = prep.core.search_fields(arrays, np.array([0, 5], dtype=np.int64), (0.0, 0.0), 2.0 / RAD_TO_ARCSEC, 8, 2)
+        got = math.sqrt(0.5 * sum(b[f"{k}_{a}"][0] for k in skycov.asterism.TERMS for a in "xy"))
+        assert got == pytest.approx(want, rel=1e-12)
+        chosen = tuple(sorted(int(i) for i in b["best_stars"][0] if i >= 0))
+        assert chosen == allowed[int(np.argmin(jit))]
+        # without the separation the close pair is allowed again (search default overridden)
+        free = prep.core.search_fields(arrays, np.array([0, 5], dtype=np.int64), (0.0, 0.0), 2.0 / RAD_TO_ARCSEC, 8, 2,
+                                       min_separation_rad=0.0)
+        assert free["n_ngs"][0] >= 1
+
+
+def test_evaluate_asterism_refuses_what_the_arms_cannot_do(harmoni):
+    m = {b: 14.0 for b in BANDS}
+    with pytest.raises(ValueError, match=r"3 guide stars; the system's pick-off arms track at most pickoff.max_ngs = 2"):
+        skycov.evaluate_asterism(harmoni, [(0, 0, m), (20, 0, m), (0, 20, m)])
+    with pytest.raises(ValueError, match=r"stars 0 and 1 are 3'' apart; two pick-off arms cannot come closer than "
+                                         r"pickoff.min_separation_arcsec = 5''"):
+        skycov.evaluate_asterism(harmoni, [(0, 0, m), (3, 0, m)])
+    # two stars 5'' apart are allowed (the limit is "closer than")
+    assert skycov.evaluate_asterism(harmoni, [(0, 0, m), (5, 0, m)]).valid
+
+
+def test_coverage_defaults_come_from_the_system():
+    # configure() is cheap (no preparation): the defaults of max_ngs and the annulus's inner
+    # radius are the system's [pickoff]; asking for more stars than the arms is refused
+    s = skycov.System.harmoni_ltao(pickoff=Pickoff(max_ngs=2, field_inner_radius_arcsec=10.0))
+    cfg = run.configure(s, n_fields=10)
+    assert (cfg["max_ngs"], cfg["inner_radius_arcsec"]) == (2, 10.0)
+    with pytest.raises(ValueError, match=r"invalid max_ngs = 3: at most the system's pick-off arms, pickoff.max_ngs = 2"):
+        run.configure(s, n_fields=10, max_ngs=3)
+    free = skycov.System.harmoni_ltao(pickoff=Pickoff.none())
+    assert run.configure(free, n_fields=10)["max_ngs"] == 4
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"max_ngs": 0}, r"invalid pickoff.max_ngs = 0: the number of pick-off arms, 1 to 4"),
+    ({"max_ngs": 5}, r"invalid pickoff.max_ngs = 5"),
+    ({"min_separation_arcsec": -1.0}, r"invalid pickoff.min_separation_arcsec = -1"),
+    ({"field_inner_radius_arcsec": 60.0}, r"invalid pickoff.field_inner_radius_arcsec = 60.0: below the technical "
+                                          r"field's radius field_radius_arcsec = 60 arcsec"),
+    ({"field_inner_radius_arcsec": -2.0}, r"invalid pickoff.field_inner_radius_arcsec = -2"),
+    ({"snr_threshold_per_rate": {"500": 3.0}}, r"invalid pickoff.snr_threshold_per_rate .*50 Hz is missing"),
+    ({"snr_threshold_per_rate": {"abc": 3.0}}, r"invalid pickoff.snr_threshold_per_rate = 'abc'"),
+])
+def test_bad_pickoff_values_are_named(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        skycov.System.harmoni_ltao(pickoff=Pickoff(**kw))
+
+
+def test_pickoff_round_trips_through_toml(tmp_path):
+    s = skycov.System.harmoni_ltao(pickoff=Pickoff(max_ngs=1, field_inner_radius_arcsec=5.0,
+                                                   min_separation_arcsec=8.0))
+    p = tmp_path / "s.toml"
+    s.to_toml(p)
+    assert "[pickoff]" in p.read_text()
+    back = skycov.System.from_toml(p)
+    assert back.pickoff == s.pickoff
+    p.write_text(p.read_text().replace("max_ngs = 1", "max_ngs = 0"))
+    with pytest.raises(ValueError, match=r"invalid pickoff.max_ngs = 0"):
+        skycov.System.from_toml(p)
