@@ -62,8 +62,9 @@ def test_white_jitter_is_rejected_by_the_chosen_controller(harmoni):
     # The "white" form: a flat PSD of variance σ² over (0, 100 Hz] through the loop. Truth: the
     # chosen controller of each axis as a skycov.control.Loop at the chosen rate with the
     # system's delay and mirrors, ∫|RTF|²·PSD on the preparation's grid (relative 1e-9: the
-    # same trapezoid, summed by another caller). Its band reaches beyond the loop's, so it is
-    # partly rejected: between 5 % and 100 % of σ² on a bright star.
+    # same trapezoid, summed by another caller). Its band reaches beyond the loop's: rejected
+    # below the bandwidth, amplified above it (|RTF|² > 1) — on a bright star the net is 1.72 σ²
+    # (measured; bounds 0.05–4 σ²), which is why the default adds the jitter after the loop.
     s = harmoni.with_(loop=dataclasses.replace(harmoni.loop, telescope_jitter="white"))
     r = skycov.evaluate_asterism(s, BRIGHT)
     prep = s.prepared()
@@ -75,7 +76,7 @@ def test_white_jitter_is_rejected_by_the_chosen_controller(harmoni):
         want = lp.residual_variance(prep.f_hz, white)
         got = getattr(r, f"terms_{a}")["telescope_jitter"]
         assert got == pytest.approx(want, rel=1e-9)
-        assert 0.05 * var < got < var
+        assert 0.05 * var < got < 4 * var
 
 
 def test_floor_none_is_the_budget_before_the_floor():

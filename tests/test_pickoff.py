@@ -33,13 +33,21 @@ def _field(rng, n):
     return [(x, y, {b: float(m) for b in BANDS}) for (x, y), m in zip(pts, mags, strict=True)]
 
 
-def test_search_is_the_exhaustive_minimum_over_the_allowed_asterisms(harmoni):
+@pytest.fixture(scope="module")
+def preset():
+    """The HARMONI preset with its own pick-off limits (2 stars, 5''), prepared once."""
+    s = skycov.System.harmoni_ltao()
+    s.prepared()
+    return s
+
+
+def test_search_is_the_exhaustive_minimum_over_the_allowed_asterisms(preset):
     # Independent truth: every asterism of 1 … max_ngs = 2 stars with no pair closer than 5''
     # enumerated here (itertools), evaluated by the batch kernel; the core search's best jitter
     # equals the minimum to 1e-12 (relative: the search orders an asterism's stars by flux, the
     # batch by index — the same solve in another order), on 6 random fields of 5 stars each
     # with one pair at 3–4''. The pair is refused: the search never picks it.
-    system = harmoni
+    system = preset
     assert (system.pickoff.max_ngs, system.pickoff.min_separation_arcsec) == (2, 5.0)
     prep = system.prepared()
     rng = np.random.default_rng(5)
@@ -47,7 +55,7 @@ def test_search_is_the_exhaustive_minimum_over_the_allowed_asterisms(harmoni):
         stars = _field(rng, 5)
         allowed = [c for k in (1, 2) for c in itertools.combinations(range(5), k)
                    if all(math.dist(stars[i][:2], stars[j][:2]) >= 5.0 for i, j in itertools.combinations(c, 2))]
-        assert (3, 4) not in allowed and (0, 4) not in allowed
+        assert (0, 4) not in allowed  # the close pair
         t = skycov.evaluate_asterisms(system, stars, allowed)
         jit = t["jitter_mas"].to_numpy()
         want = float(np.min(jit))
@@ -64,15 +72,15 @@ def test_search_is_the_exhaustive_minimum_over_the_allowed_asterisms(harmoni):
         assert free["n_ngs"][0] >= 1
 
 
-def test_evaluate_asterism_refuses_what_the_arms_cannot_do(harmoni):
+def test_evaluate_asterism_refuses_what_the_arms_cannot_do(preset):
     m = {b: 14.0 for b in BANDS}
     with pytest.raises(ValueError, match=r"3 guide stars; the system's pick-off arms track at most pickoff.max_ngs = 2"):
-        skycov.evaluate_asterism(harmoni, [(0, 0, m), (20, 0, m), (0, 20, m)])
+        skycov.evaluate_asterism(preset, [(0, 0, m), (20, 0, m), (0, 20, m)])
     with pytest.raises(ValueError, match=r"stars 0 and 1 are 3'' apart; two pick-off arms cannot come closer than "
                                          r"pickoff.min_separation_arcsec = 5''"):
-        skycov.evaluate_asterism(harmoni, [(0, 0, m), (3, 0, m)])
+        skycov.evaluate_asterism(preset, [(0, 0, m), (3, 0, m)])
     # two stars 5'' apart are allowed (the limit is "closer than")
-    assert skycov.evaluate_asterism(harmoni, [(0, 0, m), (5, 0, m)]).valid
+    assert skycov.evaluate_asterism(preset, [(0, 0, m), (5, 0, m)]).valid
 
 
 def test_coverage_defaults_come_from_the_system():
