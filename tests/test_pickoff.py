@@ -74,7 +74,8 @@ def test_search_is_the_exhaustive_minimum_over_the_allowed_asterisms(preset):
 
 def test_evaluate_asterism_refuses_what_the_arms_cannot_do(preset):
     m = {b: 14.0 for b in BANDS}
-    with pytest.raises(ValueError, match=r"3 guide stars; the system's pick-off arms track at most pickoff.max_ngs = 2"):
+    with pytest.raises(ValueError, match=r"3 guide stars; the system's pick-off arms track at most "
+                                         r"pickoff.max_ngs = 2"):
         skycov.evaluate_asterism(preset, [(0, 0, m), (20, 0, m), (0, 20, m)])
     with pytest.raises(ValueError, match=r"stars 0 and 1 are 3'' apart; two pick-off arms cannot come closer than "
                                          r"pickoff.min_separation_arcsec = 5''"):
@@ -89,7 +90,8 @@ def test_coverage_defaults_come_from_the_system():
     s = skycov.System.harmoni_ltao(pickoff=Pickoff(max_ngs=2, field_inner_radius_arcsec=10.0))
     cfg = run.configure(s, n_fields=10)
     assert (cfg["max_ngs"], cfg["inner_radius_arcsec"]) == (2, 10.0)
-    with pytest.raises(ValueError, match=r"invalid max_ngs = 3: at most the system's pick-off arms, pickoff.max_ngs = 2"):
+    with pytest.raises(ValueError, match=r"invalid max_ngs = 3: at most the system's pick-off arms, "
+                                         r"pickoff.max_ngs = 2"):
         run.configure(s, n_fields=10, max_ngs=3)
     free = skycov.System.harmoni_ltao(pickoff=Pickoff.none())
     assert run.configure(free, n_fields=10)["max_ngs"] == 4
