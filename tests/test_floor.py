@@ -158,3 +158,21 @@ def test_floor_keys_round_trip_through_toml(tmp_path):
     back = skycov.System.from_toml(p)
     assert back.loop == s.loop and back.loop.telescope_jitter == "none"
     assert skycov.System.harmoni_ltao().with_floor("none").with_floor("default").loop == LoopConfig()
+
+
+def test_the_shared_floor_option_of_the_commands():
+    # cli/common.py: --floor default|none parsed by argparse, applied by load_system after a
+    # wind-shake rescale (which with_floor keeps)
+    import argparse
+
+    from skycov.cli import common
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--system", default="harmoni")
+    p.add_argument("--windshake-rms", type=float, default=None)
+    common.add_floor_option(p)
+    s = common.load_system(p.parse_args(["--floor", "none", "--windshake-rms", "270"]))
+    assert s.loop.telescope_jitter == "none" and s.loop.windshake_rms_mas == 270.0
+    assert common.load_system(p.parse_args([])).loop.telescope_jitter == "residual"
+    with pytest.raises(SystemExit):
+        p.parse_args(["--floor", "some"])
