@@ -82,6 +82,10 @@ def test_evaluate_asterism_refuses_what_the_arms_cannot_do(preset):
         skycov.evaluate_asterism(preset, [(0, 0, m), (3, 0, m)])
     # two stars 5'' apart are allowed (the limit is "closer than")
     assert skycov.evaluate_asterism(preset, [(0, 0, m), (5, 0, m)]).valid
+    annulus = skycov.System.harmoni_ltao(pickoff=Pickoff(field_inner_radius_arcsec=10.0))
+    with pytest.raises(ValueError, match=r"invalid stars\[0\] position = \(3, 4\) arcsec: inside the technical field's "
+                                         r"inner radius pickoff.field_inner_radius_arcsec = 10''"):
+        skycov.evaluate_asterism(annulus, [(3, 4, m)])
 
 
 def test_coverage_defaults_come_from_the_system():

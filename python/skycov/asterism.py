@@ -167,13 +167,17 @@ def _check_duplicates(x, y, idx, where="stars"):
 
 
 def _check_pickoff(system, x, y) -> None:
-    """The pick-off arms' limits ([pickoff]): at most ``max_ngs`` stars, no two closer than
-    ``min_separation_arcsec`` (docs/system.md "Hardware limits")."""
+    """The pick-off arms' limits ([pickoff]): at most ``max_ngs`` stars, none inside the field's
+    inner radius, no two closer than ``min_separation_arcsec`` (docs/system.md "Hardware limits")."""
     p = system.pickoff
     if x.size > p.max_ngs:
         raise ValueError(f"invalid stars: {x.size} guide stars; the system's pick-off arms track at most "
                          f"pickoff.max_ngs = {p.max_ngs}")
+    inner = p.field_inner_radius_arcsec
     for i in range(x.size):
+        if math.hypot(x[i], y[i]) < inner:
+            raise ValueError(f"invalid stars[{i}] position = ({x[i]:g}, {y[i]:g}) arcsec: inside the technical "
+                             f"field's inner radius pickoff.field_inner_radius_arcsec = {inner:g}''")
         for j in range(i + 1, x.size):
             d = math.hypot(x[i] - x[j], y[i] - y[j])
             if d < p.min_separation_arcsec:
@@ -196,12 +200,14 @@ def evaluate_asterism(system, stars, science=(0.0, 0.0)):
     """Closed-loop jitter of one asterism seen from ``science`` (arcsec; a list of directions
     gives a list of results). ``stars``: a list of (x_arcsec, y_arcsec, {band: magnitude}), or
     a pyarrow/astropy table with x_arcsec, y_arcsec, mag_<band>. Stars with a NaN magnitude in
-    a sensed band, outside the technical field or at the same position raise ValueError; stars
-    below the SNR threshold are reported unusable and left out."""
-    prep = system.prepared()
+    a sensed band, outside the technical field or at the same position raise ValueError, and so
+    does an asterism the pick-off arms cannot make ([pickoff]: more than ``max_ngs`` stars, a star
+    inside the inner radius, two closer than ``min_separation_arcsec``); stars below the SNR
+    threshold are reported unusable and left out."""
     x, y, mags = stars_from(stars)
     _check_duplicates(x, y, np.arange(x.size))
-    _check_pickoff(system, x, y)
+    _check_pickoff(system, x, y)  # before the preparation: refused in no time
+    prep = system.prepared()
     arrays = kernel_stars(system, x, y, mags)
     sci = np.asarray(science, dtype=float) if not isinstance(science, str) else None
     if sci is not None and sci.ndim == 2:
