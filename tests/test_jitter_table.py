@@ -1,0 +1,111 @@
+"""The jitter table (skycov.jitter_table): its rows against evaluate_asterism for the same stars,
+its Strehl/EE loss against psf.LongExposure with the jitter directly, the physics of the trends."""
+
+import numpy as np
+import pytest
+
+import skycov
+from skycov import fourier, photometry, psf
+from skycov import jitter_table as jt
+
+MAGS = (12.0, 15.0, 17.0, 18.5)
+DIST = (0.0, 20.0, 45.0)
+
+
+@pytest.fixture(scope="module")
+def system():
+    return skycov.System.harmoni_ltao()
+
+
+@pytest.fixture(scope="module")
+def rows(system):
+    return jt.condition_rows(system, MAGS, DIST, ("H", "K"), 20.0)
+
+
+def _row(rows, n, m, d):
+    (r,) = [r for r in rows if r["n_stars"] == n and r["mag_H"] == m and r["distance_arcsec"] == d]
+    return r
+
+
+def _star(m, x):
+    col = skycov.starfield.StarCountModel(90.0).colours(np.array([m]), np.array([0.5]))
+    return (x, 0.0, {"H": m, "J": m + float(col["J-H"][0]), "K": m - float(col["H-K"][0])})
+
+
+def test_one_star_rows_equal_evaluate_asterism(system, rows):
+    # the table is the batch kernel; evaluate_asterism is the one-asterism path of the same
+    # kernel: the same star gives the same jitter per axis to 1e-12 (relative)
+    for m in MAGS:
+        for d in DIST:
+            ref = skycov.evaluate_asterism(system, [_star(m, d)])
+            r = _row(rows, 1, m, d)
+            assert r["valid"] == ref.valid
+            if ref.valid:
+                assert r["jitter_mas"] == pytest.approx(ref.jitter_mas, rel=1e-12)
+                assert r["jitter_x_mas"] == pytest.approx(ref.jitter_x_mas, rel=1e-12)
+                assert r["jitter_y_mas"] == pytest.approx(ref.jitter_y_mas, rel=1e-12)
+                assert r["frame_rate_hz"] == ref.frame_rate_hz
+
+
+def test_two_star_rows_are_the_symmetric_pair(system, rows):
+    # geometry: two stars of equal magnitude at (+d, 0) and (−d, 0); no 2-star row at d = 0
+    assert not [r for r in rows if r["n_stars"] == 2 and r["distance_arcsec"] == 0.0]
+    ref = skycov.evaluate_asterism(system, [_star(15.0, 45.0), _star(15.0, -45.0)])
+    assert _row(rows, 2, 15.0, 45.0)["jitter_mas"] == pytest.approx(ref.jitter_mas, rel=1e-12)
+
+
+def test_strehl_and_ee_loss_against_long_exposure(system, rows):
+    # The science loss is the on-axis long exposure of the [ho] residual with the row's jitter
+    # ellipse: psf.LongExposure(..., jitter_mas=(σx, σy)) directly, Strehl and 20 mas ensquared
+    # energy to 1e-9 (relative: jitter_grid and the direct OTF are the same products in another order)
+    p = fourier.residual_psd(system.high_order_loop(), system.atmosphere, system.telescope, (0.0, 0.0),
+                             **system.psd_grid())
+    for band in ("H", "K"):
+        lam = photometry.band_wavelength_m(band)
+        e0 = psf.LongExposure(p.total, p.dk, lam, system.telescope)
+        for m, d in ((12.0, 0.0), (17.0, 20.0), (15.0, 45.0)):
+            r = _row(rows, 1, m, d)
+            e = psf.LongExposure(p.total, p.dk, lam, system.telescope,
+                                 jitter_mas=(r["jitter_x_mas"], r["jitter_y_mas"]))
+            assert r[f"strehl_{band}"] == pytest.approx(e.strehl, rel=1e-9)
+            assert r[f"ee_{band}"] == pytest.approx(e.encircled_energy(20.0, shape="square"), rel=1e-9)
+            assert r[f"strehl_loss_{band}"] == pytest.approx(1 - e.strehl / e0.strehl, rel=1e-9, abs=1e-12)
+
+
+def test_trends(rows):
+    # Physics: at a fixed distance the jitter does not fall with a fainter star (less flux, more
+    # noise: the search may only change rate); at a fixed magnitude a single star farther off axis
+    # has more tilt anisoplanatism (and a worse spot): non-decreasing. The Strehl loss grows with
+    # the jitter, and the K loss is below the H loss (λ larger: the jitter is a smaller part of λ/D).
+    for d in DIST:
+        j = [_row(rows, 1, m, d)["jitter_mas"] for m in MAGS]
+        j = [x for x in j if np.isfinite(x)]
+        assert all(b >= a for a, b in zip(j, j[1:], strict=False))
+    for m in MAGS:
+        j = [_row(rows, 1, m, d)["jitter_mas"] for d in DIST]
+        j = [x for x in j if np.isfinite(x)]
+        assert all(b >= a for a, b in zip(j, j[1:], strict=False))
+    r = _row(rows, 1, 17.0, 20.0)
+    assert 0.0 < r["strehl_loss_K"] < r["strehl_loss_H"] < 1.0
+
+
+def test_pinned_rows(rows):
+    # Pinned from this run (HARMONI preset of main at d40c6ce, median profile, zenith): the bright
+    # on-axis star and a 17th-magnitude star at 20'', ±1 % (relative: model numerics only)
+    assert _row(rows, 1, 12.0, 0.0)["jitter_mas"] == pytest.approx(PINNED_BRIGHT, rel=0.01)
+    assert _row(rows, 1, 17.0, 20.0)["jitter_mas"] == pytest.approx(PINNED_17_20, rel=0.01)
+
+
+PINNED_BRIGHT = 0.103412
+PINNED_17_20 = 1.018054
+
+
+def test_bad_inputs(system):
+    with pytest.raises(ValueError, match=r"invalid distances\[0\] = 70.0: must be ≤ 60.0 arcsec"):
+        jt.build(system, distances=(70.0,))
+    with pytest.raises(ValueError, match=r"invalid bands\[0\] = 'Z': one of J, H, K"):
+        jt.build(system, bands=("Z",))
+    with pytest.raises(ValueError, match=r"invalid profiles = 'eso-q9'"):
+        jt.build(system, profiles=("eso-q9",))
+    with pytest.raises(ValueError, match=r"invalid zeniths\[0\] = 95.0"):
+        jt.build(system, zeniths=(95.0,))
