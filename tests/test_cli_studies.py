@@ -24,7 +24,7 @@ def test_sweep_end_to_end(tmp_path, capsys):
     assert "1 profiles x 1 zenith angles x 1 latitudes = 1 cells" in text
     meta = _meta(out / "sweep.parquet")
     assert skycov.System.from_dict(tomllib.loads(meta[b"system_toml"].decode())).name == "harmoni_ltao"
-    assert b"sweep" in meta[b"command"]
+    assert meta[b"command"].startswith(b"skycov sweep --profiles eso-median --zenith 0 --latitudes 90")
     # the cell is the coverage run of the preset at the same seed (the median profile at zenith
     # with L0 = 25 m is the preset itself): the same coverage, exactly
     t = pq.read_table(out / "sweep.parquet")
@@ -61,12 +61,14 @@ def test_jitter_table_end_to_end(tmp_path, capsys):
     t = pq.read_table(out / "jitter_table.parquet")
     # 2 magnitudes × (1 star at 0 and 30'', 2 stars at ±30'') = 6 rows
     assert t.num_rows == 6
-    # the on-axis 1-star row is evaluate_asterism of the same star (median colours) to 1e-12
-    r = [x for x in t.to_pylist() if x["n_stars"] == 1 and x["distance_arcsec"] == 0.0 and x["mag_H"] == 14.0][0]
-    col = skycov.starfield.StarCountModel(90.0).colours([14.0], [0.5])
-    ref = skycov.evaluate_asterism(skycov.System.harmoni_ltao(), [(0.0, 0.0, {"H": 14.0, "J": 14.0 + col["J-H"][0],
-                                                                              "K": 14.0 - col["H-K"][0]})])
-    assert r["jitter_mas"] == pytest.approx(ref.jitter_mas, rel=1e-12)
+    # physics: two stars at (±30'', 0) average the tilt anisoplanatism of the on-axis science
+    # direction to first order (the symmetric pair's mean tilt), so their jitter is below one
+    # star's at 30'' of the same magnitude (seed §4.3; evaluate_asterism equality: test_jitter_table)
+    rows = t.to_pylist()
+    for m in (14.0, 16.0):
+        one, two = ([r["jitter_mas"] for r in rows if r["mag_H"] == m and r["distance_arcsec"] == 30.0
+                     and r["n_stars"] == n] for n in (1, 2))
+        assert two[0] < one[0]
     assert b"system_toml" in _meta(out / "jitter_table.parquet")
     assert (out / "jitter_table.png").exists() and (out / "jitter_table.csv").exists()
 

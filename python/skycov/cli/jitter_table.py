@@ -79,7 +79,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     res = jitter_table.build(system, mags=mags, distances=dists, profiles=profiles, zeniths=zeniths, L0_m=args.L0,
                              bands=bands, spaxel_mas=args.spaxel, progress=not args.no_progress,
-                             command=command_line())
+                             command=command_line(args))
     rows = res.table.to_pylist()
     print(f"\n  {len(rows)} rows in {time.perf_counter() - t0:.0f} s (L0 = {res.config['L0_m']:g} m). "
           f"Jitter [mas] of 1 star (2 stars at ±d), {bands[-1]} Strehl loss [%]:")

@@ -62,7 +62,7 @@ def run(args) -> int:
     print(f"  {n_runs} runs of the same {args.fields:,} fields at b = {args.latitude:g} deg (seed {args.seed})")
     t0 = time.perf_counter()
     res = sensitivity.run(system, steps, n_fields=args.fields, seed=args.seed, latitude_deg=args.latitude,
-                          thresholds=ths, progress=not args.no_progress, command=command_line(), only=only, **kw)
+                          thresholds=ths, progress=not args.no_progress, command=command_line(args), only=only, **kw)
     rows = res.table.to_pylist()
     base = rows[0]
     print(f"\n  {n_runs} runs in {time.perf_counter() - t0:.0f} s. Baseline: " + ", ".join(

@@ -6,7 +6,6 @@ from __future__ import annotations
 import argparse
 import os
 import shlex
-import sys
 import time
 
 from .. import __version__
@@ -39,8 +38,16 @@ def name_list(text: str) -> list[str]:
     return [v.strip() for v in text.split(",") if v.strip()]
 
 
-def command_line() -> str:
-    return "skycov " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+def command_line(args) -> str:
+    """The command that reproduces this run, every option spelled out (the parsed options, so it
+    is the same whether skycov ran as a program or through ``skycov.cli.main([...])``)."""
+    parts = ["skycov", args.command]
+    for dest, value in vars(args).items():
+        if dest in ("func", "command") or value is None or value is False:
+            continue
+        opt = "--" + dest.replace("_", "-")
+        parts.append(opt if value is True else f"{opt} {shlex.quote(str(value))}")
+    return " ".join(parts)
 
 
 def add_run_options(v) -> None:
@@ -123,7 +130,7 @@ def run(args) -> int:
     t0 = time.perf_counter()
     res = conditions.sweep(system, profiles=profiles, zeniths=zeniths, latitudes=lats, L0_m=args.L0, thresholds=ths,
                            n_fields=args.fields, seed=args.seed, progress=not args.no_progress,
-                           command=command_line(), **kw)
+                           command=command_line(args), **kw)
     print(f"\n  {n_cells} cells in {time.perf_counter() - t0:.0f} s; L0 = {res.config['L0_m']:g} m; coverage [%] "
           "(95 % Wilson interval), median jitter [mas], usable fraction [%]")
     head = f"  {'profile':<12}{'z':>4}{'b':>4}{'seeing':>8}" + "".join(f"{f'<={t:g} mas':>20}" for t in ths)
