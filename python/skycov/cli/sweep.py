@@ -92,7 +92,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "star fields (their differences are not sampling noise). With --out, writes sweep.parquet (system TOML "
         "and command in the metadata), sweep.csv and sweep.png (coverage vs zenith angle, one line per profile, a "
         "panel per latitude and threshold). Default: ESO median and Q1-Q4 x 0, 30, 45, 60 deg x b = 30, 40, 60, "
-        "90 deg, 20 000 fields per cell (~5 min on 2 cores).",
+        "90 deg, 20 000 fields per cell (≤ 4 min of CPU: a few minutes on a quiet 2-core machine, "
+        "docs/performance.md).",
         epilog="Examples:\n  skycov sweep --out runs/sweep\n"
         "  skycov sweep --profiles eso-median,harmoni-jq1,harmoni-jq4 --zenith 0,30 --latitudes 90\n"
         "  skycov sweep --L0 50 --thresholds 2 --fields 100000   # the seed's outer scale",
