@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import hashlib
 import json
+import threading
+from collections import OrderedDict
 
 import numpy as np
 import pyarrow as pa
@@ -16,7 +18,22 @@ from ..system import science
 from . import dataset, strata
 from .evaluate import detail_table, evaluate_fields, with_science
 
-_SYSTEMS: dict = {}
+#: prepared systems by configuration, most recent last: a process keeps the last few (≈ 25 MB
+#: each) so Dask workers reuse theirs, while a sweep over many conditions does not hold them all
+_SYSTEMS: OrderedDict = OrderedDict()
+_MAX_SYSTEMS = 4
+_SYSTEMS_LOCK = threading.Lock()
+
+
+def _cached_system(key: str, system):
+    with _SYSTEMS_LOCK:
+        if key in _SYSTEMS:
+            _SYSTEMS.move_to_end(key)
+            return _SYSTEMS[key]
+        _SYSTEMS[key] = system
+        while len(_SYSTEMS) > _MAX_SYSTEMS:
+            _SYSTEMS.popitem(last=False)
+        return system
 
 
 def drop_without(system, stars: pa.Table, counts: dict) -> pa.Table:
@@ -61,7 +78,7 @@ def run_chunk(system, cfg: dict, c: int, out_dir: str | None, catalogue=None) ->
     """Fields of chunk c (computed, or read back when its part exists). On a Dask worker the
     system arrives unprepared; one prepared copy per configuration is kept per process."""
     key = hashlib.sha256(cfg["system_toml"].encode()).hexdigest()
-    system = _SYSTEMS.setdefault(key, system)
+    system = _cached_system(key, system)
     first, n = dataset.chunk_rows(cfg, c)
     part = dataset.part_path(out_dir, c) if out_dir else None
     if part is not None:
