@@ -68,10 +68,10 @@ def star_table(mags, distances) -> tuple[pa.Table, list, list]:
 
 
 def science_psfs(system, bands) -> dict:
-    """The on-axis long-exposure PSF (no jitter) of the system's HO residual per band."""
-    p = fourier.residual_psd(system.high_order_loop(), system.atmosphere, system.telescope, (0.0, 0.0),
-                             **system.psd_grid())
-    return {b: psf.LongExposure(p.total, p.dk, photometry.band_wavelength_m(b), system.telescope) for b in bands}
+    """The on-axis long-exposure PSF (no jitter) per band, from the system's science table's PSD
+    (:meth:`skycov.System.science_table`, computed once with the preparation)."""
+    t = system.science_table()
+    return {b: psf.LongExposure(t.psd, t.dk, photometry.band_wavelength_m(b), system.telescope) for b in bands}
 
 
 def science_loss(exposure: psf.LongExposure, jx, jy, spaxel_mas: float) -> dict:
@@ -130,11 +130,12 @@ def condition_rows(system, mags, distances, bands, spaxel_mas: float) -> list[di
 
 
 def build(system=None, *, mags=DEFAULT_MAGS, distances=DEFAULT_DISTANCES, profiles=DEFAULT_PROFILES,
-          zeniths=DEFAULT_ZENITHS, L0_m: float | None = None, bands=("H", "K"), spaxel_mas: float = 20.0,
+          zeniths=DEFAULT_ZENITHS, L0_m: float | None = None, bands=None, spaxel_mas: float | None = None,
           progress: bool = False, command: str = "") -> JitterTableResult:  # noqa: N803
     """The jitter table of ``system`` (default: the HARMONI preset) for every condition
     (profile × zenith, outer scale ``L0_m``, default the system's); with ``profiles=None`` the
-    system's own atmosphere at each zenith angle."""
+    system's own atmosphere at each zenith angle. ``bands`` and ``spaxel_mas`` default to the
+    system's ``[science]`` section (the coverage run's metrics)."""
     from .conditions import check_L0
     from .system import System
 
@@ -150,10 +151,11 @@ def build(system=None, *, mags=DEFAULT_MAGS, distances=DEFAULT_DISTANCES, profil
     if len(set(distances)) != len(distances) or len(set(mags)) != len(mags):
         key = "distances" if len(set(distances)) != len(distances) else "mags"
         raise bad(key, "repeated values", "distinct values")
+    bands = tuple(system.science.bands if bands is None else bands)
     for i, band in enumerate(bands):
         if band not in SCIENCE_BANDS:
             raise bad(f"bands[{i}]", band, f"one of {', '.join(SCIENCE_BANDS)}")
-    spaxel_mas = positive("spaxel_mas", spaxel_mas, unit="mas")
+    spaxel_mas = positive("spaxel_mas", system.science.spaxel_mas if spaxel_mas is None else spaxel_mas, unit="mas")
     zeniths = check_zeniths(zeniths)
     own = profiles is None
     profiles = (system.atmosphere.name,) if own else check_profiles(profiles)

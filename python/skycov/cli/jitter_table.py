@@ -25,7 +25,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "colours of the bundled colour table. With --out, writes jitter_table.parquet (system TOML and command in "
         "the metadata), jitter_table.csv and jitter_table.png (jitter vs magnitude, a line per distance, a "
         "panel per condition). Default: H 10-20 step 0.5, 0-60'' step 10'', ESO Q1, median, Q4 at zenith 0 and "
-        "30 deg, science bands H and K, 20 mas spaxel.",
+        "30 deg, the science bands and spaxel of the system's [science] section (HARMONI: H and K, 10 mas).",
         epilog="Examples:\n  skycov jitter-table --out runs/jitter_table\n"
         "  skycov jitter-table --mags 14:19:1 --distances 0,30,60 --profiles eso-median --zenith 0\n"
         "  skycov jitter-table --bands J,H,K --spaxel 10 --L0 50",
@@ -41,9 +41,10 @@ def add_parser(sub) -> argparse.ArgumentParser:
                    "the system's own atmosphere (default eso-q1,eso-median,eso-q4)")
     v.add_argument("--zenith", default="0,30", metavar="DEG[,DEG...]", help="zenith angles, 0 <= z < 80 (default 0,30)")
     v.add_argument("--L0", type=float, default=None, metavar="M", help="outer scale (default: the system's)")
-    v.add_argument("--bands", default="H,K", metavar="B[,B...]", help="science bands among J, H, K (default H,K)")
-    v.add_argument("--spaxel", type=float, default=20.0, metavar="MAS",
-                   help="side of the square spaxel of the ensquared energy (default 20 mas)")
+    v.add_argument("--bands", default=None, metavar="B[,B...]",
+                   help="science bands among J, H, K (default: the system's science.bands)")
+    v.add_argument("--spaxel", type=float, default=None, metavar="MAS",
+                   help="side of the square spaxel of the ensquared energy (default: the system's science.spaxel_mas)")
     v.add_argument("--out", metavar="DIR", help="write the parquet, CSV and PNG into DIR")
     v.add_argument("--no-progress", action="store_true", help="no progress bar")
     v.set_defaults(func=run)
@@ -61,12 +62,12 @@ def run(args) -> int:
     zeniths = check_zeniths(float_list("--zenith", args.zenith), key="--zenith")
     if args.L0 is not None:
         check_L0(args.L0, key="--L0")
-    bands = name_list(args.bands)
-    for b in bands or [""]:
+    bands = None if args.bands is None else name_list(args.bands)
+    for b in ([""] if bands == [] else bands or []):
         if b not in jitter_table.SCIENCE_BANDS:
             raise ValueError(f"invalid --bands = {args.bands!r}: a comma-separated list of "
                              f"{', '.join(jitter_table.SCIENCE_BANDS)}")
-    if not (args.spaxel > 0 and args.spaxel < 1e4):
+    if args.spaxel is not None and not (args.spaxel > 0 and args.spaxel < 1e4):
         raise ValueError(f"invalid --spaxel = {args.spaxel}: a size in mas, > 0 and < 1e4")
     if args.out:
         directory("--out", args.out)
@@ -81,6 +82,7 @@ def run(args) -> int:
                              bands=bands, spaxel_mas=args.spaxel, progress=not args.no_progress,
                              command=command_line(args))
     rows = res.table.to_pylist()
+    bands = res.config["bands"]
     print(f"\n  {len(rows)} rows in {time.perf_counter() - t0:.0f} s (L0 = {res.config['L0_m']:g} m). "
           f"Jitter [mas] of 1 star (2 stars at ±d), {bands[-1]} Strehl loss [%]:")
     dshow = [d for d in dists if d in (0.0, 30.0, 60.0)] or dists[:3]
