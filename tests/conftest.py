@@ -16,13 +16,18 @@ def elt():
     return skycov.Telescope.elt()
 
 
+def harmoni_kernel_tests():
+    """System.harmoni_ltao() (its residual floor) with the search limits before issue #13."""
+    from skycov.system.pickoff import Pickoff
+
+    return skycov.System.harmoni_ltao(pickoff=Pickoff(max_ngs=3, min_separation_arcsec=0.0))
+
+
 @pytest.fixture(scope="session")
 def harmoni():
     """The HARMONI LTAO preset, prepared once for the whole session (seconds); read-only. Its
     search limits are those before issue #13 (asterisms of up to 3 stars, any separation): the
     kernel tests evaluate 3-star asterisms; tests/test_pickoff.py checks the preset's own."""
-    from skycov.system.pickoff import Pickoff
-
-    s = skycov.System.harmoni_ltao(pickoff=Pickoff(max_ngs=3, min_separation_arcsec=0.0))
+    s = harmoni_kernel_tests()
     s.prepared()
     return s

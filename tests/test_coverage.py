@@ -262,7 +262,9 @@ def test_killed_run_resumes_to_the_uninterrupted_dataset(harmoni, tmp_path):
     import time
 
     code = ("import sys, skycov; from skycov import coverage; "
-            "coverage.run_coverage(skycov.System.harmoni_ltao(), n_fields=40000, seed=2, chunk_size=2000, "
+            "from skycov.system.pickoff import Pickoff; "
+            "coverage.run_coverage(skycov.System.harmoni_ltao(pickoff=Pickoff(max_ngs=3, min_separation_arcsec=0.0)), "
+            "n_fields=40000, seed=2, chunk_size=2000, "
             "out_dir=sys.argv[1], details=True)")
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-c", code, str(out)])

@@ -37,15 +37,23 @@ def test_tiptop_jitter_fwhm_is_a_gaussian_fwhm_per_axis():
     assert LoopConfig(telescope_jitter="none").telescope_jitter_var_mas2 == 0.0
 
 
-def test_residual_jitter_adds_after_the_loop_on_a_bright_star(harmoni):
+@pytest.fixture(scope="module")
+def preset():
+    """The HARMONI preset with its default floor, prepared once."""
+    s = skycov.System.harmoni_ltao()
+    s.prepared()
+    return s
+
+
+def test_residual_jitter_adds_after_the_loop_on_a_bright_star(preset):
     # The HARMONI default adds σ² = 1.1543 mas² per axis after the loop: every other term of a
     # bright on-axis star is the floor-less budget's bit for bit (a constant changes neither the
     # rate nor the controller), and jitter² grows by σ² exactly (1e-12). Measured: 0.0934 mas
     # without, 1.0784 mas with the floor (the seed's Fig. 10 bright-star level ≈ 1.2 mas).
-    assert harmoni.loop.telescope_jitter == "residual"
-    var = harmoni.loop.telescope_jitter_var_mas2
-    with_floor = skycov.evaluate_asterism(harmoni, BRIGHT)
-    none = skycov.evaluate_asterism(harmoni.with_floor("none"), BRIGHT)
+    assert preset.loop.telescope_jitter == "residual"
+    var = preset.loop.telescope_jitter_var_mas2
+    with_floor = skycov.evaluate_asterism(preset, BRIGHT)
+    none = skycov.evaluate_asterism(preset.with_floor("none"), BRIGHT)
     assert none.terms["telescope_jitter"] == 0.0
     assert with_floor.terms_x["telescope_jitter"] == with_floor.terms_y["telescope_jitter"] == var
     for k in skycov.asterism.TERMS[:-1]:
@@ -53,19 +61,21 @@ def test_residual_jitter_adds_after_the_loop_on_a_bright_star(harmoni):
     assert with_floor.frame_rate_hz == none.frame_rate_hz
     assert with_floor.jitter_mas**2 - none.jitter_mas**2 == pytest.approx(var, rel=1e-12)
     assert 0.05 < none.jitter_mas < 0.15 and 1.0 < with_floor.jitter_mas < 1.15
-    # an unusable star reports the open-loop variance, the jitter's σ² included
-    faint = skycov.evaluate_asterism(harmoni, [(0.0, 0.0, {b: 30.0 for b in BANDS})])
-    assert not faint.valid and faint.terms["telescope_jitter"] == var
+    # an unusable star reports the open-loop disturbance as before: the preparation's
+    # [atmosphere, wind shake, vibrations], no telescope jitter (≈ 1 mas against hundreds)
+    faint = skycov.evaluate_asterism(preset, [(0.0, 0.0, {b: 30.0 for b in BANDS})])
+    assert not faint.valid and faint.terms["telescope_jitter"] == 0.0
+    assert faint.jitter_x_mas**2 == pytest.approx(sum(preset.prepared().open_loop[0]), rel=1e-12)
 
 
-def test_white_jitter_is_rejected_by_the_chosen_controller(harmoni):
+def test_white_jitter_is_rejected_by_the_chosen_controller(preset):
     # The "white" form: a flat PSD of variance σ² over (0, 100 Hz] through the loop. Truth: the
     # chosen controller of each axis as a skycov.control.Loop at the chosen rate with the
     # system's delay and mirrors, ∫|RTF|²·PSD on the preparation's grid (relative 1e-9: the
     # same trapezoid, summed by another caller). Its band reaches beyond the loop's: rejected
     # below the bandwidth, amplified above it (|RTF|² > 1) — on a bright star the net is 1.72 σ²
     # (measured; bounds 0.05–4 σ²), which is why the default adds the jitter after the loop.
-    s = harmoni.with_(loop=dataclasses.replace(harmoni.loop, telescope_jitter="white"))
+    s = preset.with_(loop=dataclasses.replace(preset.loop, telescope_jitter="white"))
     r = skycov.evaluate_asterism(s, BRIGHT)
     prep = s.prepared()
     var = s.loop.telescope_jitter_var_mas2

@@ -19,7 +19,8 @@ def wilson_interval(k, n, z: float = 1.959963984540054):
     den = 1 + z * z / n
     c = (p + z * z / (2 * n)) / den
     h = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return c - h, c + h
+    # the interval holds p: at k = 0 (or n) the closed form's rounding would put a bound 1e-19 past it
+    return np.minimum(c - h, p), np.maximum(c + h, p)
 
 
 @dataclass

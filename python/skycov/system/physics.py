@@ -159,12 +159,14 @@ def disturbance(system, f_hz):
 def telescope_jitter(system, f_hz):
     """The telescope jitter of the residual floor (docs/system.md "Residual floor"): (residual
     mas² per axis added after the loop, PSD mas²/Hz at ``f_hz`` through the loop or None,
-    open-loop mas² per axis), from ``loop.telescope_jitter``."""
+    open-loop mas² per axis), from ``loop.telescope_jitter``. An invalid asterism reports the
+    open-loop disturbance of the preparation as before (atmosphere, wind shake, vibrations):
+    its jitter's open-loop share is 0 (≈ 1 mas against hundreds)."""
     lp = system.loop
     var = lp.telescope_jitter_var_mas2
     if lp.telescope_jitter == "white":
-        return (0.0, 0.0), psd.telescope_jitter_white(f_hz, var, lp.telescope_jitter_band_hz), (var, var)
-    return (var, var), None, (var, var)
+        return (0.0, 0.0), psd.telescope_jitter_white(f_hz, var, lp.telescope_jitter_band_hz), (0.0, 0.0)
+    return (var, var), None, (0.0, 0.0)
 
 
 def star_arrays(system, x_arcsec, y_arcsec, flux, mags) -> tuple[np.ndarray, ...]:

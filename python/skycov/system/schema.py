@@ -291,15 +291,13 @@ class System:
         default) — left as prepared when there is none."""
         residual, jitter_psd, open_loop = physics.telescope_jitter(self, prep.f_hz)
         core = prep.core
-        if jitter_psd is not None or any(open_loop):
+        if jitter_psd is not None or any(residual):
             kw = {}
             if jitter_psd is not None:
                 mir = self.loop.mirror_model()
                 kw = dict(f_hz=prep.f_hz, psd_x=jitter_psd, psd_y=jitter_psd,
                           delay_frames=float(self.lowfs.delay_frames), mirrors=None if mir is None else mir._to_core())
             core = core.with_telescope_jitter(list(residual), list(open_loop), **kw)
-            # the open-loop split gains the jitter: [atmosphere, wind shake, vibrations, telescope jitter]
-            prep.open_loop = [list(r) + [float(v)] for r, v in zip(prep.open_loop, open_loop, strict=True)]
         if self.pickoff.min_separation_arcsec > 0:
             core = core.with_min_separation(self.pickoff.min_separation_rad)
         prep.core = core
