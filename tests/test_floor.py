@@ -93,7 +93,8 @@ def test_floor_none_is_the_budget_before_the_floor():
     # with_floor("none") with the search of before (up to 3 stars, no separation) against the
     # default floor on 150 galactic-pole fields: the same best asterisms and every term but the
     # jitter's equal bit for bit (the residual σ² is one constant: the search's argmin cannot
-    # move), var_telescope_jitter 0 without the floor and σ² with it on valid fields.
+    # move), var_telescope_jitter 0 without the floor and σ² with it on valid fields (invalid
+    # fields report the open loop as before, bit for bit).
     base = skycov.System.harmoni_ltao(pickoff=Pickoff.none())
     none = skycov.run_coverage(base.with_floor("none"), n_fields=150, seed=3, max_ngs=3).fields
     floor = skycov.run_coverage(base, n_fields=150, seed=3, max_ngs=3).fields
@@ -102,9 +103,13 @@ def test_floor_none_is_the_budget_before_the_floor():
     for c in ("var_tomography", "var_noise", "var_temporal", "var_windshake", "var_vibration"):
         assert np.array_equal(none[c].to_numpy(), floor[c].to_numpy()), c
     assert np.all(none["var_telescope_jitter"].to_numpy() == 0.0)
-    assert np.allclose(floor["var_telescope_jitter"].to_numpy(), var, rtol=1e-15)
+    valid = floor["valid"].to_numpy()
+    assert np.array_equal(valid, none["valid"].to_numpy()) and 0 < valid.sum() < valid.size
+    tj = floor["var_telescope_jitter"].to_numpy()
+    assert np.all(tj[valid] == var) and np.all(tj[~valid] == 0.0)  # invalid: the open loop as before
     j0, j1 = none["jitter_mas"].to_numpy(), floor["jitter_mas"].to_numpy()
-    assert np.allclose(j1**2 - j0**2, var, rtol=1e-9)
+    assert np.allclose(j1[valid] ** 2 - j0[valid] ** 2, var, rtol=1e-9)
+    assert np.array_equal(j1[~valid], j0[~valid])
 
 
 # -- the wind-shake file ---------------------------------------------------------------------------
