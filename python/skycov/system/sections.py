@@ -22,6 +22,9 @@ CONTROLLERS = ("lqg_ar2", "lqg_ar1", "integrator", "di_lead", "double_stage", "c
                "cascaded_3")
 RECONSTRUCTORS = ("mmse", "glao", "virtual_dm")
 CENTROIDERS = ("cog", "quad_cell")
+# TIPTOP HarmoniLTAO [sensor_LO] ExcessNoiseFactor = 1.3 is a variance multiplier (MASTSEL's
+# σ_e² = F·(f_k + b) + σ_RON²; default 2.0 = high-gain EMCCD): F = √1.3 (docs/system.md)
+HARMONI_EXCESS_NOISE_F = 1.3**0.5
 SPOT_MODELS = ("ltao", "table", "fourier")
 
 
@@ -48,7 +51,9 @@ class LowOrderWFS:
     ``n_subapertures``: N for N×N lenslets (1: full-aperture tilt sensor);
     ``pixel_scale_mas``, ``window_px`` (CoG window, pixels per side), ``centroider``
     ("cog" or "quad_cell"); detector ``read_noise_e`` (e⁻ rms/pixel/frame),
-    ``dark_e_per_s`` (per pixel), ``excess_noise`` (F, ≥ 1), ``qe`` and ``throughput`` (a number
+    ``dark_e_per_s`` (per pixel), ``excess_noise`` (F, ≥ 1: the photon variance is multiplied by
+    F²; √2 for a high-gain EMCCD. TIPTOP's ``ExcessNoiseFactor`` and MAOS's ``skyc.excess`` are
+    F², so the HARMONI value 1.3 enters as F = √1.3, docs/system.md), ``qe`` and ``throughput`` (a number
     or a per-band table, telescope + instrument); ``sky_mag_per_arcsec2`` per band;
     ``frame_rates_hz`` the candidate rates; ``delay_frames`` the total loop delay;
     ``snr_min`` the SNR below which a star is unusable; ``mag_system`` "vega" or "ab" for the
@@ -62,7 +67,7 @@ class LowOrderWFS:
     centroider: str = "cog"
     read_noise_e: float = 1.0
     dark_e_per_s: float = 30.0
-    excess_noise: float = 1.3
+    excess_noise: float = HARMONI_EXCESS_NOISE_F
     qe: float | dict = 0.8
     throughput: float | dict = 0.3
     sky_mag_per_arcsec2: dict = field(default_factory=lambda: dict(PARANAL_SKY_MAG))
@@ -84,7 +89,7 @@ class LowOrderWFS:
             raise bad(f"{prefix}.centroider", self.centroider, "'cog' (windowed centre of gravity) or 'quad_cell'")
         self.read_noise_e = number(f"{prefix}.read_noise_e", self.read_noise_e, lo=0.0)
         self.dark_e_per_s = number(f"{prefix}.dark_e_per_s", self.dark_e_per_s, lo=0.0)
-        self.excess_noise = number(f"{prefix}.excess_noise", self.excess_noise, lo=1.0)
+        self.excess_noise = number(f"{prefix}.excess_noise", self.excess_noise, lo=1.0)  # F, not F²
         bands = self.sensed_bands
         self.qe = band_table(f"{prefix}.qe", self.qe, bands)
         self.throughput = band_table(f"{prefix}.throughput", self.throughput, bands)
