@@ -204,11 +204,18 @@ impl Detector {
                 let sum_x2 = p * p * w * w * (w * w - 1.0) / 12.0;
                 let lin = (f2 * r.moment * n + pixel_var * sum_x2) / (k * k);
                 let c2 = (f2 * m + npix * pixel_var) / (m * m);
-                (lin * (1.0 + c2 * (3.0 + 15.0 * c2)), r.half_width * r.in_window / r.gain)
+                (
+                    lin * (1.0 + c2 * (3.0 + 15.0 * c2)),
+                    r.half_width * r.in_window / r.gain,
+                )
             }
         };
         let max = range * range / 3.0;
-        let sat = if raw.is_finite() { raw * max / (raw + max) } else { max };
+        let sat = if raw.is_finite() {
+            raw * max / (raw + max)
+        } else {
+            max
+        };
         SlopeNoise {
             var: sat + self.aliasing_var,
             snr,
@@ -257,8 +264,9 @@ fn window_moments(u: f64) -> (f64, f64, f64) {
         return (TWO_OVER_SQRT_PI * e, TWO_OVER_SQRT_PI * g, gauss);
     }
     let t = 1.0 / (1.0 + 0.327_591_1 * u);
-    let poly = t * (0.254_829_592
-        + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
+    let poly = t
+        * (0.254_829_592
+            + t * (-0.284_496_736 + t * (1.421_413_741 + t * (-1.453_152_027 + t * 1.061_405_429))));
     let e = 1.0 - poly * gauss;
     (e, e - TWO_OVER_SQRT_PI * u * gauss, gauss)
 }
@@ -302,7 +310,10 @@ mod tests {
         q.pixel_scale = 20e-3 / 206_264.806;
         let v = q.slope_noise(1e4, 0.0, &spot).var;
         // 1e-3: the saturation's σ²/σ²_max = 3/N = 3e-4
-        assert!((v / (std::f64::consts::FRAC_PI_2 * sc * sc / 1e4) - 1.0).abs() < 1e-3, "{v}");
+        assert!(
+            (v / (std::f64::consts::FRAC_PI_2 * sc * sc / 1e4) - 1.0).abs() < 1e-3,
+            "{v}"
+        );
     }
 
     #[test]

@@ -185,7 +185,15 @@ def cog_slope_noise_mas(photons: float, spot_fwhm_arcsec: float, pixel_arcsec: f
     per frame on a Gaussian spot of FWHM θ, read noise σ_r per pixel in an N_w × N_w window of
     pixel p: σ² = (θ/2√(2 ln 2))²/N + σ_r² p² N_w²(N_w² − 1)/(12 N²) [photon term: Rousset 1999,
     in Roddier (ed.) "Adaptive Optics in Astronomy" §5; read-noise term: Σ x_i² σ_r²/N² over the
-    window, Thomas et al. 2006 MNRAS 371 323 — the formula of the LO noise model, docs/system.md]."""
+    window, Thomas et al. 2006 MNRAS 371 323].
+
+    Not the LO model of the core (``_core.slope_noise``, crates/skycov-core/src/noise.rs), on
+    purpose for now: this continuous-position form sets the ``[ho]`` preset's LGS noise
+    (``HARMONI_LGS_NOISE_MAS`` = 39.8 mas, pinned by the HO tests, the Fourier spot table and
+    docs/validation.md). The core's pixel-level model adds Sheppard's p²/12 per photon, which
+    for 1.214″ pixels on a 1.2″ spot raises the photon term from 22.8 to 27.7 mas and the total
+    to ≈ 42.9 mas; switching the preset to it is a change of the HO budget (docs/validation.md,
+    "Centroid noise against a pixel-level Monte Carlo")."""
     sigma_spot = spot_fwhm_arcsec / (2.0 * math.sqrt(2.0 * math.log(2.0)))
     var = sigma_spot**2 / photons + read_noise_e**2 * pixel_arcsec**2 * window_px**2 * (window_px**2 - 1) / (
         12.0 * photons**2)

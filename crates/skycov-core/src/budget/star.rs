@@ -4,7 +4,15 @@
 
 use super::PreparedSystem;
 use crate::error::{Error, Result};
-use crate::noise::Spot;
+use crate::noise::{Detector, Spot, SpotResponse};
+use std::cell::RefCell;
+
+thread_local! {
+    /// The stars' flux-independent noise responses of the last asterism on this thread: the
+    /// kernel asks for the same stars at every candidate rate, and the response (two erf/exp
+    /// per star) costs more than the rest of the noise model (docs/performance.md).
+    static RESPONSES: RefCell<Vec<(Detector, Spot, SpotResponse)>> = const { RefCell::new(Vec::new()) };
+}
 
 /// A guide star as the kernel sees it.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -75,13 +83,28 @@ impl PreparedSystem {
     pub(super) fn star_noise(&self, stars: &[Star], rate_hz: f64, out: &mut Vec<(f64, f64)>) {
         out.clear();
         let s = &self.sensor;
+        let det = &s.detector;
         let bg = s.background_e_per_s / rate_hz;
-        for st in stars {
-            let n = s
-                .detector
-                .slope_noise(self.photons_per_subap_frame(st, rate_hz), bg, &st.spot);
-            out.push((n.var, n.snr));
-        }
+        RESPONSES.with(|cell| {
+            let mut cache = cell.borrow_mut();
+            cache.truncate(stars.len());
+            for (i, st) in stars.iter().enumerate() {
+                let r = match cache.get(i) {
+                    Some((d, sp, r)) if d == det && *sp == st.spot => *r,
+                    _ => {
+                        let r = det.response(&st.spot);
+                        if i < cache.len() {
+                            cache[i] = (*det, st.spot, r);
+                        } else {
+                            cache.push((*det, st.spot, r));
+                        }
+                        r
+                    }
+                };
+                let n = det.slope_noise_with(&r, self.photons_per_subap_frame(st, rate_hz), bg);
+                out.push((n.var, n.snr));
+            }
+        });
     }
 
     /// Indices of the stars usable at a rate, from their [`PreparedSystem::star_noise`].
