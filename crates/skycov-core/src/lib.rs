@@ -44,3 +44,6 @@ pub use error::{Error, Result};
 /// `crate::special::…` paths of the covariance and PSD code.
 pub use math::special;
 pub use zernike::Mode;
+
+// engineer C (issue #12 item 3): the end-to-end Monte Carlo of the tip/tilt loop
+pub mod end_to_end;

@@ -46,6 +46,8 @@ mod wfs;
 mod zernike;
 // engineer B (issue #10): the star fields' RNG
 mod rng;
+// engineer C (issue #12 item 3): the end-to-end Monte Carlo of the tip/tilt loop
+mod end_to_end;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -65,6 +67,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     rng::register(m)?;
     psf::register(m)?;
     fourier::register(m)?;
+    // engineer C (issue #12 item 3)
+    end_to_end::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -138,3 +138,52 @@ impl PreparedSystem {
         (order, nr)
     }
 }
+
+/// What the end-to-end Monte Carlo ([`crate::end_to_end`]) takes from the budget of one
+/// asterism: the chosen rate and nodes, the used stars, their slope-noise variances and the
+/// reconstructor of pass 2 at that rate (the matrix whose error terms the budget reports).
+#[derive(Clone, Debug)]
+pub struct LoopDesign {
+    pub budget: Budget,
+    pub rate_hz: f64,
+    /// Indices (into the asterism) of the stars used at the chosen rate.
+    pub used: Vec<usize>,
+    /// Slope-noise variance (rad²) per star of the asterism at the chosen rate.
+    pub slope_var: Vec<f64>,
+    /// Reconstructor, 2 × nm row-major (nm = rows per star × used stars).
+    pub reconstructor: Vec<f64>,
+}
+
+impl PreparedSystem {
+    /// The [`LoopDesign`] of one asterism (None when no rate has a usable star).
+    pub fn loop_design(&self, stars: &[Star], science: (f64, f64)) -> Result<Option<LoopDesign>> {
+        let mut sc = Scratch::default();
+        let b = self.evaluate(stars, science, &mut sc, None)?;
+        if !b.valid {
+            return Ok(None);
+        }
+        // the chosen rate again: its pass-2 reconstructor is left in sc.r
+        self.asterism_covariances(stars, science, &mut sc.covariances, true)?;
+        let hcols = sc.covariances.hcols.clone();
+        let again = self.evaluate_rate(
+            b.rate,
+            stars,
+            science,
+            &hcols,
+            &sc.covariances,
+            &mut sc.rate,
+            &mut sc.ws,
+            &mut sc.r,
+        )?;
+        debug_assert_eq!(again.map(|x| x.nodes), Some(b.nodes));
+        let mut used = Vec::new();
+        self.used_stars(&sc.rate.slope, &mut used);
+        Ok(Some(LoopDesign {
+            budget: b,
+            rate_hz: self.frame_rates_hz()[b.rate],
+            used,
+            slope_var: sc.rate.slope.iter().map(|s| s.0).collect(),
+            reconstructor: sc.r.clone(),
+        }))
+    }
+}

@@ -47,7 +47,7 @@ pub mod system;
 pub mod terms;
 
 pub(crate) use batch::check_offsets;
-pub use evaluate::Scratch;
+pub use evaluate::{LoopDesign, Scratch};
 pub use prepare::{AxisSpec, LoopSpec, PrepareSpec, SensorSpec};
 pub use sensor::{MeasurementModel, Sensor, TiltExtraction};
 pub use star::{Star, StarReport};

@@ -295,6 +295,54 @@ impl Loop {
     }
 }
 
+/// The closed loop one frame at a time, for callers that form the measurement themselves (the
+/// end-to-end Monte Carlo, [`crate::end_to_end`]): the same matrices as [`Loop::simulate`].
+/// Per frame: read [`LoopStepper::correction`] (the correction averaged over the frame),
+/// measure the residual, then [`LoopStepper::step`] with the pseudo-open-loop value
+/// measured residual + correction (what `simulate` feeds as φ̄ + η: the loop's matrix holds
+/// the feedback of its own correction).
+#[derive(Clone, Debug)]
+pub struct LoopStepper {
+    n: usize,
+    a: Vec<f64>,
+    b: Vec<f64>,
+    corr: Vec<f64>,
+    s: Vec<f64>,
+    next: Vec<f64>,
+}
+
+impl LoopStepper {
+    /// Correction (frame-averaged) applied during the current frame.
+    pub fn correction(&self) -> f64 {
+        self.corr.iter().zip(&self.s).map(|(c, x)| c * x).sum()
+    }
+    /// Advance one frame with the pseudo-open-loop measurement (residual + noise + correction).
+    pub fn step(&mut self, pseudo_open_loop: f64) {
+        let n = self.n;
+        for i in 0..n {
+            let row = &self.a[i * n..(i + 1) * n];
+            self.next[i] =
+                self.b[i] * pseudo_open_loop + row.iter().zip(&self.s).map(|(a, x)| a * x).sum::<f64>();
+        }
+        std::mem::swap(&mut self.s, &mut self.next);
+    }
+}
+
+impl Loop {
+    /// The loop at rest as a [`LoopStepper`].
+    pub fn stepper(&self) -> Result<LoopStepper> {
+        let cl = self.closed_loop_matrix()?;
+        Ok(LoopStepper {
+            n: cl.n,
+            s: vec![0.0; cl.n],
+            next: vec![0.0; cl.n],
+            a: cl.a,
+            b: cl.b,
+            corr: cl.corr,
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -1,0 +1,221 @@
+//! Statistics of the screens against independent truth: the von Kármán Z-tilt covariance of the
+//! covariance module (used here ONLY as the reference), the structure function by direct
+//! quadrature; and the loop stepper against the loop's own batch simulation.
+
+use super::screens::{screen, side_for, ModeMaps};
+use super::tilt::Turbulence;
+use crate::atmosphere::{Atmosphere, Telescope};
+use crate::control::{Controller, Loop, Mirrors};
+use crate::covariance::CovarianceModel;
+use crate::math::rng::SplitMix64;
+use crate::special::bessel_j;
+use std::f64::consts::PI;
+
+const D: f64 = 39.0;
+
+fn ground(l0: f64) -> Atmosphere {
+    Atmosphere::new(&[0.0], &[1.0], &[10.0], &[0.0], 0.15, l0, 0.0).unwrap()
+}
+
+/// Mean and standard error of the mean of independent samples.
+fn mean_se(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0);
+    (m, (var / n).sqrt())
+}
+
+fn reference_block(atm: &Atmosphere, dx: f64, dy: f64) -> [f64; 4] {
+    let model = CovarianceModel::new(
+        atm,
+        &Telescope::new(D, 0.0).unwrap(),
+        &[2, 3],
+        f64::INFINITY,
+        f64::INFINITY,
+    )
+    .unwrap();
+    let mut out = [0.0; 4];
+    model.block_exact(dx, dy, &mut out).unwrap();
+    out
+}
+
+#[test]
+fn screen_tilt_variance_is_the_von_karman_z_tilt() {
+    // Independent truth: the von Kármán Z-tilt variance of the full 39 m disc (covariance
+    // module, Noll/Chassat quadrature, ≤ 1e-9). Each screen's map gives the mean square of the
+    // footprint's tip and tilt over all its positions; 24 independent screens → mean ± SE.
+    // Tolerance 3 SE (the screen's pupil sampling, 24 px across, and its missing f < 1/(8 L0)
+    // are below that; measured: within 1 SE). Pinned: the SE is below 3 % of the variance.
+    let atm = ground(25.0);
+    let px = 24;
+    let dx = D / px as f64;
+    let n = side_for(0.0, 25.0, dx, px, "test").unwrap();
+    assert_eq!(n, 128);
+    let want = reference_block(&atm, 0.0, 0.0);
+    let mut per_screen = Vec::new();
+    for seed in 0..24 {
+        let m = ModeMaps::new(n, dx, px, &atm, 1.0, 1000 + seed).unwrap();
+        let ms = |k: usize| m.maps[k].iter().map(|&v| (v as f64).powi(2)).sum::<f64>() / (n * n) as f64;
+        per_screen.push(0.5 * (ms(0) + ms(1)));
+    }
+    let (mc, se) = mean_se(&per_screen);
+    let reference = 0.5 * (want[0] + want[3]);
+    eprintln!("Z-tilt variance: MC {mc:.4e} ± {se:.1e} m², von Kármán {reference:.4e} m²");
+    assert!(se < 0.03 * reference, "SE {se:e}");
+    assert!(
+        (mc - reference).abs() < 3.0 * se,
+        "MC {mc:e} ± {se:e} vs {reference:e}"
+    );
+}
+
+#[test]
+fn moving_layers_give_the_anisoplanatic_difference_variance() {
+    // Independent truth: 2 (C(0) − C(θ)) per axis for directions 0 and θ = 40″ along x through
+    // two layers (0 and 8 km, half the turbulence each), the covariance module's exact block.
+    // The frozen-flow sampler (32 px across the pupil, the simulation's default) reads both
+    // directions at 400 instants 0.125 s apart (correlated samples), 12 independent seeds →
+    // mean ± SE across seeds. Tolerance 3 SE. Measured: x −9 % (2.2 SE), y −5 % at 32 px;
+    // +1 %, −5 % at 48 px (the 1.5 m footprint offset at 8 km is ~1 pixel: the screens' missing
+    // power above Nyquist shows in the differential first). Also the on-axis variance (3 SE).
+    let atm = Atmosphere::new(
+        &[0.0, 8000.0],
+        &[0.5, 0.5],
+        &[10.0, 25.0],
+        &[0.0, 90.0],
+        0.15,
+        25.0,
+        0.0,
+    )
+    .unwrap();
+    let theta = 40.0 / 206_264.806;
+    let c0 = reference_block(&atm, 0.0, 0.0);
+    let ct = reference_block(&atm, theta, 0.0);
+    let want_diff = [2.0 * (c0[0] - ct[0]), 2.0 * (c0[3] - ct[3])];
+    let (mut diff, mut var) = ([Vec::new(), Vec::new()], Vec::new());
+    for seed in 0..12 {
+        let t = Turbulence::new(&atm, D, 32, 50.0, theta, 77 + seed).unwrap();
+        let (mut d, mut v) = ([0.0; 2], 0.0);
+        for k in 0..400 {
+            let time = 0.125 * k as f64;
+            let a = t.tilt((0.0, 0.0), time);
+            let b = t.tilt((theta, 0.0), time);
+            for ax in 0..2 {
+                d[ax] += (a[ax] - b[ax]).powi(2) / 400.0;
+            }
+            v += 0.5 * (a[0] * a[0] + a[1] * a[1]) / 400.0;
+        }
+        diff[0].push(d[0]);
+        diff[1].push(d[1]);
+        var.push(v);
+    }
+    for ax in 0..2 {
+        let (mc, se) = mean_se(&diff[ax]);
+        eprintln!(
+            "axis {ax}: difference MC {mc:.4e} ± {se:.1e}, exact {:.4e}",
+            want_diff[ax]
+        );
+        assert!(
+            (mc - want_diff[ax]).abs() < 3.0 * se,
+            "axis {ax}: {mc:e} ± {se:e} vs {:e}",
+            want_diff[ax]
+        );
+    }
+    let (mc, se) = mean_se(&var);
+    let want = 0.5 * (c0[0] + c0[3]);
+    eprintln!("variance MC {mc:.4e} ± {se:.1e}, exact {want:.4e}");
+    assert!((mc - want).abs() < 3.0 * se, "{mc:e} ± {se:e} vs {want:e}");
+}
+
+/// Von Kármán phase structure function (rad² at 500 nm) by direct quadrature:
+/// D(r) = 4π ∫ f W(f) (1 − J0(2π f r)) df, trapezoid in ln f over 1e-7 … 1e3 cycles/m.
+fn structure_quadrature(atm: &Atmosphere, r: f64) -> f64 {
+    let (a, b, n) = ((1e-7f64).ln(), (1e3f64).ln(), 200_000);
+    let h = (b - a) / n as f64;
+    (0..=n)
+        .map(|i| {
+            let f = (a + h * i as f64).exp();
+            let w = if i == 0 || i == n { 0.5 } else { 1.0 };
+            w * 4.0 * PI * f * f * atm.phase_psd(f) * (1.0 - bessel_j(0, 2.0 * PI * f * r))
+        })
+        .sum::<f64>()
+        * h
+}
+
+#[test]
+fn screen_structure_function_is_von_karman() {
+    // Independent truth: D(r) by quadrature of the von Kármán spectrum (L0 = 25 m), which tends
+    // to 6.88 (r/r0)^{5/3} for L0 → ∞ (checked first, 1 %). The screens (0.25 m pixels, 256 m
+    // side ≥ 8 L0) give D at r = 1 and 2 m (r ≪ L0) averaged over x and y shifts, 4 screens →
+    // mean ± SE. Tolerance 3 SE + 1.5 % (the screen has no power above its Nyquist 2 c/m:
+    // 4π∫_{fN}^∞ f W df ≈ 0.025 (2δ/r)^{5/3} of D, ≤ 0.8 % at r = 4δ).
+    let r0 = 0.15;
+    let kolmo = Atmosphere::new(&[0.0], &[1.0], &[10.0], &[0.0], r0, 1e7, 0.0).unwrap();
+    for r in [1.0, 2.0] {
+        let q = structure_quadrature(&kolmo, r);
+        let k = 6.88 * (r / r0).powf(5.0 / 3.0);
+        assert!(
+            (q / k - 1.0).abs() < 0.01,
+            "r = {r}: quadrature {q} vs 6.88 (r/r0)^5/3 = {k}"
+        );
+    }
+    let atm = ground(25.0);
+    let (n, dx) = (1024usize, 0.25);
+    let to_rad2 = (2.0 * PI / crate::atmosphere::LAMBDA_REF_M).powi(2);
+    for lag in [4usize, 8] {
+        let mut per = Vec::new();
+        for seed in 0..4 {
+            let s = screen(n, dx, &atm, 1.0, 500 + seed).unwrap();
+            let mut acc = 0.0;
+            for i in 0..n {
+                for j in 0..n {
+                    let v = s[i * n + j];
+                    acc += (s[i * n + (j + lag) % n] - v).powi(2) + (s[((i + lag) % n) * n + j] - v).powi(2);
+                }
+            }
+            per.push(acc / (2 * n * n) as f64 * to_rad2);
+        }
+        let (mc, se) = mean_se(&per);
+        let want = structure_quadrature(&atm, lag as f64 * dx);
+        eprintln!(
+            "D({} m): MC {mc:.3} ± {se:.3}, quadrature {want:.3} rad²",
+            lag as f64 * dx
+        );
+        assert!(
+            (mc - want).abs() < 3.0 * se + 0.015 * want,
+            "{mc} ± {se} vs {want}"
+        );
+    }
+}
+
+#[test]
+fn the_stepper_is_the_loops_simulation() {
+    // Same matrices, stepped by hand: residual and command equal Loop::simulate's to 1e-12.
+    let lp = Loop::new(
+        Controller::Integrator { gain: 0.4, leak: 0.0 },
+        500.0,
+        2.0,
+        Some(Mirrors::elt(10.0)),
+    )
+    .unwrap();
+    let mut rng = SplitMix64::new(3);
+    let phi: Vec<f64> = (0..300).map(|_| rng.normal()).collect();
+    let eta: Vec<f64> = (0..300).map(|_| 0.3 * rng.normal()).collect();
+    let (res, _) = lp.simulate(&phi, &eta).unwrap();
+    let mut st = lp.stepper().unwrap();
+    for k in 0..300 {
+        let c = st.correction();
+        assert!((phi[k] - c - res[k]).abs() < 1e-12, "frame {k}");
+        st.step((phi[k] - c + eta[k]) + c);
+    }
+}
+
+#[test]
+fn bad_inputs_are_refused_by_name() {
+    let atm = ground(25.0);
+    let e = Turbulence::new(&atm, D, 4, 1.0, 0.0, 1).unwrap_err().to_string();
+    assert!(e.contains("pupil_px"), "{e}");
+    let e = Turbulence::new(&atm, D, 24, 1e5, 0.0, 1).unwrap_err().to_string();
+    assert!(e.contains("duration_s"), "{e}");
+    let e = ModeMaps::new(100, 1.0, 24, &atm, 1.0, 1).unwrap_err().to_string();
+    assert!(e.contains("screen side"), "{e}");
+}

@@ -1,0 +1,156 @@
+"""End-to-end Monte Carlo of the tip/tilt loop (issue 12 item 3; core ``end_to_end``), beside the
+analytic budget of the same asterism.
+
+    import skycov
+    from skycov.simulate import simulate_asterism
+    system = skycov.System.harmoni_ltao()
+    r = simulate_asterism(system, [(20.0, 0.0, {"H": 15.0})], duration_s=10, seed=1)
+    print(r)            # measured jitter per axis ± 2σ, its terms, the budget beside
+
+The loop runs on the budget's own design (frame rate, used stars, reconstructor, controller per
+axis); the tilt is measured on frozen-flow von Kármán layer screens, the noise drawn from the
+budget's noise model, the wind shake and vibrations added as time series (docs/validation.md,
+"End-to-end Monte Carlo of the tip/tilt loop"). Variances in mas² per axis; each term is a run
+with only that input on (same seed: the same screens and draws).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _core
+from .asterism import _check_duplicates, _science, evaluate_asterism, kernel_stars, stars_from
+from .system.prepared import _FAMILIES, _centroider, _reconstructor
+from .units import RAD_TO_ARCSEC, RAD_TO_MAS
+from .wfs import slope_matrix
+
+#: inputs of the loop that can be switched on alone (turbulence, noise, wind shake, vibrations)
+TERMS = ("turbulence", "noise", "windshake", "vibration")
+#: the budget's terms each simulated input is compared with
+BUDGET_OF = {"turbulence": ("tomography", "temporal"), "noise": ("noise",), "windshake": ("windshake",),
+             "vibration": ("vibration",)}
+
+
+@dataclass(frozen=True)
+class Measured:
+    """Mean-square residual per axis (mas²) and its batch-means standard error."""
+
+    x: float
+    y: float
+    se_x: float
+    se_y: float
+
+    @property
+    def jitter_mas(self) -> float:
+        """One-axis rms √((σx² + σy²)/2) (docs/conventions.md)."""
+        return math.sqrt(0.5 * (self.x + self.y))
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    total: Measured
+    #: each input alone ({term: Measured}); only the terms asked for
+    terms: dict
+    #: the budget's terms per axis (mas²) {"x": {term: v}, "y": ...} and its total per axis
+    budget_x: dict
+    budget_y: dict
+    budget: object  # the skycov.AsterismResult of evaluate_asterism
+    frame_rate_hz: float
+    n_frames: int
+    used: list
+    #: science disturbance and reconstruction error φ_sci − R φ_stars (mas², [x, y], full run)
+    open_loop: tuple
+    reconstruction: tuple
+
+    def budget_total(self, axis: str) -> float:
+        return sum((self.budget_x if axis == "x" else self.budget_y).values())
+
+    def __str__(self) -> str:
+        lines = [f"{self.frame_rate_hz:g} Hz, {len(self.used)} star(s) used, {self.n_frames} frames",
+                 f"{'':<12}{'MC x ± 2σ':>20}{'budget x':>10}{'MC y ± 2σ':>20}{'budget y':>10}   [mas²]"]
+
+        def row(name, m, bx, by):
+            return (f"{name:<12}{m.x:>11.3g} ± {2 * m.se_x:<7.2g}{bx:>10.3g}"
+                    f"{m.y:>11.3g} ± {2 * m.se_y:<7.2g}{by:>10.3g}")
+
+        lines.append(row("total", self.total, self.budget_total("x"), self.budget_total("y")))
+        for t, m in self.terms.items():
+            keys = BUDGET_OF[t]
+            lines.append(row(t, m, sum(self.budget_x[k] for k in keys), sum(self.budget_y[k] for k in keys)))
+        b = self.budget
+        lines.append(f"jitter: MC {self.total.jitter_mas:.2f} mas, budget {b.jitter_mas:.2f} mas (one axis)")
+        return "\n".join(lines)
+
+
+def _core_inputs(system):
+    """The arguments of ``_core.PreparedSystem`` for ``system`` (those of
+    skycov.system.prepared.PreparedSystem; the prepared system's own attributes where it keeps
+    them), so that the simulation's design is the budget's."""
+    s, prep = system, system.prepared()
+    w = s.lowfs
+    rates = [float(r) for r in prep.frame_rates_hz]
+    modes = list(range(2, s.reconstruction.n_modes + 1))
+    d_u = slope_matrix(s.telescope, w.n_subapertures, tuple(modes), w.fill_threshold)
+    n_noise = s.loop.n_noise if s.loop.controller in _FAMILIES else min(s.loop.n_noise, 24)
+    lo, hi = map(float, s.loop.noise_var_range_mas2)
+    mir = s.loop.mirror_model()
+    sensor = _core.SensorSpec(_centroider(w), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e, w.excess_noise,
+                              prep.aliasing_var, np.ascontiguousarray(d_u, dtype=float), prep.background_e_per_s,
+                              w.snr_min)
+    loop_spec = _core.LoopSpec(rates, float(w.delay_frames), None if mir is None else mir._to_core(),
+                               float(s.loop.min_gain_margin_db), float(s.loop.min_phase_margin_deg), lo, hi,
+                               int(n_noise))
+    max_sep_rad = float(2.0 * s.field_radius_arcsec * 1.001) / RAD_TO_ARCSEC
+    templates = (prep.tables["x"]._template._to_core(), prep.tables["y"]._template._to_core())
+    dist = tuple(tuple(np.ascontiguousarray(c, dtype=float) for c in prep.disturbance[a]) for a in ("x", "y"))
+    return (s.atmosphere._core, s.telescope._core, modes, max_sep_rad, sensor,
+            _reconstructor(s, prep.vdm_range_m), loop_spec, templates, prep.f_hz, dist,
+            [list(map(float, r)) for r in prep.open_loop], True, bool(s.reconstruction.prediction))
+
+
+def _measured(d) -> Measured:
+    (x, y), (sx, sy) = d["mean_square"], d["std_error"]
+    return Measured(float(x), float(y), float(sx), float(sy))
+
+
+def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.0, seed: int = 1,
+                      terms=TERMS, burn_in_s: float = 0.2, sub_steps: int = 4, pupil_px: int = 32,
+                      n_batches: int = 20, progress=None) -> SimulationResult:
+    """Simulate the closed loop of one asterism (``stars`` and ``science`` as in
+    :func:`skycov.evaluate_asterism`, arcsec) for ``duration_s`` after a ``burn_in_s`` burn-in:
+    the total with every input on, then each of ``terms`` alone (a subset of :data:`TERMS`).
+    ``progress(message)`` (e.g. ``print``) is told of every run. Raises ValueError when no star
+    is usable (the budget has no loop to close)."""
+    bad = [t for t in terms if t not in TERMS]
+    if bad:
+        raise ValueError(f"invalid terms = {bad[0]!r}: choose from {', '.join(TERMS)}")
+    budget = evaluate_asterism(system, stars, science)
+    if not budget.valid:
+        raise ValueError("invalid stars: no star is usable at any frame rate (the budget has no loop to close)")
+    x, y, mags = stars_from(stars)
+    _check_duplicates(x, y, np.arange(x.size))
+    arrays = kernel_stars(system, x, y, mags)
+    sx, sy = _science(science)
+    sci = (sx / RAD_TO_ARCSEC, sy / RAD_TO_ARCSEC)
+    inputs = _core_inputs(system)
+    runs = [("total", TERMS)] + [(t, (t,)) for t in terms]
+    out = {}
+    for i, (name, on) in enumerate(runs):
+        if progress is not None:
+            progress(f"run {i + 1}/{len(runs)}: {name} ({duration_s:g} s)")
+        flags = tuple(t in on for t in TERMS)
+        d = _core.simulate_loop(*inputs, arrays, sci, float(duration_s), float(burn_in_s), seed, flags,
+                                sub_steps=sub_steps, pupil_px=pupil_px, n_batches=n_batches)
+        if d is None:  # the budget found a loop above: the same preparation cannot differ
+            raise ValueError("invalid stars: no star is usable at any frame rate")
+        out[name] = d
+    d = out["total"]
+    bx = {k: float(d[f"budget_{k}"][0]) for k in ("tomography", "noise", "temporal", "windshake", "vibration")}
+    by = {k: float(d[f"budget_{k}"][1]) for k in bx}
+    return SimulationResult(
+        total=_measured(d), terms={t: _measured(out[t]) for t in terms}, budget_x=bx, budget_y=by, budget=budget,
+        frame_rate_hz=float(d["rate_hz"]), n_frames=int(d["n_frames"]), used=list(d["used"]),
+        open_loop=tuple(d["open_loop"]), reconstruction=tuple(out.get("turbulence", d)["reconstruction"]))
