@@ -559,29 +559,35 @@ def fourier_field(
 __all__ += ["HighOrderLoop", "fourier_field"]
 
 # --- the end-to-end Monte Carlo of the tip/tilt loop (crates/skycov-py/src/end_to_end.rs) ---
-def simulate_loop(
-    atmosphere: Atmosphere,
-    telescope: Telescope,
-    modes: list[int],
-    max_separation_rad: float,
-    sensor: SensorSpec,
-    reconstructor: Reconstructor,
-    loop_spec: LoopSpec,
-    controllers: tuple[Controller, Controller],
-    f_hz: _FloatArray,
-    disturbance: tuple[_Components, _Components],
-    open_loop: list[list[float]],
-    horizon: bool,
-    predict: bool,
-    stars: _StarArrays,
-    science: tuple[float, float],
-    duration_s: float,
-    burn_in_s: float,
-    seed: int,
-    terms: tuple[bool, bool, bool, bool],
-    sub_steps: int = 4,
-    pupil_px: int = 32,
-    n_batches: int = 20,
-) -> dict[str, Any] | None: ...
+@final
+class EndToEnd:
+    def __new__(
+        cls,
+        atmosphere: Atmosphere,
+        telescope: Telescope,
+        modes: list[int],
+        max_separation_rad: float,
+        sensor: SensorSpec,
+        reconstructor: Reconstructor,
+        loop_spec: LoopSpec,
+        controllers: tuple[Controller, Controller],
+        f_hz: _FloatArray,
+        disturbance: tuple[_Components, _Components],
+        open_loop: list[list[float]],
+        horizon: bool = True,
+        predict: bool = False,
+    ) -> EndToEnd: ...
+    def simulate(
+        self,
+        stars: _StarArrays,
+        science: tuple[float, float],
+        duration_s: float,
+        burn_in_s: float,
+        seed: int,
+        terms: tuple[bool, bool, bool, bool],
+        sub_steps: int = 4,
+        pupil_px: int = 32,
+        n_batches: int = 20,
+    ) -> dict[str, Any] | None: ...
 
-__all__ += ["simulate_loop"]
+__all__ += ["EndToEnd"]

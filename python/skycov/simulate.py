@@ -17,6 +17,7 @@ with only that input on (same seed: the same screens and draws).
 from __future__ import annotations
 
 import math
+import weakref
 from dataclasses import dataclass
 
 import numpy as np
@@ -51,7 +52,8 @@ class Measured:
 
 @dataclass(frozen=True)
 class SimulationResult:
-    total: Measured
+    #: every input on (None when not run)
+    total: Measured | None
     #: each input alone ({term: Measured}); only the terms asked for
     terms: dict
     #: the budget's terms per axis (mas²) {"x": {term: v}, "y": ...} and its total per axis
@@ -61,9 +63,12 @@ class SimulationResult:
     frame_rate_hz: float
     n_frames: int
     used: list
-    #: science disturbance and reconstruction error φ_sci − R φ_stars (mas², [x, y], full run)
+    #: science disturbance and reconstruction error φ_sci − R φ_stars (mas², [x, y]) of the
+    #: turbulence-only run when there is one (else of the first run)
     open_loop: tuple
     reconstruction: tuple
+    #: per-frame noise of the reconstructed tilt R (m − m_true) (mas², [x, y]): σ²_n
+    estimate_noise: tuple
 
     def budget_total(self, axis: str) -> float:
         return sum((self.budget_x if axis == "x" else self.budget_y).values())
@@ -76,12 +81,14 @@ class SimulationResult:
             return (f"{name:<12}{m.x:>11.3g} ± {2 * m.se_x:<7.2g}{bx:>10.3g}"
                     f"{m.y:>11.3g} ± {2 * m.se_y:<7.2g}{by:>10.3g}")
 
-        lines.append(row("total", self.total, self.budget_total("x"), self.budget_total("y")))
+        if self.total is not None:
+            lines.append(row("total", self.total, self.budget_total("x"), self.budget_total("y")))
         for t, m in self.terms.items():
             keys = BUDGET_OF[t]
             lines.append(row(t, m, sum(self.budget_x[k] for k in keys), sum(self.budget_y[k] for k in keys)))
         b = self.budget
-        lines.append(f"jitter: MC {self.total.jitter_mas:.2f} mas, budget {b.jitter_mas:.2f} mas (one axis)")
+        if self.total is not None:
+            lines.append(f"jitter: MC {self.total.jitter_mas:.2f} mas, budget {b.jitter_mas:.2f} mas (one axis)")
         return "\n".join(lines)
 
 
@@ -111,6 +118,17 @@ def _core_inputs(system):
             [list(map(float, r)) for r in prep.open_loop], True, bool(s.reconstruction.prediction))
 
 
+#: one core preparation per system object (seconds), released with the system
+_PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _end_to_end(system) -> _core.EndToEnd:
+    e = _PREPARED.get(system)
+    if e is None:
+        e = _PREPARED[system] = _core.EndToEnd(*_core_inputs(system))
+    return e
+
+
 def _measured(d) -> Measured:
     (x, y), (sx, sy) = d["mean_square"], d["std_error"]
     return Measured(float(x), float(y), float(sx), float(sy))
@@ -118,10 +136,11 @@ def _measured(d) -> Measured:
 
 def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.0, seed: int = 1,
                       terms=TERMS, burn_in_s: float = 0.2, sub_steps: int = 4, pupil_px: int = 32,
-                      n_batches: int = 20, progress=None) -> SimulationResult:
+                      n_batches: int = 20, total: bool = True, progress=None) -> SimulationResult:
     """Simulate the closed loop of one asterism (``stars`` and ``science`` as in
     :func:`skycov.evaluate_asterism`, arcsec) for ``duration_s`` after a ``burn_in_s`` burn-in:
-    the total with every input on, then each of ``terms`` alone (a subset of :data:`TERMS`).
+    the total with every input on (unless ``total=False``), then each of ``terms`` alone (a
+    subset of :data:`TERMS`).
     ``progress(message)`` (e.g. ``print``) is told of every run. Raises ValueError when no star
     is usable (the budget has no loop to close)."""
     bad = [t for t in terms if t not in TERMS]
@@ -135,22 +154,27 @@ def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.
     arrays = kernel_stars(system, x, y, mags)
     sx, sy = _science(science)
     sci = (sx / RAD_TO_ARCSEC, sy / RAD_TO_ARCSEC)
-    inputs = _core_inputs(system)
-    runs = [("total", TERMS)] + [(t, (t,)) for t in terms]
+    e2e = _end_to_end(system)
+    runs = ([("total", TERMS)] if total else []) + [(t, (t,)) for t in terms]
+    if not runs:
+        raise ValueError("invalid terms = (): with total=False at least one term to simulate")
     out = {}
     for i, (name, on) in enumerate(runs):
         if progress is not None:
             progress(f"run {i + 1}/{len(runs)}: {name} ({duration_s:g} s)")
         flags = tuple(t in on for t in TERMS)
-        d = _core.simulate_loop(*inputs, arrays, sci, float(duration_s), float(burn_in_s), seed, flags,
-                                sub_steps=sub_steps, pupil_px=pupil_px, n_batches=n_batches)
+        d = e2e.simulate(arrays, sci, float(duration_s), float(burn_in_s), seed, flags, sub_steps=sub_steps,
+                         pupil_px=pupil_px, n_batches=n_batches)
         if d is None:  # the budget found a loop above: the same preparation cannot differ
             raise ValueError("invalid stars: no star is usable at any frame rate")
         out[name] = d
-    d = out["total"]
+    d = out["total"] if total else out[runs[0][0]]
     bx = {k: float(d[f"budget_{k}"][0]) for k in ("tomography", "noise", "temporal", "windshake", "vibration")}
     by = {k: float(d[f"budget_{k}"][1]) for k in bx}
     return SimulationResult(
-        total=_measured(d), terms={t: _measured(out[t]) for t in terms}, budget_x=bx, budget_y=by, budget=budget,
+        total=_measured(d) if total else None, terms={t: _measured(out[t]) for t in terms}, budget_x=bx,
+        budget_y=by, budget=budget,
         frame_rate_hz=float(d["rate_hz"]), n_frames=int(d["n_frames"]), used=list(d["used"]),
-        open_loop=tuple(d["open_loop"]), reconstruction=tuple(out.get("turbulence", d)["reconstruction"]))
+        open_loop=tuple(out.get("turbulence", d)["open_loop"]),
+        reconstruction=tuple(out.get("turbulence", d)["reconstruction"]),
+        estimate_noise=tuple(out.get("noise", d)["estimate_noise"]))

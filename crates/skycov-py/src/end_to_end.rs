@@ -1,6 +1,6 @@
-//! The end-to-end Monte Carlo of the tip/tilt loop (core `end_to_end`): `_core.simulate_loop`
+//! The end-to-end Monte Carlo of the tip/tilt loop (core `end_to_end`): `_core.EndToEnd`
 //! prepares the system from the same typed inputs as `_core.PreparedSystem` (the budget's design
-//! comes from that preparation) and runs one asterism, the GIL released and Ctrl-C honoured.
+//! comes from that preparation) and runs asterisms, the GIL released and Ctrl-C honoured.
 
 use numpy::PyReadonlyArray1;
 use pyo3::prelude::*;
@@ -67,105 +67,123 @@ fn size(name: &str, v: i64) -> Result<usize> {
     usize::try_from(v).map_err(|_| invalid(name, v, "must be ≥ 0"))
 }
 
-/// Prepare (the arguments of `_core.PreparedSystem`) and run the loop of one asterism.
-/// `terms`: (turbulence, noise, windshake, vibration). Returns None when no star is usable,
-/// else a dict: mean_square, std_error, open_loop, reconstruction, estimate_noise (mas², [x, y]), rate_hz,
-/// n_frames, used, nodes, and the budget's terms (mas², [x, y]).
-#[pyfunction]
-#[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon, predict, stars, science, duration_s, burn_in_s, seed, terms, sub_steps=4, pupil_px=32, n_batches=20))]
-#[allow(clippy::too_many_arguments)]
-fn simulate_loop<'py>(
-    py: Python<'py>,
-    atmosphere: &PyAtmosphere,
-    telescope: &PyTelescope,
-    modes: Vec<u32>,
-    max_separation_rad: f64,
-    sensor: &PySensorSpec,
-    reconstructor: &PyReconstructor,
-    loop_spec: &PyLoopSpec,
-    controllers: (PyRef<'_, PyController>, PyRef<'_, PyController>),
-    f_hz: PyReadonlyArray1<'_, f64>,
-    disturbance: [[PyReadonlyArray1<'_, f64>; 3]; 2],
-    open_loop: [[f64; 3]; 2],
-    horizon: bool,
-    predict: bool,
-    stars: StarArrays<'py>,
-    science: (f64, f64),
-    duration_s: f64,
-    burn_in_s: f64,
-    seed: Bound<'_, PyAny>,
-    terms: (bool, bool, bool, bool),
-    sub_steps: i64,
-    pupil_px: i64,
-    n_batches: i64,
-) -> Result<Option<Bound<'py, PyDict>>> {
-    let axis = |template: &PyController, psds: &[PyReadonlyArray1<'_, f64>; 3]| -> Result<AxisSpec> {
-        Ok(AxisSpec {
-            template: template.inner.clone(),
-            components: [
-                psds[0].as_slice()?.to_vec(),
-                psds[1].as_slice()?.to_vec(),
-                psds[2].as_slice()?.to_vec(),
-            ],
-        })
-    };
-    let spec = PrepareSpec {
-        atmosphere: atmosphere.inner.clone(),
-        telescope: telescope.inner,
-        modes,
-        max_separation_rad,
-        sensor: sensor.inner.clone(),
-        reconstructor: reconstructor.inner,
-        control: loop_spec.inner.clone(),
-        f_hz: f_hz.as_slice()?.to_vec(),
-        axes: [
-            axis(&controllers.0, &disturbance[0])?,
-            axis(&controllers.1, &disturbance[1])?,
-        ],
-        open_loop,
-        horizon,
-        predict,
-    };
-    let st = stars_from(&stars)?;
-    let cfg = SimConfig {
-        duration_s,
-        burn_in_s,
-        seed: seed_u64(&seed)?,
-        terms: Terms {
-            turbulence: terms.0,
-            noise: terms.1,
-            windshake: terms.2,
-            vibration: terms.3,
-        },
-        sub_steps: size("sub_steps", sub_steps)?,
-        pupil_px: size("pupil_px", pupil_px)?,
-        n_batches: size("n_batches", n_batches)?,
-    };
-    let out = interruptible(py, |cancel| {
-        let sys = core::budget::PreparedSystem::prepare(&spec, cancel)?;
-        simulate_asterism(&spec, &sys, &st, science, &cfg, cancel)
-    })?;
-    let Some(r) = out else { return Ok(None) };
-    let d = PyDict::new(py);
-    d.set_item("mean_square", r.mean_square)?;
-    d.set_item("std_error", r.std_error)?;
-    d.set_item("open_loop", r.open_loop)?;
-    d.set_item("reconstruction", r.reconstruction)?;
-    d.set_item("estimate_noise", r.estimate_noise)?;
-    d.set_item("rate_hz", r.rate_hz)?;
-    d.set_item("n_frames", r.n_frames)?;
-    d.set_item("used", r.used)?;
-    let b = r.budget;
-    d.set_item("nodes", b.nodes)?;
-    d.set_item("budget_tomography", b.tomography)?;
-    d.set_item("budget_noise", b.noise)?;
-    d.set_item("budget_temporal", b.temporal)?;
-    d.set_item("budget_windshake", b.windshake)?;
-    d.set_item("budget_vibration", b.vibration)?;
-    Ok(Some(d))
+/// The prepared system with the spec it was prepared from (the same typed inputs as
+/// `_core.PreparedSystem`): the budget's design and the loop's disturbances in one object, so
+/// that several runs share one preparation.
+#[pyclass(name = "EndToEnd", module = "skycov._core", frozen)]
+struct PyEndToEnd {
+    spec: PrepareSpec,
+    sys: core::budget::PreparedSystem,
+}
+
+#[pymethods]
+impl PyEndToEnd {
+    #[new]
+    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        atmosphere: &PyAtmosphere,
+        telescope: &PyTelescope,
+        modes: Vec<u32>,
+        max_separation_rad: f64,
+        sensor: &PySensorSpec,
+        reconstructor: &PyReconstructor,
+        loop_spec: &PyLoopSpec,
+        controllers: (PyRef<'_, PyController>, PyRef<'_, PyController>),
+        f_hz: PyReadonlyArray1<'_, f64>,
+        disturbance: [[PyReadonlyArray1<'_, f64>; 3]; 2],
+        open_loop: [[f64; 3]; 2],
+        horizon: bool,
+        predict: bool,
+    ) -> Result<Self> {
+        let axis = |template: &PyController, psds: &[PyReadonlyArray1<'_, f64>; 3]| -> Result<AxisSpec> {
+            Ok(AxisSpec {
+                template: template.inner.clone(),
+                components: [
+                    psds[0].as_slice()?.to_vec(),
+                    psds[1].as_slice()?.to_vec(),
+                    psds[2].as_slice()?.to_vec(),
+                ],
+            })
+        };
+        let spec = PrepareSpec {
+            atmosphere: atmosphere.inner.clone(),
+            telescope: telescope.inner,
+            modes,
+            max_separation_rad,
+            sensor: sensor.inner.clone(),
+            reconstructor: reconstructor.inner,
+            control: loop_spec.inner.clone(),
+            f_hz: f_hz.as_slice()?.to_vec(),
+            axes: [axis(&controllers.0, &disturbance[0])?, axis(&controllers.1, &disturbance[1])?],
+            open_loop,
+            horizon,
+            predict,
+        };
+        let sys = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
+        Ok(PyEndToEnd { spec, sys })
+    }
+
+    /// Run the loop of one asterism. `terms`: (turbulence, noise, windshake, vibration).
+    /// None when no star is usable, else a dict: mean_square, std_error, open_loop,
+    /// reconstruction, estimate_noise (mas², [x, y]), rate_hz, n_frames, used, nodes, and the
+    /// budget's terms budget_<term> (mas², [x, y]).
+    #[pyo3(signature = (stars, science, duration_s, burn_in_s, seed, terms, sub_steps=4, pupil_px=32, n_batches=20))]
+    #[allow(clippy::too_many_arguments)]
+    fn simulate<'py>(
+        &self,
+        py: Python<'py>,
+        stars: StarArrays<'py>,
+        science: (f64, f64),
+        duration_s: f64,
+        burn_in_s: f64,
+        seed: Bound<'_, PyAny>,
+        terms: (bool, bool, bool, bool),
+        sub_steps: i64,
+        pupil_px: i64,
+        n_batches: i64,
+    ) -> Result<Option<Bound<'py, PyDict>>> {
+        let st = stars_from(&stars)?;
+        let cfg = SimConfig {
+            duration_s,
+            burn_in_s,
+            seed: seed_u64(&seed)?,
+            terms: Terms {
+                turbulence: terms.0,
+                noise: terms.1,
+                windshake: terms.2,
+                vibration: terms.3,
+            },
+            sub_steps: size("sub_steps", sub_steps)?,
+            pupil_px: size("pupil_px", pupil_px)?,
+            n_batches: size("n_batches", n_batches)?,
+        };
+        let out = interruptible(py, |cancel| {
+            simulate_asterism(&self.spec, &self.sys, &st, science, &cfg, cancel)
+        })?;
+        let Some(r) = out else { return Ok(None) };
+        let d = PyDict::new(py);
+        d.set_item("mean_square", r.mean_square)?;
+        d.set_item("std_error", r.std_error)?;
+        d.set_item("open_loop", r.open_loop)?;
+        d.set_item("reconstruction", r.reconstruction)?;
+        d.set_item("estimate_noise", r.estimate_noise)?;
+        d.set_item("rate_hz", r.rate_hz)?;
+        d.set_item("n_frames", r.n_frames)?;
+        d.set_item("used", r.used)?;
+        let b = r.budget;
+        d.set_item("nodes", b.nodes)?;
+        d.set_item("budget_tomography", b.tomography)?;
+        d.set_item("budget_noise", b.noise)?;
+        d.set_item("budget_temporal", b.temporal)?;
+        d.set_item("budget_windshake", b.windshake)?;
+        d.set_item("budget_vibration", b.vibration)?;
+        Ok(Some(d))
+    }
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(simulate_loop, m)?)?;
+    m.add_class::<PyEndToEnd>()?;
     Ok(())
 }
