@@ -116,7 +116,10 @@ impl PyEndToEnd {
             reconstructor: reconstructor.inner,
             control: loop_spec.inner.clone(),
             f_hz: f_hz.as_slice()?.to_vec(),
-            axes: [axis(&controllers.0, &disturbance[0])?, axis(&controllers.1, &disturbance[1])?],
+            axes: [
+                axis(&controllers.0, &disturbance[0])?,
+                axis(&controllers.1, &disturbance[1])?,
+            ],
             open_loop,
             horizon,
             predict,
@@ -127,7 +130,7 @@ impl PyEndToEnd {
 
     /// Run the loop of one asterism. `terms`: (turbulence, noise, windshake, vibration).
     /// None when no star is usable, else a dict: mean_square, std_error, open_loop,
-    /// reconstruction, estimate_noise (mas², [x, y]), rate_hz, n_frames, used, nodes, and the
+    /// reconstruction, estimate_noise (mas², [x, y]), common_gain, rate_hz, n_frames, used, nodes, and the
     /// budget's terms budget_<term> (mas², [x, y]).
     #[pyo3(signature = (stars, science, duration_s, burn_in_s, seed, terms, sub_steps=4, pupil_px=32, n_batches=20))]
     #[allow(clippy::too_many_arguments)]
@@ -169,6 +172,7 @@ impl PyEndToEnd {
         d.set_item("open_loop", r.open_loop)?;
         d.set_item("reconstruction", r.reconstruction)?;
         d.set_item("estimate_noise", r.estimate_noise)?;
+        d.set_item("common_gain", r.common_gain)?;
         d.set_item("rate_hz", r.rate_hz)?;
         d.set_item("n_frames", r.n_frames)?;
         d.set_item("used", r.used)?;

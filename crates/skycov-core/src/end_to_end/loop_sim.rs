@@ -97,6 +97,10 @@ pub struct SimResult {
     /// Mean square of the reconstructed tilt's measurement noise R (m − m_true) per frame: the
     /// σ²_n the loop propagates.
     pub estimate_noise: [f64; 2],
+    /// The reconstructor's gain on a tilt common to every star, Σ_i R[axis, (i, axis)]: what
+    /// the loop sees of the wind shake and vibrations (1 for the GLAO average; below 1 for an
+    /// MMSE that shrinks towards its atmospheric prior).
+    pub common_gain: [f64; 2],
 }
 
 /// Run the loop of one asterism with the budget's noise model ([`GaussianSensor`]); `spec` is
@@ -348,5 +352,6 @@ pub fn simulate_with_sensor(
         open_loop: ol,
         reconstruction: rec,
         estimate_noise: est,
+        common_gain: [0, 1].map(|ax| (0..ku).map(|a| r[ax * 2 * ku + 2 * a + ax]).sum()),
     })
 }

@@ -1,0 +1,44 @@
+"""Timing of the end-to-end Monte Carlo (issue 12: a 10 s, 500 Hz closed-loop simulation of a 3-star
+asterism ≤ 60 s on the 2-core machine): the preparation (once per system), then one run with every
+input on, median of --repeat runs. docs/performance.md, "End-to-end Monte Carlo".
+
+    python bench/bench_simulate.py [--duration 10] [--repeat 3] [--controller lqg_ar2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import time
+
+import skycov
+from skycov.simulate import simulate_asterism
+
+STARS = [(30.0, 0.0, {"H": 16.0}), (-30.0, 40.0, {"H": 16.5}), (0.0, -55.0, {"H": 16.0})]
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--duration", type=float, default=10.0)
+    p.add_argument("--repeat", type=int, default=3)
+    p.add_argument("--controller", default="lqg_ar2")
+    args = p.parse_args()
+    s = skycov.System.harmoni_ltao()
+    s = s.with_(loop=dataclasses.replace(s.loop, controller=args.controller),
+                lowfs=dataclasses.replace(s.lowfs, frame_rates_hz=(500.0,)))
+    t0 = time.perf_counter()
+    r = simulate_asterism(s, STARS, duration_s=1.0, terms=(), seed=1)
+    prep = time.perf_counter() - t0
+    times = []
+    for k in range(args.repeat):
+        t0 = time.perf_counter()
+        r = simulate_asterism(s, STARS, duration_s=args.duration, terms=(), seed=10 + k)
+        times.append(time.perf_counter() - t0)
+    print(f"preparation + 1 s run: {prep:.1f} s; {args.duration:g} s at {r.frame_rate_hz:g} Hz, "
+          f"{len(r.used)} stars, {args.controller}: median {statistics.median(times):.2f} s "
+          f"(runs {', '.join(f'{t:.2f}' for t in times)})")
+
+
+if __name__ == "__main__":
+    main()

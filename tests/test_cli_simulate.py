@@ -1,0 +1,37 @@
+"""``skycov simulate``: the end-to-end loop of one asterism printed beside the budget, and its errors."""
+
+import dataclasses
+import re
+
+import skycov
+from skycov.cli import main
+
+
+def test_simulate_prints_the_run_beside_the_budget(capsys):
+    """The printed budget is the analytic budget of the same asterism (evaluate_asterism, to the
+    printed digits); the noise-only run is printed with its 2σ and, on the M4/M5 loop, sits
+    within 5–20 % below the budget's noise term (the frame-averaged residual the loop's sampled
+    state-space gives vs the budget's NTF to Nyquist: docs/validation.md, measured −11 % at 800 Hz)."""
+    assert main(["simulate", "--stars", "0,0,12", "--controller", "integrator", "--duration", "4",
+                 "--terms", "noise", "--seed", "3"]) == 0
+    cap = capsys.readouterr()
+    out = cap.out
+    assert "run 1/2: total" in cap.err and "run 2/2: noise" in cap.err
+    s = skycov.System.harmoni_ltao()
+    s = s.with_(loop=dataclasses.replace(s.loop, controller="integrator"))
+    b = skycov.evaluate_asterism(s, [(0.0, 0.0, {"H": 12.0})])
+    m = re.search(r"jitter: MC ([\d.]+) mas, budget ([\d.]+) mas", out)
+    assert m and float(m.group(2)) == round(b.jitter_mas, 2)
+    row = next(line for line in out.splitlines() if line.startswith("noise"))
+    mc_x, budget_x = float(row.split()[1]), float(row.split()[4])
+    assert budget_x == float(f"{b.terms_x['noise']:.3g}")
+    assert 0.8 < mc_x / budget_x < 0.95, row
+
+
+def test_bad_stars_and_terms_are_one_line_errors(capsys):
+    assert main(["simulate", "--stars", "0,0"]) == 2
+    assert "invalid --stars[0] = '0,0': x,y,mag" in capsys.readouterr().err
+    assert main(["simulate", "--stars", "0,0,12", "--duration", "-1"]) == 2
+    assert "--duration" in capsys.readouterr().err
+    assert main(["simulate", "--stars", "0,0,12", "--science", "1"]) == 2
+    assert "invalid --science = '1'" in capsys.readouterr().err
