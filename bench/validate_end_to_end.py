@@ -56,9 +56,13 @@ def main() -> None:
                                  f"{sum(bt[k] for k in keys):.3g}")
                 print(f"| {spec} | {name} | {r.frame_rate_hz:g} | {ax} | {ms:.4g} ± {2 * se:.2g} | {b:.4g} | "
                       f"{(ms - b) / b:+.1%} ({(ms - b) / se:+.1f}σ) | {'; '.join(parts)} |", flush=True)
-            g = r.common_gain
-            print(f"<!-- {spec} {name}: {dt:.1f} s, used {r.used}, common-mode gain x {g[0]:.4f} y {g[1]:.4f} -->",
-                  flush=True)
+            (gxx, gxy), (gyx, gyy) = r.common_gain
+            # the wind shake the loop does not see: (1 − G_aa)² σ²_a + G_ab² σ²_b of the open-loop
+            # wind shake (its bulk is far below the loop's bandwidth)
+            ws = [row[1] for row in s.prepared().open_loop]
+            leak = ((1 - gxx) ** 2 * ws[0] + gxy**2 * ws[1], gyx**2 * ws[0] + (1 - gyy) ** 2 * ws[1])
+            print(f"<!-- {spec} {name}: {dt:.1f} s, used {r.used}, G = [[{gxx:.4f}, {gxy:.2e}], [{gyx:.2e}, "
+                  f"{gyy:.4f}]], unseen wind shake x {leak[0]:.3g} y {leak[1]:.3g} mas² -->", flush=True)
 
 
 if __name__ == "__main__":

@@ -69,7 +69,8 @@ class SimulationResult:
     reconstruction: tuple
     #: per-frame noise of the reconstructed tilt R (m − m_true) (mas², [x, y]): σ²_n
     estimate_noise: tuple
-    #: the reconstructor's gain on a tilt common to all stars (wind shake, vibrations), [x, y]
+    #: the reconstructor's gain G on a tilt common to all stars (wind shake, vibrations):
+    #: ((G_xx, G_xy), (G_yx, G_yy)); the budget assumes the identity
     common_gain: tuple
 
     def budget_total(self, axis: str) -> float:
@@ -89,8 +90,9 @@ class SimulationResult:
             keys = BUDGET_OF[t]
             lines.append(row(t, m, sum(self.budget_x[k] for k in keys), sum(self.budget_y[k] for k in keys)))
         b = self.budget
-        lines.append(f"common-mode gain of the reconstructor (wind shake seen): x {self.common_gain[0]:.4f}, "
-                     f"y {self.common_gain[1]:.4f}")
+        (gxx, gxy), (gyx, gyy) = self.common_gain
+        lines.append(f"common-mode gain of the reconstructor (what the loop sees of the wind shake): "
+                     f"[[{gxx:.4f}, {gxy:.2e}], [{gyx:.2e}, {gyy:.4f}]]")
         if self.total is not None:
             lines.append(f"jitter: MC {self.total.jitter_mas:.2f} mas, budget {b.jitter_mas:.2f} mas (one axis)")
         return "\n".join(lines)
@@ -181,4 +183,5 @@ def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.
         frame_rate_hz=float(d["rate_hz"]), n_frames=int(d["n_frames"]), used=list(d["used"]),
         open_loop=tuple(out.get("turbulence", d)["open_loop"]),
         reconstruction=tuple(out.get("turbulence", d)["reconstruction"]),
-        estimate_noise=tuple(out.get("noise", d)["estimate_noise"]), common_gain=tuple(d["common_gain"]))
+        estimate_noise=tuple(out.get("noise", d)["estimate_noise"]),
+        common_gain=(tuple(d["common_gain"][:2]), tuple(d["common_gain"][2:])))

@@ -97,10 +97,10 @@ pub struct SimResult {
     /// Mean square of the reconstructed tilt's measurement noise R (m − m_true) per frame: the
     /// σ²_n the loop propagates.
     pub estimate_noise: [f64; 2],
-    /// The reconstructor's gain on a tilt common to every star, Σ_i R[axis, (i, axis)]: what
-    /// the loop sees of the wind shake and vibrations (1 for the GLAO average; below 1 for an
-    /// MMSE that shrinks towards its atmospheric prior).
-    pub common_gain: [f64; 2],
+    /// The reconstructor's gain on a tilt common to every star, G[a][b] = Σ_i R[a, (i, b)]
+    /// ([xx, xy, yx, yy]): what the loop sees of the wind shake and vibrations (I for the GLAO
+    /// average; an MMSE shrinks towards its atmospheric prior and, off axis, mixes the axes).
+    pub common_gain: [f64; 4],
 }
 
 /// Run the loop of one asterism with the budget's noise model ([`GaussianSensor`]); `spec` is
@@ -259,7 +259,7 @@ pub fn simulate_with_sensor(
             }
         }
     }
-    let mut rng = SplitMix64::new(mix64(cfg.seed ^ 0x6e6f_6973_65));
+    let mut rng = SplitMix64::new(mix64(cfg.seed ^ 0x006e_6f69_7365));
     let nb = cfg.n_batches;
     let per_batch = frames / nb;
     let mut batch = vec![[0.0f64; 2]; nb];
@@ -352,6 +352,6 @@ pub fn simulate_with_sensor(
         open_loop: ol,
         reconstruction: rec,
         estimate_noise: est,
-        common_gain: [0, 1].map(|ax| (0..ku).map(|a| r[ax * 2 * ku + 2 * a + ax]).sum()),
+        common_gain: [0, 1, 2, 3].map(|k| (0..ku).map(|a| r[(k / 2) * 2 * ku + 2 * a + k % 2]).sum()),
     })
 }
