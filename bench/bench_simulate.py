@@ -15,7 +15,7 @@ import time
 import skycov
 from skycov.simulate import simulate_asterism
 
-STARS = [(30.0, 0.0, {"H": 16.0}), (-30.0, 40.0, {"H": 16.5}), (0.0, -55.0, {"H": 16.0})]
+STARS = [(30.0, 0.0, {"H": 12.0}), (-30.0, 40.0, {"H": 12.5}), (0.0, -45.0, {"H": 12.0})]
 
 
 def main() -> None:
