@@ -5,6 +5,7 @@
 use super::screens::{screen, side_for, ModeMaps};
 use super::tilt::Turbulence;
 use crate::atmosphere::{Atmosphere, Telescope};
+use crate::budget::PreparedSystem;
 use crate::control::{Controller, Loop, Mirrors};
 use crate::covariance::CovarianceModel;
 use crate::math::rng::SplitMix64;
@@ -218,4 +219,70 @@ fn bad_inputs_are_refused_by_name() {
     assert!(e.contains("duration_s"), "{e}");
     let e = ModeMaps::new(100, 1.0, 24, &atm, 1.0, 1).unwrap_err().to_string();
     assert!(e.contains("screen side"), "{e}");
+}
+
+#[test]
+fn the_design_is_the_budgets_and_its_noise_run_matches_the_noise_term() {
+    // 1. The design's reconstructor is the one behind the budget: its noise R Σ_η Rᵀ (Σ_η the
+    //    stars' open-loop estimate noise σ² (D/2)²(D_uᵀD_u)⁻¹, written here) times the node's
+    //    NPC is the budget's noise term (1e-9 relative: the same numbers, another summation).
+    // 2. A noise-only run of that design on the discrete loop gives the budget's noise term
+    //    within 3 batch-means SE (the loop's Parseval identity in the time domain; 30 s).
+    //    Measured (seed 9): 11.10 ± 0.40 vs 11.35 and 11.66 ± 0.36 vs 11.87 mas².
+    use crate::budget::{fixture, MeasurementModel};
+    use crate::end_to_end::{simulate_asterism, SimConfig, Terms};
+    let spec = fixture::spec(crate::tomography::Reconstructor::Mmse, true);
+    let sys = PreparedSystem::prepare(&spec, &crate::cancel::never).unwrap();
+    let stars = [
+        fixture::star(20.0, 0.0, 2e4, 0.3),
+        fixture::star(-10.0, 25.0, 1e4, 0.3),
+    ];
+    let d = sys
+        .loop_design(&stars, (0.0, 0.0))
+        .unwrap()
+        .expect("a usable star");
+    let MeasurementModel::Modal { shape } = &sys.sensor.model else {
+        panic!("modal sensor")
+    };
+    let ku = d.used.len();
+    let m2 = crate::atmosphere::tilt_mas2_per_m2(sys.diameter_m);
+    for a in 0..2 {
+        let mut s2 = 0.0;
+        for (u, &i) in d.used.iter().enumerate() {
+            for r in 0..2 {
+                for c in 0..2 {
+                    s2 += d.reconstructor[a * 2 * ku + 2 * u + r]
+                        * d.slope_var[i]
+                        * shape[r * 2 + c]
+                        * d.reconstructor[a * 2 * ku + 2 * u + c];
+                }
+            }
+        }
+        let npc = sys.tables[a].node(d.budget.nodes[a]).1;
+        let want = npc * s2 * m2;
+        assert!(
+            (d.budget.noise[a] - want).abs() < 1e-9 * want,
+            "axis {a}: {} vs {want}",
+            d.budget.noise[a]
+        );
+    }
+    let cfg = SimConfig {
+        duration_s: 30.0,
+        terms: Terms {
+            turbulence: false,
+            noise: true,
+            windshake: false,
+            vibration: false,
+        },
+        seed: 9,
+        ..SimConfig::default()
+    };
+    let r = simulate_asterism(&spec, &sys, &stars, (0.0, 0.0), &cfg, &crate::cancel::never)
+        .unwrap()
+        .unwrap();
+    for a in 0..2 {
+        let (ms, se, b) = (r.mean_square[a], r.std_error[a], d.budget.noise[a]);
+        eprintln!("axis {a}: noise run {ms:.4e} ± {se:.1e}, budget {b:.4e}");
+        assert!((ms - b).abs() < 3.0 * se, "axis {a}: {ms} ± {se} vs {b}");
+    }
 }
