@@ -4,7 +4,7 @@ preset's loop) and the integrator on the discrete loop (no mirrors). Prints a Ma
 MC ± 2σ vs budget per axis and the relative difference (docs/validation.md, "End-to-end Monte
 Carlo of the tip/tilt loop").
 
-    python bench/validate_end_to_end.py [--duration 20] [--seed 1] [--controllers integrator,lqg_ar2]
+    python bench/validate_end_to_end.py [--duration 20] [--seed 1] [--controllers integrator,lqg_ar2] [--cases bright]
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ CASES = {
     "1 bright 30''": [(30.0, 0.0, 12.0)],
     "2 bright 30/45''": [(30.0, 0.0, 12.0), (-20.0, 40.0, 13.0)],
     "3 faint 30-60''": [(30.0, 0.0, 17.0), (-30.0, 40.0, 17.5), (0.0, -55.0, 17.0)],
+    "3 bright 30-50''": [(30.0, 0.0, 12.0), (-30.0, 40.0, 12.5), (0.0, -45.0, 12.0)],
 }
 
 
@@ -31,6 +32,7 @@ def main() -> None:
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--controllers", default="integrator,lqg_ar2,integrator/none")
     p.add_argument("--terms", default="turbulence,noise,windshake")
+    p.add_argument("--cases", default="", help="only the cases whose name contains this text")
     args = p.parse_args()
     base = skycov.System.harmoni_ltao()
     terms = tuple(t for t in args.terms.split(",") if t)
@@ -40,6 +42,8 @@ def main() -> None:
         ctrl, _, mir = spec.partition("/")
         s = base.with_(loop=dataclasses.replace(base.loop, controller=ctrl, mirrors=mir or "elt"))
         for name, stars in CASES.items():
+            if args.cases not in name:
+                continue
             t0 = time.perf_counter()
             st = [(x, y, {"H": m}) for x, y, m in stars]
             r = simulate_asterism(s, st, duration_s=args.duration, seed=args.seed, terms=terms)
