@@ -44,3 +44,7 @@ pub use error::{Error, Result};
 /// `crate::special::…` paths of the covariance and PSD code.
 pub use math::special;
 pub use zernike::Mode;
+
+/// Physical-optics simulation of the LO Shack-Hartmann: screens, images, detector, centroids,
+/// noise curves (issue #12 item 1).
+pub mod physical_wfs;

@@ -46,6 +46,8 @@ mod wfs;
 mod zernike;
 // engineer B (issue #10): the star fields' RNG
 mod rng;
+// engineer B1 (issue #12): the physical-optics LO sensor, noise curves
+mod physical_wfs;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -65,6 +67,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     rng::register(m)?;
     psf::register(m)?;
     fourier::register(m)?;
+    physical_wfs::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

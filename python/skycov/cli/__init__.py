@@ -10,7 +10,7 @@ import signal
 import sys
 
 from .. import __version__
-from . import atmosphere, controllers, coverage, jitter_map, psf
+from . import atmosphere, controllers, coverage, jitter_map, noise_curves, psf
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--version", action="version", version=f"skycov {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    for command in (atmosphere, controllers, jitter_map, psf, coverage):
+    for command in (atmosphere, controllers, jitter_map, psf, coverage, noise_curves):
         command.add_parser(sub)
     return p
 

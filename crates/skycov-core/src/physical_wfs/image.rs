@@ -1,0 +1,361 @@
+//! The short-exposure image of one sub-aperture of an N×N low-order Shack-Hartmann.
+//!
+//! Pupil: the lenslet's square d×d (d = D/N; the lenslets tile [−R, R]², docs/conventions.md)
+//! intersected with the telescope's annulus (for N = 1 the annulus itself), sampled on the
+//! screen grid (step dx) with each sample weighted by its illuminated area (8×8 sub-samples).
+//! The sub-aperture simulated is, in the row just above y = 0 (N even; the middle row for N odd),
+//! the one with x ≥ 0 of largest illuminated area (nearest the centre on ties).
+//!
+//! Image (Fraunhofer; Goodman, *Introduction to Fourier Optics*, eq. 4-17): the field at angle
+//! α is E(α) = Σ_x A(x) e^{i 2π w(x)/λ} e^{−2πi x·α/λ} dx², w the wavefront (so a tilt w = t·x
+//! moves the image to α = t), by the separable matrix Fourier transform E = C_y U C_xᵀ on faer
+//! (any pixel scale, only the window's pixels). Intensity per unit solid angle |E|²/(λ² Σ A² dx²)
+//! integrates to 1 over the sky (Parseval), so the image is the fraction of the sub-aperture's
+//! photons per pixel; light outside the window is lost. The normalisation uses the area Σ A dx²
+//! rather than Σ A² dx²: the grey edge samples scatter (1 − A)·A of their light to angles of
+//! order λ/dx (0.7 % for the ELT on 125 samples), an artefact of the sampling; near the axis the
+//! field is that of the true pupil, whose energy is λ² × its area. Pixel response: a box of one pixel,
+//! integrated by the midpoint rule on q×q sub-samples per pixel (q from [`ImagingGeometry`]).
+//!
+//! Z-tilt: the least-squares plane of the wavefront over the weighted (illuminated) samples of
+//! an aperture — the tilt of the sub-aperture a noise-free measurement is compared with, and the
+//! global tilt of the telescope pupil the NGS loop removes.
+
+use crate::atmosphere::Telescope;
+use crate::error::{positive, Error, Result};
+use crate::fourier::FrequencyGrid;
+use crate::psf::subaperture::check_n_sub;
+use faer::{c64, Mat};
+use std::f64::consts::PI;
+
+/// Sub-samples per axis of a pupil sample for its illuminated area.
+const AREA_SUBSAMPLES: usize = 8;
+/// Fewest screen samples across a sub-aperture.
+pub const MIN_SAMPLES_ACROSS: f64 = 6.0;
+/// Largest detector window side (pixels) and pixel sub-sampling.
+pub const MAX_WINDOW_PX: usize = 256;
+pub const MAX_OVERSAMPLE: usize = 16;
+
+/// The weighted least-squares plane w ≈ a + b x + c y over a set of samples: the 3×3 normal
+/// matrix is inverted once; [`PlaneFit::slopes`] gives (b, c).
+#[derive(Clone, Debug)]
+pub struct PlaneFit {
+    /// (grid index, weight, x, y) of every sample with weight > 0.
+    samples: Vec<(usize, f64, f64, f64)>,
+    inverse: [[f64; 3]; 3],
+}
+
+fn invert3(m: [[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let det = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
+        - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    if !(det.abs() > 0.0) {
+        return None;
+    }
+    let mut r = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            let (a, b) = ((j + 1) % 3, (j + 2) % 3);
+            let (c, d) = ((i + 1) % 3, (i + 2) % 3);
+            r[i][j] = (m[a][c] * m[b][d] - m[a][d] * m[b][c]) / det;
+        }
+    }
+    Some(r)
+}
+
+impl PlaneFit {
+    fn new(samples: Vec<(usize, f64, f64, f64)>) -> Result<Self> {
+        let mut m = [[0.0; 3]; 3];
+        for &(_, w, x, y) in &samples {
+            let v = [1.0, x, y];
+            for i in 0..3 {
+                for j in 0..3 {
+                    m[i][j] += w * v[i] * v[j];
+                }
+            }
+        }
+        let inverse = invert3(m).ok_or_else(|| {
+            Error::invalid(
+                "n",
+                samples.len(),
+                "the aperture holds too few screen samples to fit a tilt",
+            )
+        })?;
+        Ok(PlaneFit { samples, inverse })
+    }
+
+    /// (∂w/∂x, ∂w/∂y) of the least-squares plane of `screen` (its units per m).
+    pub fn slopes(&self, screen: &[f64]) -> [f64; 2] {
+        let mut r = [0.0; 3];
+        for &(k, w, x, y) in &self.samples {
+            let v = w * screen[k];
+            r[0] += v;
+            r[1] += v * x;
+            r[2] += v * y;
+        }
+        let s = |i: usize| (0..3).map(|j| self.inverse[i][j] * r[j]).sum::<f64>();
+        [s(1), s(2)]
+    }
+}
+
+/// Illuminated fraction of the sample square centred at (x, y), side dx, of the annulus
+/// (r_in ≤ r ≤ r_out) ∩ the box [bx0, bx1]×[by0, by1].
+fn area(x: f64, y: f64, dx: f64, ann: (f64, f64), bx: [f64; 4]) -> f64 {
+    let m = AREA_SUBSAMPLES;
+    let mut inside = 0usize;
+    for a in 0..m {
+        let sy = y + ((a as f64 + 0.5) / m as f64 - 0.5) * dx;
+        for b in 0..m {
+            let sx = x + ((b as f64 + 0.5) / m as f64 - 0.5) * dx;
+            let r = sx.hypot(sy);
+            if r <= ann.0 && r >= ann.1 && sx >= bx[0] && sx <= bx[1] && sy >= bx[2] && sy <= bx[3] {
+                inside += 1;
+            }
+        }
+    }
+    inside as f64 / (m * m) as f64
+}
+
+/// One sub-aperture on the screen grid, and the telescope pupil's global tilt fit.
+#[derive(Clone, Debug)]
+pub struct SubaperturePupil {
+    pub grid: FrequencyGrid,
+    pub n_sub: usize,
+    /// Side d = D/N (m) and centre (m) of the simulated sub-aperture.
+    pub side_m: f64,
+    pub centre_m: [f64; 2],
+    /// Illuminated fraction of the d×d square.
+    pub fill: f64,
+    /// The sample box: first row and column, rows and columns.
+    pub(crate) box0: (usize, usize),
+    pub(crate) shape: (usize, usize),
+    /// Amplitude A per box sample (row-major) and the illuminated area in samples, Σ A.
+    pub(crate) amplitude: Vec<f64>,
+    pub(crate) energy: f64,
+    /// Coordinates (m) of the box's rows (y) and columns (x), relative to the centre.
+    pub(crate) ys: Vec<f64>,
+    pub(crate) xs: Vec<f64>,
+    /// Z-tilt of the sub-aperture and of the telescope pupil.
+    pub subaperture_tilt: PlaneFit,
+    pub pupil_tilt: PlaneFit,
+}
+
+impl SubaperturePupil {
+    pub fn new(tel: &Telescope, n_sub: usize, grid: FrequencyGrid) -> Result<Self> {
+        let n_sub = check_n_sub(n_sub)?;
+        let (n, dx) = (grid.n, 1.0 / (grid.n as f64 * grid.dk));
+        let big = tel.diameter_m;
+        let d = big / n_sub as f64;
+        if grid.box_m() < big * (1.0 - 1e-12) {
+            return Err(Error::invalid(
+                "dk",
+                grid.dk,
+                format!(
+                    "the screen's box 1/dk = {:.3} m must hold the pupil (D = {big} m): dk ≤ {:.6} 1/m",
+                    grid.box_m(),
+                    1.0 / big
+                ),
+            ));
+        }
+        if d / dx < MIN_SAMPLES_ACROSS {
+            return Err(Error::invalid(
+                "n",
+                n,
+                format!(
+                    "a sub-aperture (d = {d:.4} m) spans {:.2} screen samples of dx = {dx:.4} m; at least {MIN_SAMPLES_ACROSS} are needed (raise n)",
+                    d / dx
+                ),
+            ));
+        }
+        let r = 0.5 * big;
+        let ann = (r, r * tel.obstruction);
+        let coord = |i: usize| (i as f64 - (n / 2) as f64) * dx;
+        let unbounded = [f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY];
+        // the telescope pupil (its global Z-tilt)
+        let mut pupil = Vec::new();
+        for i in 0..n {
+            for j in 0..n {
+                let (x, y) = (coord(j), coord(i));
+                if x.hypot(y) > r + dx || x.hypot(y) < ann.1 - dx {
+                    continue;
+                }
+                let w = area(x, y, dx, ann, unbounded);
+                if w > 0.0 {
+                    pupil.push((i * n + j, w, x, y));
+                }
+            }
+        }
+        let pupil_tilt = PlaneFit::new(pupil)?;
+        // the lenslet: row just above y = 0 (N even) / the middle row (N odd); x ≥ 0, largest area
+        let iy = n_sub / 2;
+        let y0 = -r + iy as f64 * d;
+        let mut best: Option<(f64, usize)> = None;
+        for ix in n_sub / 2..n_sub {
+            let x0 = -r + ix as f64 * d;
+            let bx = [x0, x0 + d, y0, y0 + d];
+            let (lo, hi) = (((x0 / dx).floor() as i64 - 1), ((x0 + d) / dx).ceil() as i64 + 1);
+            let (vlo, vhi) = (((y0 / dx).floor() as i64 - 1), ((y0 + d) / dx).ceil() as i64 + 1);
+            let mut a = 0.0;
+            for vi in vlo..=vhi {
+                for vj in lo..=hi {
+                    a += area(vj as f64 * dx, vi as f64 * dx, dx, ann, bx);
+                }
+            }
+            let fill = a * dx * dx / (d * d);
+            if best.is_none_or(|(f, _)| fill > f + 1e-9) {
+                best = Some((fill, ix));
+            }
+        }
+        let (fill, ix) = best.expect("n_sub ≥ 1 gives one candidate");
+        let x0 = -r + ix as f64 * d;
+        let bx = [x0, x0 + d, y0, y0 + d];
+        let centre = [x0 + 0.5 * d, y0 + 0.5 * d];
+        let idx = |v: f64| ((v / dx).round() as i64 + (n / 2) as i64).clamp(0, n as i64 - 1) as usize;
+        let (i0, i1) = (idx(y0 - dx), idx(y0 + d + dx));
+        let (j0, j1) = (idx(x0 - dx), idx(x0 + d + dx));
+        let shape = (i1 - i0 + 1, j1 - j0 + 1);
+        let mut amplitude = vec![0.0; shape.0 * shape.1];
+        let mut sub = Vec::new();
+        for a in 0..shape.0 {
+            for b in 0..shape.1 {
+                let (i, j) = (i0 + a, j0 + b);
+                let w = area(coord(j), coord(i), dx, ann, bx);
+                amplitude[a * shape.1 + b] = w;
+                if w > 0.0 {
+                    sub.push((i * n + j, w, coord(j), coord(i)));
+                }
+            }
+        }
+        // the area Σ A (not Σ A²): the grey edge's far-angle scatter is an artefact of the
+        // sampling, the field near the axis is that of the true pupil, whose energy is λ²·area
+        let energy: f64 = amplitude.iter().sum();
+        Ok(SubaperturePupil {
+            grid,
+            n_sub,
+            side_m: d,
+            centre_m: centre,
+            fill,
+            box0: (i0, j0),
+            shape,
+            amplitude,
+            energy,
+            ys: (0..shape.0).map(|a| coord(i0 + a) - centre[1]).collect(),
+            xs: (0..shape.1).map(|b| coord(j0 + b) - centre[0]).collect(),
+            subaperture_tilt: PlaneFit::new(sub)?,
+            pupil_tilt,
+        })
+    }
+
+    /// Grid step dx (m).
+    pub fn dx(&self) -> f64 {
+        1.0 / (self.grid.n as f64 * self.grid.dk)
+    }
+}
+
+/// The detector's sampling of the image: wavelength, pixel scale, window of `window_px`² pixels
+/// centred on the sub-aperture's axis, q×q sub-samples per pixel.
+#[derive(Clone, Debug)]
+pub struct ImagingGeometry {
+    pub wavelength_m: f64,
+    pub pixel_scale_rad: f64,
+    pub window_px: usize,
+    pub oversample: usize,
+    cy: Mat<c64>,
+    cx: Mat<c64>,
+}
+
+impl ImagingGeometry {
+    /// `oversample` = 0 picks q = max(2, ⌈4 p/(λ/d)⌉) (≥ 4 sub-samples per λ/d, ≤ 16).
+    pub fn new(
+        pupil: &SubaperturePupil,
+        wavelength_m: f64,
+        pixel_scale_rad: f64,
+        window_px: usize,
+        oversample: usize,
+    ) -> Result<Self> {
+        positive("wavelength_m", wavelength_m)?;
+        positive("pixel_scale_rad", pixel_scale_rad)?;
+        if !(2..=MAX_WINDOW_PX).contains(&window_px) {
+            return Err(Error::invalid(
+                "window_px",
+                window_px,
+                format!("the detector window must be 2 … {MAX_WINDOW_PX} pixels per side"),
+            ));
+        }
+        let q = if oversample == 0 {
+            ((4.0 * pixel_scale_rad * pupil.side_m / wavelength_m).ceil() as usize).clamp(2, MAX_OVERSAMPLE)
+        } else if oversample <= MAX_OVERSAMPLE {
+            oversample
+        } else {
+            return Err(Error::invalid(
+                "oversample",
+                oversample,
+                format!("pixel sub-sampling must be 1 … {MAX_OVERSAMPLE} (0: automatic)"),
+            ));
+        };
+        let k = window_px * q;
+        let step = pixel_scale_rad / q as f64;
+        let half = 0.5 * window_px as f64 * pixel_scale_rad;
+        let alpha = |s: usize| (s as f64 + 0.5) * step - half;
+        let kernel = |x: f64, a: f64| {
+            let (s, c) = (-2.0 * PI * x * a / wavelength_m).sin_cos();
+            c64::new(c, s)
+        };
+        let cy = Mat::<c64>::from_fn(k, pupil.shape.0, |s, a| kernel(pupil.ys[a], alpha(s)));
+        let cx = Mat::<c64>::from_fn(pupil.shape.1, k, |b, s| kernel(pupil.xs[b], alpha(s)));
+        Ok(ImagingGeometry {
+            wavelength_m,
+            pixel_scale_rad,
+            window_px,
+            oversample: q,
+            cy,
+            cx,
+        })
+    }
+
+    /// Centre of pixel `i` along either axis (rad), from the window's centre.
+    pub fn pixel_centre(&self, i: usize) -> f64 {
+        (i as f64 + 0.5 - 0.5 * self.window_px as f64) * self.pixel_scale_rad
+    }
+
+    /// The window's image (fraction of the sub-aperture's photons per pixel, row-major (iy, ix))
+    /// of the wavefront `screen_nm` (n×n, nm) minus the plane `remove` (nm/m), plus a tilt
+    /// `tilt_rad` (rad: the image moves by it).
+    pub fn image(
+        &self,
+        pupil: &SubaperturePupil,
+        screen_nm: &[f64],
+        remove: [f64; 2],
+        tilt_rad: [f64; 2],
+    ) -> Vec<f64> {
+        let (n, (i0, j0), (mr, mc)) = (pupil.grid.n, pupil.box0, pupil.shape);
+        let dx = pupil.dx();
+        let k2 = 2.0 * PI / self.wavelength_m;
+        let u = Mat::<c64>::from_fn(mr, mc, |a, b| {
+            let amp = pupil.amplitude[a * mc + b];
+            if amp == 0.0 {
+                return c64::new(0.0, 0.0);
+            }
+            let (i, j) = (i0 + a, j0 + b);
+            let (xa, ya) = ((j as f64 - (n / 2) as f64) * dx, (i as f64 - (n / 2) as f64) * dx);
+            let w_m = 1e-9 * (screen_nm[i * n + j] - remove[0] * xa - remove[1] * ya)
+                + tilt_rad[0] * pupil.xs[b]
+                + tilt_rad[1] * pupil.ys[a];
+            let (s, c) = (k2 * w_m).sin_cos();
+            c64::new(amp * c, amp * s)
+        });
+        let e = &self.cy * &u * &self.cx;
+        let q = self.oversample;
+        let nw = self.window_px;
+        let step = self.pixel_scale_rad / q as f64;
+        let norm = (step * dx / self.wavelength_m).powi(2) / pupil.energy;
+        let mut img = vec![0.0; nw * nw];
+        for s in 0..nw * q {
+            for t in 0..nw * q {
+                let v = e[(s, t)];
+                img[(s / q) * nw + t / q] += (v.re * v.re + v.im * v.im) * norm;
+            }
+        }
+        img
+    }
+}

@@ -1,0 +1,219 @@
+//! Physical-optics LO Shack-Hartmann (skycov-core `physical_wfs`): the simulated noise curve
+//! `noise_curve` and the single-frame `PixelSensor`. Angles in rad, PSDs in nm²·m².
+
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use skycov_core as core;
+use skycov_core::fourier::FrequencyGrid;
+use skycov_core::math::rng::SplitMix64;
+use skycov_core::physical_wfs::{self as pw, Centroid, DetectorNoise, SensorSpec};
+
+use crate::atmosphere::PyTelescope;
+use crate::convert::{count, interruptible, seed_u64};
+use crate::error::{invalid, Result};
+
+/// A square n×n PSD array as (grid, flat values).
+fn psd_grid(psd: &PyReadonlyArray2<'_, f64>, dk: f64) -> Result<(FrequencyGrid, Vec<f64>)> {
+    let shape = psd.shape();
+    if shape[0] != shape[1] {
+        return Err(invalid(
+            "psd",
+            format!("shape ({}, {})", shape[0], shape[1]),
+            "must be a square n×n array",
+        ));
+    }
+    Ok((
+        FrequencyGrid::new(shape[0], dk)?,
+        psd.as_array().iter().copied().collect(),
+    ))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn spec(
+    telescope: &PyTelescope,
+    n_sub: &Bound<'_, PyAny>,
+    wavelength_m: f64,
+    pixel_scale_rad: f64,
+    window_px: &Bound<'_, PyAny>,
+    centroider: &str,
+    background_e: f64,
+    read_noise_e: f64,
+    excess_noise: f64,
+    threshold: f64,
+    remove_tilt: bool,
+    oversample: &Bound<'_, PyAny>,
+) -> Result<SensorSpec> {
+    let s = SensorSpec {
+        telescope: telescope.inner,
+        n_sub: count("n_sub", n_sub, core::psf::subaperture::MAX_SUBAPERTURES)?,
+        wavelength_m,
+        pixel_scale_rad,
+        window_px: count("window_px", window_px, pw::image::MAX_WINDOW_PX)?,
+        centroid: Centroid::parse(centroider)?,
+        detector: DetectorNoise {
+            background_e,
+            read_noise_e,
+            excess_var: excess_noise,
+            threshold,
+        },
+        remove_tilt,
+        oversample: if oversample.extract::<i64>().ok() == Some(0) {
+            0
+        } else {
+            count("oversample", oversample, pw::image::MAX_OVERSAMPLE)?
+        },
+    };
+    s.detector.check()?;
+    Ok(s)
+}
+
+/// The simulated slope-error curve of one LO sub-aperture (skycov.noise_curves documents it):
+/// a dict of per-flux arrays (photons, mean_x/y, var_x/y, var_se_x/y in rad, rad²) and the
+/// floor, true-tilt variance, gain, fill, centre, oversampling and frame count.
+#[pyfunction]
+#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_noise, photons, frames, seed, threshold=0.0, remove_tilt=true, oversample=None))]
+#[allow(clippy::too_many_arguments)]
+fn noise_curve<'py>(
+    py: Python<'py>,
+    psd_nm2m2: PyReadonlyArray2<'py, f64>,
+    dk: f64,
+    telescope: &PyTelescope,
+    n_sub: Bound<'py, PyAny>,
+    wavelength_m: f64,
+    pixel_scale_rad: f64,
+    window_px: Bound<'py, PyAny>,
+    centroider: &str,
+    background_e: f64,
+    read_noise_e: f64,
+    excess_noise: f64,
+    photons: PyReadonlyArray1<'py, f64>,
+    frames: Bound<'py, PyAny>,
+    seed: Bound<'py, PyAny>,
+    threshold: f64,
+    remove_tilt: bool,
+    oversample: Option<Bound<'py, PyAny>>,
+) -> Result<Bound<'py, PyDict>> {
+    let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
+    let zero = 0i64.into_pyobject(py)?.into_any();
+    let spec = spec(
+        telescope,
+        &n_sub,
+        wavelength_m,
+        pixel_scale_rad,
+        &window_px,
+        centroider,
+        background_e,
+        read_noise_e,
+        excess_noise,
+        threshold,
+        remove_tilt,
+        oversample.as_ref().unwrap_or(&zero),
+    )?;
+    let frames = count("frames", &frames, pw::MAX_FRAMES)?;
+    let seed = seed_u64(&seed)?;
+    let ph = photons.as_slice()?.to_vec();
+    let c = interruptible(py, |cancel| {
+        pw::noise_curve(spec, &psd, grid, &ph, frames, seed, cancel)
+    })?;
+    let d = PyDict::new(py);
+    let col = |f: &dyn Fn(&pw::CurvePoint) -> f64| c.points.iter().map(f).collect::<Vec<f64>>();
+    d.set_item("photons", ph.clone().into_pyarray(py))?;
+    d.set_item("mean_x", col(&|p| p.mean[0]).into_pyarray(py))?;
+    d.set_item("mean_y", col(&|p| p.mean[1]).into_pyarray(py))?;
+    d.set_item("var_x", col(&|p| p.var[0]).into_pyarray(py))?;
+    d.set_item("var_y", col(&|p| p.var[1]).into_pyarray(py))?;
+    d.set_item("var_se_x", col(&|p| p.var_se[0]).into_pyarray(py))?;
+    d.set_item("var_se_y", col(&|p| p.var_se[1]).into_pyarray(py))?;
+    d.set_item("floor_var", (c.floor.var[0], c.floor.var[1]))?;
+    d.set_item("floor_var_se", (c.floor.var_se[0], c.floor.var_se[1]))?;
+    d.set_item("true_tilt_var", (c.true_tilt_var[0], c.true_tilt_var[1]))?;
+    d.set_item("gain", (c.gain[0], c.gain[1]))?;
+    d.set_item("fill", c.fill)?;
+    d.set_item("centre_m", (c.centre_m[0], c.centre_m[1]))?;
+    d.set_item("oversample", c.oversample)?;
+    d.set_item("frames", c.frames)?;
+    Ok(d)
+}
+
+/// The single-frame pixel sensor: `measure(tilt_x_rad, tilt_y_rad, photons)` draws a fresh
+/// residual screen, adds the tilt, images, detects and returns the gain-corrected slope (rad).
+#[pyclass(name = "PixelSensor", module = "skycov._core")]
+pub struct PyPixelSensor {
+    inner: pw::PixelSensor,
+    rng: SplitMix64,
+}
+
+#[pymethods]
+impl PyPixelSensor {
+    #[new]
+    #[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_noise, seed, threshold=0.0, remove_tilt=true))]
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        py: Python<'_>,
+        psd_nm2m2: PyReadonlyArray2<'_, f64>,
+        dk: f64,
+        telescope: &PyTelescope,
+        n_sub: Bound<'_, PyAny>,
+        wavelength_m: f64,
+        pixel_scale_rad: f64,
+        window_px: Bound<'_, PyAny>,
+        centroider: &str,
+        background_e: f64,
+        read_noise_e: f64,
+        excess_noise: f64,
+        seed: Bound<'_, PyAny>,
+        threshold: f64,
+        remove_tilt: bool,
+    ) -> Result<Self> {
+        let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
+        let zero = 0i64.into_pyobject(py)?.into_any();
+        let spec = spec(
+            telescope,
+            &n_sub,
+            wavelength_m,
+            pixel_scale_rad,
+            &window_px,
+            centroider,
+            background_e,
+            read_noise_e,
+            excess_noise,
+            threshold,
+            remove_tilt,
+            &zero,
+        )?;
+        let seed = seed_u64(&seed)?;
+        let inner = py.detach(|| pw::PixelSensor::new(spec, &psd, grid, seed))?;
+        Ok(PyPixelSensor {
+            inner,
+            rng: pw::frame_rng(seed, 3, 0),
+        })
+    }
+
+    /// Gain-corrected slope (rad, x and y) of one frame.
+    fn measure(&mut self, tilt_x_rad: f64, tilt_y_rad: f64, photons: f64) -> Result<(f64, f64)> {
+        if !(tilt_x_rad.is_finite() && tilt_y_rad.is_finite() && photons.is_finite() && photons >= 0.0) {
+            return Err(invalid(
+                "measure",
+                format!("({tilt_x_rad}, {tilt_y_rad}, {photons})"),
+                "finite tilts (rad) and photons ≥ 0",
+            ));
+        }
+        let [x, y] = self
+            .inner
+            .measure([tilt_x_rad, tilt_y_rad], photons, &mut self.rng);
+        Ok((x, y))
+    }
+
+    /// The calibrated centroid gain per axis.
+    #[getter]
+    fn gain(&self) -> (f64, f64) {
+        (self.inner.sim.gain[0], self.inner.sim.gain[1])
+    }
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(noise_curve, m)?)?;
+    m.add_class::<PyPixelSensor>()?;
+    Ok(())
+}
