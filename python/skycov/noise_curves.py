@@ -38,9 +38,13 @@ DEFAULT_PHOTONS = np.geomspace(1.0, 1e5, 26)
 MAX_FRAMES = 1_000_000
 
 
-def residual_psd(system, distance_arcsec: float = 0.0) -> tuple[np.ndarray, float]:
+def residual_psd(system, distance_arcsec: float = 0.0, crop_n: int | None = None) -> tuple[np.ndarray, float]:
     """(total residual wavefront PSD n×n nm²·m², dk) of the system's HO loop at (distance, 0)
-    arcsec, on the system's Fourier grid (:meth:`skycov.System.psd_grid`)."""
+    arcsec, on the system's Fourier grid (:meth:`skycov.System.psd_grid`). ``crop_n`` keeps the
+    central crop_n × crop_n frequencies (same dk, so the screen's box is unchanged and its step
+    doubles for half the side): the fitting residual beyond (crop_n/2)·dk is dropped — its light
+    goes to angles ≥ λ·crop_n·dk/2 (0.5″ in H for 256 × 0.0125/m), far outside a LO window, so the
+    cost is the Strehl it takes from the window (stated approximation; 4× faster screens)."""
     from . import fourier
 
     d = float(distance_arcsec)
@@ -48,7 +52,14 @@ def residual_psd(system, distance_arcsec: float = 0.0) -> tuple[np.ndarray, floa
         raise bad("distance_arcsec", distance_arcsec, "an off-axis distance in [0, 600] arcsec")
     p = fourier.field_psds(system.high_order_loop(), system.atmosphere, system.telescope, [(d, 0.0)],
                            **system.psd_grid())[0]
-    return np.ascontiguousarray(p.total, dtype=float), float(p.dk)
+    w = np.asarray(p.total, dtype=float)
+    if crop_n is not None:
+        n = w.shape[0]
+        if not (isinstance(crop_n, int | np.integer) and 16 <= crop_n <= n and crop_n % 2 == 0):
+            raise bad("crop_n", crop_n, f"an even grid side in 16 … {n} (the system's psd_n)")
+        lo = n // 2 - crop_n // 2
+        w = w[lo:lo + crop_n, lo:lo + crop_n]
+    return np.ascontiguousarray(w), float(p.dk)
 
 
 def sensor_system(system, n_sub: int, band: str | None = None):
@@ -101,11 +112,12 @@ def _progress_bar(done: int, total: int, label: str) -> None:
 
 def simulate(system, *, band: str = "H", distance_arcsec: float = 0.0, sizes: Sequence[int] = DEFAULT_SIZES,
              photons=None, frames: int = 2000, seed: int = 1, frame_rate_hz: float | None = None,
-             threshold: float = 0.0, progress: bool | Callable[[int, int, str], None] = False) -> list[dict]:
+             threshold: float = 0.0, crop_n: int | None = None,
+             progress: bool | Callable[[int, int, str], None] = False) -> list[dict]:
     """Rows {n_sub, photons, sim_rms_mas, sim_rms_se_mas, analytic_rms_mas, snr, floor_rms_mas,
     gain, fill, frames} for each sensor size and flux: simulated (one PSD at the distance, shared
     by the sizes) beside the analytic model. ``frame_rate_hz`` (default: the system's fastest)
-    sets the background per frame; ``progress`` True draws a bar on stderr (or give a callable
+    sets the background per frame; ``crop_n`` crops the PSD (:func:`residual_psd`); ``progress`` True draws a bar on stderr (or give a callable
     (done, total, label))."""
     band = photometry.band_name(band)
     if band == photometry.WIDE_BAND:
@@ -120,7 +132,7 @@ def simulate(system, *, band: str = "H", distance_arcsec: float = 0.0, sizes: Se
     if not (math.isfinite(rate) and rate > 0):
         raise bad("frame_rate_hz", frame_rate_hz, "a frame rate > 0 Hz")
     report = _progress_bar if progress is True else (progress or None)
-    psd, dk = residual_psd(system, distance_arcsec)
+    psd, dk = residual_psd(system, distance_arcsec, crop_n)
     rows = []
     for i, n in enumerate(sizes):
         if report:

@@ -42,7 +42,7 @@ fn spec(
     excess_noise: f64,
     threshold: f64,
     remove_tilt: bool,
-    oversample: &Bound<'_, PyAny>,
+    oversample: usize,
 ) -> Result<SensorSpec> {
     let s = SensorSpec {
         telescope: telescope.inner,
@@ -58,11 +58,7 @@ fn spec(
             threshold,
         },
         remove_tilt,
-        oversample: if oversample.extract::<i64>().ok() == Some(0) {
-            0
-        } else {
-            count("oversample", oversample, pw::image::MAX_OVERSAMPLE)?
-        },
+        oversample,
     };
     s.detector.check()?;
     Ok(s)
@@ -95,7 +91,11 @@ fn noise_curve<'py>(
     oversample: Option<Bound<'py, PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
     let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
-    let zero = 0i64.into_pyobject(py)?.into_any();
+    // None: automatic (≥ 4 sub-samples per λ/d)
+    let q = match oversample {
+        None => 0,
+        Some(o) => count("oversample", &o, pw::image::MAX_OVERSAMPLE)?,
+    };
     let spec = spec(
         telescope,
         &n_sub,
@@ -108,7 +108,7 @@ fn noise_curve<'py>(
         excess_noise,
         threshold,
         remove_tilt,
-        oversample.as_ref().unwrap_or(&zero),
+        q,
     )?;
     let frames = count("frames", &frames, pw::MAX_FRAMES)?;
     let seed = seed_u64(&seed)?;
@@ -167,7 +167,6 @@ impl PyPixelSensor {
         remove_tilt: bool,
     ) -> Result<Self> {
         let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
-        let zero = 0i64.into_pyobject(py)?.into_any();
         let spec = spec(
             telescope,
             &n_sub,
@@ -180,7 +179,7 @@ impl PyPixelSensor {
             excess_noise,
             threshold,
             remove_tilt,
-            &zero,
+            0,
         )?;
         let seed = seed_u64(&seed)?;
         let inner = py.detach(|| pw::PixelSensor::new(spec, &psd, grid, seed))?;

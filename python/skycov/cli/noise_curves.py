@@ -38,6 +38,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     p.add_argument("--rate", type=float, default=None, metavar="HZ",
                    help="frame rate for the background per frame (default: the system's fastest)")
+    p.add_argument("--psd-n", type=int, default=256, metavar="N",
+                   help="crop the residual PSD to its central N×N frequencies (default 256: 4× faster screens; "
+                   "0: the system's full grid)")
     p.add_argument("--out", metavar="DIR", help="write noise_curves.csv and noise_curves.png")
     p.set_defaults(func=run)
     return p
@@ -66,10 +69,13 @@ def run(args) -> int:
         raise ValueError(f"invalid --seed = {args.seed}: a whole number in [0, 2^64)")
     out = directory("--out", args.out) if args.out else None
     system = load_system(args)
+    crop = None if args.psd_n == 0 else args.psd_n
+    if crop is not None and not (16 <= crop <= system.ho.psd_n and crop % 2 == 0):
+        raise ValueError(f"invalid --psd-n = {args.psd_n}: 0 or an even side in 16 … {system.ho.psd_n}")
     print(f"skycov {__version__} — simulated LO noise curves, {system!r}")
     t0 = time.perf_counter()
     rows = noise_curves.simulate(system, band=args.band, distance_arcsec=args.distance, sizes=sizes,
-                                 frames=args.frames, seed=args.seed, frame_rate_hz=args.rate,
+                                 frames=args.frames, seed=args.seed, frame_rate_hz=args.rate, crop_n=crop,
                                  progress=args.frames * len(sizes) >= 2000)
     dt = time.perf_counter() - t0
     for r in rows:
