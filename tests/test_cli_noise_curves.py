@@ -7,7 +7,8 @@ from skycov.cli import main
 
 
 def test_short_run_writes_csv_and_figure(tmp_path, capsys):
-    rc = main(["noise-curves", "--sizes", "1,2", "--frames", "40", "--seed", "3", "--psd-n", "128", "--out", str(tmp_path)])
+    rc = main(["noise-curves", "--sizes", "1,2", "--frames", "40", "--seed", "3", "--psd-n", "128",
+               "--out", str(tmp_path)])
     assert rc == 0
     out = capsys.readouterr().out
     assert "1x1" in out and "2x2" in out

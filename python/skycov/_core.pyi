@@ -557,3 +557,48 @@ def fourier_field(
 ) -> npt.NDArray[np.float64]: ...
 
 __all__ += ["HighOrderLoop", "fourier_field"]
+
+# --- the physical-optics LO sensor (crates/skycov-py/src/physical_wfs.rs, issue #12) ---
+def noise_curve(
+    psd_nm2m2: npt.NDArray[np.float64],
+    dk: float,
+    telescope: Telescope,
+    n_sub: int,
+    wavelength_m: float,
+    pixel_scale_rad: float,
+    window_px: int,
+    centroider: str,
+    background_e: float,
+    read_noise_e: float,
+    excess_noise: float,
+    photons: npt.NDArray[np.float64],
+    frames: int,
+    seed: int,
+    threshold: float = 0.0,
+    remove_tilt: bool = True,
+    oversample: int | None = None,
+) -> dict[str, Any]: ...
+@final
+class PixelSensor:
+    def __new__(
+        cls,
+        psd_nm2m2: npt.NDArray[np.float64],
+        dk: float,
+        telescope: Telescope,
+        n_sub: int,
+        wavelength_m: float,
+        pixel_scale_rad: float,
+        window_px: int,
+        centroider: str,
+        background_e: float,
+        read_noise_e: float,
+        excess_noise: float,
+        seed: int,
+        threshold: float = 0.0,
+        remove_tilt: bool = True,
+    ) -> PixelSensor: ...
+    def measure(self, tilt_x_rad: float, tilt_y_rad: float, photons: float) -> tuple[float, float]: ...
+    @property
+    def gain(self) -> tuple[float, float]: ...
+
+__all__ += ["PixelSensor", "noise_curve"]

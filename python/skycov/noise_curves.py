@@ -117,8 +117,8 @@ def simulate(system, *, band: str = "H", distance_arcsec: float = 0.0, sizes: Se
     """Rows {n_sub, photons, sim_rms_mas, sim_rms_se_mas, analytic_rms_mas, snr, floor_rms_mas,
     gain, fill, frames} for each sensor size and flux: simulated (one PSD at the distance, shared
     by the sizes) beside the analytic model. ``frame_rate_hz`` (default: the system's fastest)
-    sets the background per frame; ``crop_n`` crops the PSD (:func:`residual_psd`); ``progress`` True draws a bar on stderr (or give a callable
-    (done, total, label))."""
+    sets the background per frame; ``crop_n`` crops the PSD (:func:`residual_psd`); ``progress``
+    True draws a bar on stderr (or give a callable (done, total, label))."""
     band = photometry.band_name(band)
     if band == photometry.WIDE_BAND:
         raise bad("band", band, "one of V, R, I, J, H, K (the simulation images one wavelength)")

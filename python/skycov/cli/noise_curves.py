@@ -79,7 +79,8 @@ def run(args) -> int:
                                  progress=args.frames * len(sizes) >= 2000)
     dt = time.perf_counter() - t0
     for r in rows:
-        r["ratio_sim_analytic"] = r["sim_rms_mas"] / r["analytic_rms_mas"] if r["analytic_rms_mas"] > 0 else float("nan")
+        a = r["analytic_rms_mas"]
+        r["ratio_sim_analytic"] = r["sim_rms_mas"] / a if a > 0 else float("nan")
     print(f"\n  {args.band} band, {args.distance:g}{ARCSEC} off axis, {args.frames} frames per size, "
           f"{dt:.1f} s; rms per axis [mas] (simulated ± SE | analytic)")
     for n in sizes:
@@ -94,6 +95,7 @@ def run(args) -> int:
 
         write_csv(out / "noise_curves.csv", COLUMNS, [[r[c] for c in COLUMNS] for r in rows])
         fig = plots_noise.noise_curves(rows, out / "noise_curves.png",
-                                       title=f"LO noise curves, {args.band}, {args.distance:g}\u2033 (seed Fig. 2 form)")
+                                       title=f"LO noise curves, {args.band}, {args.distance:g}\u2033 "
+                                       "(seed Fig. 2 form)")
         print(f"\n  wrote {out / 'noise_curves.csv'} and {fig}")
     return 0

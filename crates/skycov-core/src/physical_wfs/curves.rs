@@ -183,6 +183,9 @@ pub struct NoiseCurve {
     pub frames: usize,
 }
 
+/// One frame: (true tilt, noise-free error, error per flux), rad.
+type FrameErrors = ([f64; 2], [f64; 2], Vec<[f64; 2]>);
+
 /// Power sums Σ e^p, p = 1…4, per axis.
 #[derive(Clone, Copy, Default)]
 struct Moments {
@@ -275,7 +278,7 @@ pub fn noise_curve(
         crate::cancel::poll(cancel)?;
         let end = (start + CHUNK_PAIRS).min(pairs);
         // per frame: (true tilt, noise-free error, errors per flux)
-        let chunk: Vec<Vec<([f64; 2], [f64; 2], Vec<[f64; 2]>)>> = (start..end)
+        let chunk: Vec<Vec<FrameErrors>> = (start..end)
             .into_par_iter()
             .map(|p| {
                 let (a, b) = sim.screens.draw_pair(&mut frame_rng(seed, 0, p as u64));
