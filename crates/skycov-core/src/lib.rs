@@ -17,6 +17,8 @@ pub mod cancel;
 pub mod control;
 /// Spatio-angular Zernike covariances between directions, exact and tabulated.
 pub mod covariance;
+/// End-to-end Monte Carlo of the tip/tilt loop on frozen-flow phase screens (the budget's check).
+pub mod end_to_end;
 /// Errors: every invalid input names the argument, the value and what is allowed.
 pub mod error;
 /// Fourier model of the high-order LTAO loop: residual PSD per term and direction.
@@ -25,6 +27,9 @@ pub mod fourier;
 pub mod math;
 /// Centroid noise of a low-order sub-aperture (quad cell, centre of gravity).
 pub mod noise;
+/// Physical-optics simulation of the LO Shack-Hartmann: screens, images, detector, centroids,
+/// noise curves (the noise model's check).
+pub mod physical_wfs;
 /// Temporal disturbance spectra (frozen-flow tilt, vibrations) and time series.
 pub mod psd;
 /// Long-exposure OTF/PSF from a residual phase PSD and its metrics (Strehl, FWHM, EE).
@@ -45,5 +50,3 @@ pub use error::{Error, Result};
 pub use math::special;
 pub use zernike::Mode;
 
-// engineer C (issue #12 item 3): the end-to-end Monte Carlo of the tip/tilt loop
-pub mod end_to_end;

@@ -21,6 +21,8 @@
 //! - `rng` — `keyed_uniforms` (the star fields' counter-based uniforms)
 //! - `psf` — `LongExposure` (OTF, Strehl, FWHM, EE, PSF image from a residual PSD), `spot_table`
 //! - `fourier` — `HighOrderLoop`, `fourier_field` (residual PSD of the HO LTAO loop)
+//! - `physical_wfs` — the pixel-level LO Shack-Hartmann simulation and its noise curves
+//! - `end_to_end` — `EndToEnd`, the Monte Carlo of the tip/tilt loop on phase screens
 //!
 //! and two shared rooms: `error` (the one core-error conversion) and `convert` (arrays,
 //! directions, sizes from Python integers, CSR offsets, the chunked runner).
@@ -44,10 +46,9 @@ mod tomography;
 mod tuning;
 mod wfs;
 mod zernike;
-// engineer B (issue #10): the star fields' RNG
 mod rng;
-// engineer C (issue #12 item 3): the end-to-end Monte Carlo of the tip/tilt loop
 mod end_to_end;
+mod physical_wfs;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
@@ -67,8 +68,8 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     rng::register(m)?;
     psf::register(m)?;
     fourier::register(m)?;
-    // engineer C (issue #12 item 3)
     end_to_end::register(m)?;
+    physical_wfs::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
