@@ -122,7 +122,7 @@ def test_bad_input_is_named(harmoni, kw, name):
 
 
 def test_core_bad_input_is_named(harmoni):
-    with pytest.raises(ValueError, match="excess_noise"):
+    with pytest.raises(ValueError, match="excess_variance"):
         _curve(harmoni, [1.0], f2=0.5)
     with pytest.raises(ValueError, match="photons"):
         _curve(harmoni, [-1.0])

@@ -9,8 +9,9 @@ The error is (measured − true) slope, the true slope the sub-aperture's Z-tilt
 very high flux (the noise-free image) is the aliasing floor. Beside it the analytic model the
 budget uses (``_core.slope_noise`` with the system's spot, background and aliasing floor).
 
-Conventions: ``lowfs.excess_noise`` is passed to the simulation as the variance multiplier F² of
-the photon + background terms (TIPTOP's "ExcessNoiseFactor"; 2 for an EMCCD at high gain); the
+Conventions: ``lowfs.excess_noise`` is F (docs/system.md "Excess-noise convention"); the simulation
+takes the variance multiplier F² of the photon + background terms (TIPTOP's "ExcessNoiseFactor";
+2 for an EMCCD at high gain); the
 analytic model is called exactly as the budget calls it. Flux = photo-electrons entering one
 sub-aperture per frame (before the window's losses); rms = √((σx² + σy²)/2), the "1-axis rms"."""
 
@@ -97,7 +98,7 @@ def simulate_size(system, psd: np.ndarray, dk: float, *, photons, frames: int, s
     lam = photometry.band_wavelength_m(w.sensed_bands[0])
     return _core.noise_curve(psd, dk, system.telescope._core, w.n_subapertures, lam, w.pixel_scale_mas / RAD_TO_MAS,
                              w.window_px, w.centroider, _background_per_frame(system, frame_rate_hz), w.read_noise_e,
-                             w.excess_noise, np.ascontiguousarray(photons, dtype=float), frames, seed,
+                             w.excess_noise ** 2, np.ascontiguousarray(photons, dtype=float), frames, seed,
                              threshold=threshold)
 
 

@@ -39,7 +39,7 @@ fn spec(
     centroider: &str,
     background_e: f64,
     read_noise_e: f64,
-    excess_noise: f64,
+    excess_variance: f64,
     threshold: f64,
     remove_tilt: bool,
     oversample: usize,
@@ -54,7 +54,7 @@ fn spec(
         detector: DetectorNoise {
             background_e,
             read_noise_e,
-            excess_var: excess_noise,
+            excess_var: excess_variance,
             threshold,
         },
         remove_tilt,
@@ -68,7 +68,7 @@ fn spec(
 /// a dict of per-flux arrays (photons, mean_x/y, var_x/y, var_se_x/y in rad, rad²) and the
 /// floor, true-tilt variance, gain, fill, centre, oversampling and frame count.
 #[pyfunction]
-#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_noise, photons, frames, seed, threshold=0.0, remove_tilt=true, oversample=None))]
+#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_variance, photons, frames, seed, threshold=0.0, remove_tilt=true, oversample=None))]
 #[allow(clippy::too_many_arguments)]
 fn noise_curve<'py>(
     py: Python<'py>,
@@ -82,7 +82,7 @@ fn noise_curve<'py>(
     centroider: &str,
     background_e: f64,
     read_noise_e: f64,
-    excess_noise: f64,
+    excess_variance: f64,
     photons: PyReadonlyArray1<'py, f64>,
     frames: Bound<'py, PyAny>,
     seed: Bound<'py, PyAny>,
@@ -105,7 +105,7 @@ fn noise_curve<'py>(
         centroider,
         background_e,
         read_noise_e,
-        excess_noise,
+        excess_variance,
         threshold,
         remove_tilt,
         q,
@@ -147,7 +147,7 @@ pub struct PyPixelSensor {
 #[pymethods]
 impl PyPixelSensor {
     #[new]
-    #[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_noise, seed, threshold=0.0, remove_tilt=true))]
+    #[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_variance, seed, threshold=0.0, remove_tilt=true))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -161,7 +161,7 @@ impl PyPixelSensor {
         centroider: &str,
         background_e: f64,
         read_noise_e: f64,
-        excess_noise: f64,
+        excess_variance: f64,
         seed: Bound<'_, PyAny>,
         threshold: f64,
         remove_tilt: bool,
@@ -176,7 +176,7 @@ impl PyPixelSensor {
             centroider,
             background_e,
             read_noise_e,
-            excess_noise,
+            excess_variance,
             threshold,
             remove_tilt,
             0,

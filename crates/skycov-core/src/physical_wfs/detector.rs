@@ -52,7 +52,7 @@ impl DetectorNoise {
         )?;
         if !(self.excess_var.is_finite() && (1.0..=16.0).contains(&self.excess_var)) {
             return Err(Error::invalid(
-                "excess_noise",
+                "excess_variance",
                 self.excess_var,
                 "the excess-noise factor is the variance multiplier F² in [1, 16] (1: CCD/CMOS, 2: EMCCD at high gain)",
             ));

@@ -502,7 +502,7 @@ fn pixel_sensor_measures_a_tilt() {
     assert!(Simulator::new(bad, &psd, g, 1)
         .unwrap_err()
         .to_string()
-        .contains("excess_noise"));
+        .contains("excess_variance"));
     let e = noise_curve(spec, &psd, g, &[1.0], 1, 1, &crate::cancel::never)
         .unwrap_err()
         .to_string();
