@@ -327,12 +327,15 @@ def test_tuned_controller_tables_equal_direct_tuning():
     assert npc == pytest.approx(direct.noise_propagation, rel=1e-9)
 
 
-@pytest.mark.parametrize("n_sub, n_modes", [(4, 6), (1, 10)], ids=["4x4-modal", "1x1-slopes"])
-def test_kernel_with_more_zernike_modes_matches_the_study_path(n_sub, n_modes):
+@pytest.mark.parametrize("n_sub, n_modes, window_px", [(4, 6, 16), (1, 10, None)], ids=["4x4-modal", "1x1-slopes"])
+def test_kernel_with_more_zernike_modes_matches_the_study_path(n_sub, n_modes, window_px):
     """Estimating Noll 2 … n_modes in the kernel (a 4×4 sensor: modal estimates; a 1×1 sensor
     with coma: slope space) gives, for two bright stars, the tomography term of the independent
-    study path (exact covariances, numpy assembly in skycov.tomography) within 1 %."""
-    s = skycov.System.harmoni_ltao(lowfs=skycov.LowOrderWFS(n_subapertures=n_sub),
+    study path (exact covariances, numpy assembly in skycov.tomography) within 1 %. The 4×4
+    sensor gets a 16-pixel window: the preset's 6 pixels (30 mas) cut its 31–46 mas lenslet core,
+    and the truncated-window noise model (docs/conventions.md) is then not negligible at H = 5."""
+    lowfs = skycov.LowOrderWFS(n_subapertures=n_sub, **({} if window_px is None else {"window_px": window_px}))
+    s = skycov.System.harmoni_ltao(lowfs=lowfs,
                                    reconstruction=skycov.Reconstruction(n_modes=n_modes))
     stars = [(30.0, 0.0), (-20.0, 35.0)]
     r = skycov.evaluate_asterism(s, [(x, y, {"H": 5.0}) for x, y in stars])

@@ -18,7 +18,17 @@ from .atmosphere import Atmosphere, Telescope
 from .catalogue import Catalogue
 from .covariance import CovarianceTable, tilt_anisoplanatism_mas, zernike_covariance
 from .coverage import CoverageResult, run_coverage
-from .system import HighOrderLoopConfig, LoopConfig, LowOrderWFS, NgsSpot, Reconstruction, System
+from .simulate import simulate_asterism
+from .system import (
+                     HighOrderLoopConfig,
+                     LoopConfig,
+                     LowOrderWFS,
+                     NgsSpot,
+                     Pickoff,
+                     Reconstruction,
+                     ScienceConfig,
+                     System,
+)
 from .wfs import slope_matrix, valid_subapertures
 
 __all__ = [
@@ -31,7 +41,9 @@ __all__ = [
     "LoopConfig",
     "LowOrderWFS",
     "NgsSpot",
+    "Pickoff",
     "Reconstruction",
+    "ScienceConfig",
     "System",
     "Telescope",
     "__version__",
@@ -43,6 +55,7 @@ __all__ = [
     "psd",
     "psf",
     "run_coverage",
+    "simulate_asterism",
     "slope_matrix",
     "tilt_anisoplanatism_mas",
     "valid_subapertures",

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from . import fourier, photometry, psf, starfield
+from . import photometry, psf, starfield
 from ._validate import bad, number, positive
 from .asterism import evaluate_asterisms
 from .conditions import Progress, check_profiles, check_zeniths, condition_system, write_table
@@ -113,7 +113,7 @@ def condition_rows(system, mags, distances, bands, spaxel_mas: float) -> list[di
     losses = {band: science_loss(e, jx, jy, spaxel_mas) for band, e in science_psfs(system, bands).items()}
     j = b["jitter_mas"].to_numpy()
     cols = {k: b[k].to_numpy() for k in ("frame_rate_hz", "n_used", "var_tomography", "var_noise", "var_temporal",
-                                           "var_windshake", "var_vibration")}
+                                           "var_windshake", "var_vibration", "var_telescope_jitter")}
     rows = []
     for i, (n, m, d, _) in enumerate(pts):
         r = {"n_stars": n, "mag_H": float(m), "distance_arcsec": float(d), "valid": bool(valid[i]),

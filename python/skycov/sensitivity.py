@@ -97,6 +97,15 @@ def windshake_rms_mas(system) -> float:
     return float(math.sqrt(max(np.trapezoid(x, f), np.trapezoid(y, f))))
 
 
+#: the vibration of the floor step: one damped peak at 30 Hz (the dominant telescope vibration at
+#: Keck, Neyman 2009 KAON 680), 1 mas rms per axis — an assumption (no public ELT spectrum)
+VIBRATION_30HZ = {"axis": "both", "f0_hz": 30.0, "rms_mas": 1.0, "damping": 0.05}
+
+
+def _pickoff(**changes) -> Callable:
+    return lambda s: s.with_(pickoff=dataclasses.replace(s.pickoff, **changes))
+
+
 def _windshake(factor: float) -> Callable:
     return lambda s: s.with_(loop=dataclasses.replace(s.loop, windshake_rms_mas=factor * windshake_rms_mas(s)))
 
@@ -124,8 +133,9 @@ def default_steps(system) -> list[Step]:
         Step("read_noise", f"read noise ×0.5 / ×2 ({w.read_noise_e:g} e⁻, TIPTOP HarmoniLTAO)",
              (Variant(f"{0.5 * w.read_noise_e:g} e⁻", _lowfs(read_noise_e=0.5 * w.read_noise_e)),
               Variant(f"{2 * w.read_noise_e:g} e⁻", _lowfs(read_noise_e=2 * w.read_noise_e)))),
-        Step("excess_noise", f"excess noise factor 1 (none) / 1.6 ({w.excess_noise:g}, TIPTOP HarmoniLTAO)",
-             (Variant("1.0", _lowfs(excess_noise=1.0)), Variant("1.6", _lowfs(excess_noise=1.6)))),
+        Step("excess_noise", f"excess-noise factor F = 1 (none) / √2 (EMCCD at high gain) ({w.excess_noise:.3g}: "
+             "√1.3, TIPTOP HarmoniLTAO's variance multiplier)",
+             (Variant("1.0", _lowfs(excess_noise=1.0)), Variant("√2", _lowfs(excess_noise=math.sqrt(2.0))))),
         Step("spot_model", f"NGS spot: {other_spot} instead of {system.spot.model}",
              (Variant(other_spot, _spot(other_spot)),)),
         Step("snr_threshold", f"SNR threshold 2 / 5 ({w.snr_min:g})",
@@ -144,6 +154,12 @@ def default_steps(system) -> list[Step]:
              (Variant("×0.5", _windshake(0.5)), Variant("×2", _windshake(2.0)))),
         Step("star_counts", "star counts ×0.8 / ×1.2 (Besançon model counts, ~20 % model spread)",
              (Variant("×0.8", stars=scale_star_density(0.8)), Variant("×1.2", stars=scale_star_density(1.2)))),
+        Step("floor", "residual floor: none (wind shake only) / + a 30 Hz, 1 mas rms vibration per axis (default: "
+             "TIPTOP's 2.53 mas FWHM telescope jitter, no vibrations: none public)",
+             (Variant("none", lambda s: s.with_floor("none")),
+              Variant("+30 Hz 1 mas", _loop(vibrations=[*system.loop.vibrations, VIBRATION_30HZ])))),
+        Step("max_ngs", f"pick-off arms: 1 / 3 NGS ({system.pickoff.max_ngs}: HARMONI's LOWFS tracks two objects)",
+             tuple(Variant(f"{k} NGS", _pickoff(max_ngs=k)) for k in (1, 3) if k != system.pickoff.max_ngs)),
     ]
 
 

@@ -94,7 +94,13 @@ class SimulationResult:
         lines.append(f"common-mode gain of the reconstructor (what the loop sees of the wind shake): "
                      f"[[{gxx:.4f}, {gxy:.2e}], [{gyx:.2e}, {gyy:.4f}]]")
         if self.total is not None:
-            lines.append(f"jitter: MC {self.total.jitter_mas:.2f} mas, budget {b.jitter_mas:.2f} mas (one axis)")
+            loop = math.sqrt(0.5 * (self.budget_total("x") + self.budget_total("y")))
+            lines.append(f"jitter: MC {self.total.jitter_mas:.2f} mas, budget {loop:.2f} mas (one axis, the loop's "
+                         "terms)")
+        tj = 0.5 * (b.terms_x.get("telescope_jitter", 0.0) + b.terms_y.get("telescope_jitter", 0.0))
+        if tj > 0:
+            lines.append(f"not simulated: the telescope jitter of the residual floor, {tj:.3g} mas² per axis added "
+                         f"after the loop (budget with it: {b.jitter_mas:.2f} mas)")
         return "\n".join(lines)
 
 

@@ -10,8 +10,18 @@ import signal
 import sys
 
 from .. import __version__
-from . import (atmosphere, controllers, coverage, jitter_map, jitter_table, noise_curves, psf, sensitivity, simulate,
-               sweep)
+from . import (
+    atmosphere,
+    controllers,
+    coverage,
+    jitter_map,
+    jitter_table,
+    noise_curves,
+    psf,
+    sensitivity,
+    simulate,
+    sweep,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from .. import __version__
 from .._validate import bad, directory, number, pair, positive, seed, whole
-from .common import load_system
+from .common import add_floor_option, load_system
 
 #: how long to wait for a dask scheduler before giving up by name
 SCHEDULER_TIMEOUT_S = 10.0
@@ -36,6 +36,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     v.add_argument("--system", default="harmoni", metavar="harmoni|FILE.toml", help="system (default: HARMONI LTAO)")
+    add_floor_option(v)
     v.add_argument("--fields", type=int, default=None, metavar="N",
                    help="number of random fields (default 100000; not with --stratify or --pointing)")
     v.add_argument("--seed", type=int, default=None, metavar="S",

@@ -7,7 +7,7 @@ import argparse
 
 from .. import __version__
 from .._validate import directory
-from .common import ARCSEC, load_system, write_csv
+from .common import ARCSEC, add_floor_option, load_system, write_csv
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -27,6 +27,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
     )
     j.add_argument("--system", default="harmoni", metavar="harmoni|FILE.toml",
                    help="system preset or TOML file (default: the HARMONI LTAO preset)")
+    add_floor_option(j)
     j.add_argument("--out", metavar="DIR", help="write the figures (PNG) and tables (CSV) into DIR")
     j.add_argument("--mag", type=float, default=17.0, help="star magnitude of the field map (default 17)")
     j.add_argument("--windshake-rms", type=float, default=None, metavar="MAS",

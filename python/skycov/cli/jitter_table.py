@@ -9,7 +9,7 @@ import time
 
 from .. import __version__
 from .._validate import directory
-from .common import load_system
+from .common import add_floor_option, load_system
 from .sweep import command_line, float_list, name_list
 
 
@@ -32,6 +32,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     v.add_argument("--system", default="harmoni", metavar="harmoni|FILE.toml", help="system (default: HARMONI LTAO)")
+    add_floor_option(v)
     v.add_argument("--mags", default="10:20:0.5", metavar="LIST|START:STOP:STEP",
                    help="H magnitudes (default 10:20:0.5)")
     v.add_argument("--distances", default="0:60:10", metavar="LIST|START:STOP:STEP",

@@ -10,7 +10,7 @@ import time
 
 from .. import __version__
 from .._validate import bad, directory, positive, seed, whole
-from .common import load_system
+from .common import add_floor_option, load_system
 
 
 def float_list(option: str, text: str) -> list[float]:
@@ -53,6 +53,7 @@ def command_line(args) -> str:
 def add_run_options(v) -> None:
     """Options the coverage studies share with ``skycov coverage``."""
     v.add_argument("--system", default="harmoni", metavar="harmoni|FILE.toml", help="system (default: HARMONI LTAO)")
+    add_floor_option(v)
     v.add_argument("--fields", type=int, default=20_000, metavar="N",
                    help="random fields per run (default 20000: ±0.7 %% at 95 %% on a coverage of 50 %%)")
     v.add_argument("--seed", type=int, default=0, metavar="S",
