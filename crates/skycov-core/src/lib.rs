@@ -49,4 +49,3 @@ pub use error::{Error, Result};
 /// `crate::special::…` paths of the covariance and PSD code.
 pub use math::special;
 pub use zernike::Mode;
-

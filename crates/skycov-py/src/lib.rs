@@ -34,21 +34,21 @@ mod control;
 mod controller;
 mod convert;
 mod covariance;
+mod end_to_end;
 mod error;
 mod fourier;
 mod noise;
+mod physical_wfs;
 mod prepare;
 mod psd;
 mod psf;
+mod rng;
 mod study;
 mod system;
 mod tomography;
 mod tuning;
 mod wfs;
 mod zernike;
-mod rng;
-mod end_to_end;
-mod physical_wfs;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
