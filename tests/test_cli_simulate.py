@@ -1,6 +1,7 @@
 """``skycov simulate``: the end-to-end loop of one asterism printed beside the budget, and its errors."""
 
 import dataclasses
+import math
 import re
 
 import skycov
@@ -9,7 +10,8 @@ from skycov.cli import main
 
 def test_simulate_prints_the_run_beside_the_budget(capsys):
     """The printed budget is the analytic budget of the same asterism (evaluate_asterism, to the
-    printed digits); the noise-only run is printed with its 2σ and, on the M4/M5 loop, sits
+    printed digits; its loop terms, the telescope jitter printed apart); the noise-only run is
+    printed with its 2σ and, on the M4/M5 loop, sits
     within 5–20 % below the budget's noise term (the frame-averaged residual the loop's sampled
     state-space gives vs the budget's NTF to Nyquist: docs/validation.md, measured −11 % at 800 Hz)."""
     assert main(["simulate", "--stars", "0,0,12", "--controller", "integrator", "--duration", "4",
@@ -21,7 +23,11 @@ def test_simulate_prints_the_run_beside_the_budget(capsys):
     s = s.with_(loop=dataclasses.replace(s.loop, controller="integrator"))
     b = skycov.evaluate_asterism(s, [(0.0, 0.0, {"H": 12.0})])
     m = re.search(r"jitter: MC ([\d.]+) mas, budget ([\d.]+) mas", out)
-    assert m and float(m.group(2)) == round(b.jitter_mas, 2)
+    # the budget beside the MC is the loop's: every term but the telescope jitter, which the
+    # residual floor adds after the loop and the simulation does not model (printed apart)
+    loop = [sum(v for k, v in t.items() if k != "telescope_jitter") for t in (b.terms_x, b.terms_y)]
+    assert m and float(m.group(2)) == round(math.sqrt(0.5 * sum(loop)), 2)
+    assert f"budget with it: {b.jitter_mas:.2f} mas" in out
     row = next(line for line in out.splitlines() if line.startswith("noise"))
     mc_x, budget_x = float(row.split()[1]), float(row.split()[4])
     assert budget_x == float(f"{b.terms_x['noise']:.3g}")

@@ -74,7 +74,9 @@ def test_coverage_falls_with_zenith_angle_and_from_q1_to_q4(small_sweep):
 
 
 def test_pinned_numbers_of_the_small_sweep(small_sweep):
-    # Pinned from this run (1500 fields, seed 3; the lean preset of main at d40c6ce): Q1 at
+    # Pinned from this run (1500 fields, seed 3; the lean preset with the residual floor of issue #13 —
+    # 1.074 mas of telescope jitter per axis, so no field reaches 1 mas — and the corrected centroid
+    # noise of issue #12): Q1 at
     # zenith at the pole and Q4 at 60°, to ±0.004 (6 fields of 1500: the spread a
     # reordering of floating-point sums may move a field across a threshold, never more)
     res, _ = small_sweep
@@ -84,8 +86,8 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     assert q4 == pytest.approx(PINNED_Q4, abs=0.004)
 
 
-PINNED_Q1 = [0.459333, 0.674000, 0.760667]
-PINNED_Q4 = [0.016667, 0.040667, 0.064667]
+PINNED_Q1 = [0.0, 0.672667, 0.778667]
+PINNED_Q4 = [0.0, 0.038000, 0.056667]
 
 
 def test_cell_interval_is_wilson_as_scipy_computes_it(small_sweep):

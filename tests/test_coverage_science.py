@@ -237,7 +237,7 @@ def test_detail_fields_bad_values_are_named(harmoni):
 def test_evaluate_asterism_science_is_the_direct_psf_and_off_axis_uses_its_direction(harmoni):
     """AsterismResult.science {band: strehl, ee, fwhm_mas}: on axis a direct long exposure with
     the asterism's jitter (exact, 1e-12); seen from a science target 30″ off axis the PSD of that
-    direction (anisoplanatism: the K Strehl drops, pinned 0.84 → below 0.5), and the batch's
+    direction (anisoplanatism: the K Strehl drops, pinned 0.80 → below 0.5), and the batch's
     interpolated columns agree with the direct value within 1e-4; a result pickles with its
     metrics."""
     stars = [(10.0, 5.0, {"H": 15.0, "J": 15.5, "K": 14.8}), (-20.0, 12.0, {"H": 16.0, "J": 16.4, "K": 15.9})]
@@ -247,7 +247,8 @@ def test_evaluate_asterism_science_is_the_direct_psf_and_off_axis_uses_its_direc
                          jitter_mas=(r.jitter_x_mas, r.jitter_y_mas))
     assert r.science["K"]["strehl"] == pytest.approx(e.strehl, abs=1e-12)
     assert r.science["K"]["fwhm_mas"] == pytest.approx(e.fwhm_mas, abs=1e-12)
-    assert r.science["K"]["strehl"] == pytest.approx(0.83, abs=0.01)
+    # pinned: 0.80 with the 1.12 mas per-axis jitter, the residual floor's 1.07 mas included
+    assert r.science["K"]["strehl"] == pytest.approx(0.80, abs=0.01)
     import pickle
 
     assert pickle.loads(pickle.dumps(r)).science == r.science  # pickled with its metrics computed

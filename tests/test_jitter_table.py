@@ -1,6 +1,8 @@
 """The jitter table (skycov.jitter_table): its rows against evaluate_asterism for the same stars,
 its Strehl/EE loss against psf.LongExposure with the jitter directly, the physics of the trends."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -90,14 +92,18 @@ def test_trends(rows):
 
 
 def test_pinned_rows(rows):
-    # Pinned from this run (HARMONI preset of main at d40c6ce, median profile, zenith): the bright
-    # on-axis star and a 17th-magnitude star at 20'', ±1 % (relative: model numerics only)
+    # Pinned from this run (HARMONI preset with the residual floor of issue #13 and the corrected
+    # centroid noise of issue #12, median profile, zenith): the bright on-axis star and a
+    # 17th-magnitude star at 20'', ±1 % (relative: model numerics only). The bright star sits on the
+    # floor: its telescope-jitter term is TIPTOP's 2.53 mas FWHM per axis, (2.53/(2√(2 ln 2)))² mas²
+    r = _row(rows, 1, 12.0, 0.0)
+    assert r["var_telescope_jitter"] == pytest.approx((2.53 / (2 * math.sqrt(2 * math.log(2)))) ** 2, rel=1e-9)
     assert _row(rows, 1, 12.0, 0.0)["jitter_mas"] == pytest.approx(PINNED_BRIGHT, rel=0.01)
     assert _row(rows, 1, 17.0, 20.0)["jitter_mas"] == pytest.approx(PINNED_17_20, rel=0.01)
 
 
-PINNED_BRIGHT = 0.103412
-PINNED_17_20 = 1.018054
+PINNED_BRIGHT = 1.079240
+PINNED_17_20 = 1.491621
 
 
 def test_bad_inputs(system):

@@ -102,21 +102,22 @@ def test_more_photons_or_less_read_noise_never_lose_coverage(photon_steps):
 
 
 def test_pinned_numbers_of_the_photon_steps(photon_steps):
-    # Pinned from this run (1500 fields at the pole, seed 2, the lean preset of main at d40c6ce): the
+    # Pinned from this run (1500 fields at the pole, seed 2, the lean preset with the residual floor
+    # of issue #13 and the corrected centroid noise of issue #12): the
     # baseline coverage and the throughput Δ at 2 mas, ±0.004 (6 fields)
     res = photon_steps
     assert res.row("baseline", "baseline")["coverage_2mas"] == pytest.approx(PINNED_BASE_2MAS, abs=0.004)
     assert res.row("throughput", "×0.8")["delta_2mas"] == pytest.approx(PINNED_DOWN_2MAS, abs=0.004)
 
 
-PINNED_BASE_2MAS = 0.536
-PINNED_DOWN_2MAS = -0.033333
+PINNED_BASE_2MAS = 0.521333
+PINNED_DOWN_2MAS = -0.037333
 
 
 def test_default_steps_cover_the_issue_list(system):
     names = [s.name for s in sens.default_steps(system)]
     assert names == ["throughput", "qe", "read_noise", "excess_noise", "spot_model", "snr_threshold", "keepout",
-                     "L0", "delay", "controller", "windshake", "star_counts"]
+                     "L0", "delay", "controller", "windshake", "star_counts", "floor", "max_ngs"]
     # the wind shake's own rms: the bundled ELT PSD holds 173 mas on tilt (skycov.psd.windshake_elt)
     assert sens.windshake_rms_mas(system) == pytest.approx(173.0, abs=0.5)
 

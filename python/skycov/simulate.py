@@ -24,9 +24,7 @@ import numpy as np
 
 from . import _core
 from .asterism import _check_duplicates, _science, evaluate_asterism, kernel_stars, stars_from
-from .system.prepared import _FAMILIES, _centroider, _reconstructor
-from .units import RAD_TO_ARCSEC, RAD_TO_MAS
-from .wfs import slope_matrix
+from .units import RAD_TO_ARCSEC
 
 #: inputs of the loop that can be switched on alone (turbulence, noise, wind shake, vibrations)
 TERMS = ("turbulence", "noise", "windshake", "vibration")
@@ -105,29 +103,11 @@ class SimulationResult:
 
 
 def _core_inputs(system):
-    """The arguments of ``_core.PreparedSystem`` for ``system`` (those of
-    skycov.system.prepared.PreparedSystem; the prepared system's own attributes where it keeps
-    them), so that the simulation's design is the budget's."""
-    s, prep = system, system.prepared()
-    w = s.lowfs
-    rates = [float(r) for r in prep.frame_rates_hz]
-    modes = list(range(2, s.reconstruction.n_modes + 1))
-    d_u = slope_matrix(s.telescope, w.n_subapertures, tuple(modes), w.fill_threshold)
-    n_noise = s.loop.n_noise if s.loop.controller in _FAMILIES else min(s.loop.n_noise, 24)
-    lo, hi = map(float, s.loop.noise_var_range_mas2)
-    mir = s.loop.mirror_model()
-    sensor = _core.SensorSpec(_centroider(w), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e, w.excess_noise,
-                              prep.aliasing_var, np.ascontiguousarray(d_u, dtype=float), prep.background_e_per_s,
-                              w.snr_min)
-    loop_spec = _core.LoopSpec(rates, float(w.delay_frames), None if mir is None else mir._to_core(),
-                               float(s.loop.min_gain_margin_db), float(s.loop.min_phase_margin_deg), lo, hi,
-                               int(n_noise))
-    max_sep_rad = float(2.0 * s.field_radius_arcsec * 1.001) / RAD_TO_ARCSEC
-    templates = (prep.tables["x"]._template._to_core(), prep.tables["y"]._template._to_core())
-    dist = tuple(tuple(np.ascontiguousarray(c, dtype=float) for c in prep.disturbance[a]) for a in ("x", "y"))
-    return (s.atmosphere._core, s.telescope._core, modes, max_sep_rad, sensor,
-            _reconstructor(s, prep.vdm_range_m), loop_spec, templates, prep.f_hz, dist,
-            [list(map(float, r)) for r in prep.open_loop], True, bool(s.reconstruction.prediction))
+    """The arguments of ``_core.EndToEnd``: those of the system's own ``_core.PreparedSystem``
+    (:attr:`skycov.system.PreparedSystem.core_args`), so that the simulation's design is the
+    budget's."""
+    prep = system.prepared()
+    return (*prep.core_args, prep.core_kwargs["horizon"], prep.core_kwargs["predict"])
 
 
 #: one core preparation per system object (seconds), released with the system

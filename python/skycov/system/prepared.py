@@ -141,12 +141,15 @@ class PreparedSystem:
                                    float(s.loop.min_phase_margin_deg), lo, hi, int(n_noise))
         # the field's largest star–star separation (the diameter), with a margin
         max_sep_rad = float(2.0 * s.field_radius_arcsec * 1.001) / RAD_TO_ARCSEC
-        self.core = _core.PreparedSystem(
+        #: the arguments of the one core call: skycov.simulate prepares its _core.EndToEnd from the
+        #: same, so that the simulated loop is the budget's
+        self.core_args = (
             s.atmosphere._core, s.telescope._core, list(modes), max_sep_rad, sensor,
             _reconstructor(s, self.vdm_range_m), loop_spec, (templates["x"]._to_core(), templates["y"]._to_core()),
             f, tuple(tuple(np.ascontiguousarray(c, dtype=float) for c in dist[a]) for a in ("x", "y")),
-            [list(map(float, r)) for r in self.open_loop], horizon=True,
-            predict=bool(s.reconstruction.prediction))
+            [list(map(float, r)) for r in self.open_loop])
+        self.core_kwargs = {"horizon": True, "predict": bool(s.reconstruction.prediction)}
+        self.core = _core.PreparedSystem(*self.core_args, **self.core_kwargs)
         tx, ty = self.core.tables
         self.tables = {"x": _table(tx, templates["x"], w.delay_frames, mir),
                        "y": _table(ty, templates["y"], w.delay_frames, mir)}
