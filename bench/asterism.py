@@ -6,7 +6,7 @@ batch kernel with one thread (RAYON_NUM_THREADS=1 is set by this script for that
 subprocess) and with all threads, for a bright and a faint magnitude mix (faint stars make the
 slow rates win, so fewer rates are pruned), and with temporal prediction
 (reconstruction.prediction = true); single evaluate_asterism latency from Python; preparation
-time of the system."""
+time of the system. The preset's pick-off limits (two arms) are lifted: three-star asterisms."""
 
 from __future__ import annotations
 
@@ -44,7 +44,9 @@ def batch_rate(system, mags_range, n_ast=30000, seed=0):
 
 def main(single_thread_child=False):
     t0 = time.perf_counter()
-    system = skycov.System.harmoni_ltao()
+    # three-star asterisms, as in every earlier run of this bench: the pick-off limits lifted
+    # (the preset's two arms would refuse them; the kernel's cost is what is measured)
+    system = skycov.System.harmoni_ltao(pickoff=skycov.Pickoff.none())
     system.prepared()
     t_prep = time.perf_counter() - t0
     tag = "1 thread" if single_thread_child else f"{os.cpu_count()} threads"
@@ -52,7 +54,8 @@ def main(single_thread_child=False):
         rate, valid = batch_rate(system, mr)
         print(f"batch kernel, {tag}, {name}: {rate:,.0f} asterisms/s ({valid:.0%} valid)")
     t0 = time.perf_counter()
-    predicting = skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(prediction=True))
+    predicting = skycov.System.harmoni_ltao(reconstruction=skycov.Reconstruction(prediction=True),
+                                            pickoff=skycov.Pickoff.none())
     predicting.prepared()
     t_prep_pred = time.perf_counter() - t0
     rate, valid = batch_rate(predicting, (12.0, 19.0))
