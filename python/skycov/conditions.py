@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +32,7 @@ from . import __version__, starfield
 from ._validate import bad, number, whole
 from .atmosphere import Atmosphere
 from .coverage import run_coverage, wilson_interval
+from .progress import Progress
 
 #: bundled profiles (skycov.Atmosphere.named)
 PROFILES = ("eso-median", "eso-q1", "eso-q2", "eso-q3", "eso-q4", "harmoni-jq1", "harmoni-jq4")
@@ -46,28 +46,6 @@ MAX_ZENITH_DEG = 80.0
 #: fields per cell at most (a sweep of 10⁷ fields × 80 cells would run for hours)
 MAX_FIELDS_PER_CELL = 10_000_000
 
-
-class Progress:
-    """One-line progress on stderr in the style of ``skycov coverage`` (no tqdm dependency):
-    ``[####------] 12/80 cells  eta 40 s  <label>``."""
-
-    def __init__(self, total: int, enabled: bool, unit: str = "cells"):
-        self.total, self.done, self.unit = total, 0, unit
-        self.enabled, self.t0 = enabled and total > 0, time.perf_counter()
-
-    def update(self, label: str = "", n: int = 1) -> None:
-        self.done += n
-        if not self.enabled:
-            return
-        frac = self.done / self.total
-        el = time.perf_counter() - self.t0
-        eta = el / frac * (1 - frac) if frac > 0 else 0.0
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        sys.stderr.write(f"\r  [{bar}] {self.done}/{self.total} {self.unit}  {el:,.0f} s  eta {eta:,.0f} s  "
-                         f"{label:<40.40}")
-        sys.stderr.flush()
-        if self.done >= self.total:
-            sys.stderr.write("\n")
 
 
 # -- inputs ----------------------------------------------------------------------------------------

@@ -33,7 +33,8 @@ import pyarrow as pa
 from . import photometry, psf, starfield
 from ._validate import bad, number, positive
 from .asterism import evaluate_asterisms
-from .conditions import Progress, check_profiles, check_zeniths, condition_system, write_table
+from .conditions import check_profiles, check_zeniths, condition_system, write_table
+from .progress import Progress
 
 DEFAULT_MAGS = tuple(np.round(np.arange(10.0, 20.01, 0.5), 2))
 DEFAULT_DISTANCES = (0.0, 10.0, 20.0, 30.0, 40.0, 50.0, 60.0)

@@ -40,8 +40,9 @@ import pyarrow as pa
 
 from . import psd, starfield
 from ._validate import bad, number, whole
-from .conditions import MAX_FIELDS_PER_CELL, Progress, check_run_options, check_thresholds, write_table
+from .conditions import MAX_FIELDS_PER_CELL, check_run_options, check_thresholds, write_table
 from .coverage import CoverageResult, evaluate_fields, run_coverage
+from .progress import Progress
 
 DEFAULT_THRESHOLDS = (1.0, 2.0, 5.0)
 #: the draw number of the thinning uniforms (skycov.starfield uses draws 0–5 per star)

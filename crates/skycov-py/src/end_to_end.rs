@@ -7,7 +7,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use skycov_core as core;
 
-use core::budget::{AxisSpec, PrepareSpec};
+use core::budget::PrepareSpec;
 use core::end_to_end::{simulate_asterism, SimConfig, Terms};
 
 use crate::atmosphere::{PyAtmosphere, PyTelescope};
@@ -97,33 +97,21 @@ impl PyEndToEnd {
         horizon: bool,
         predict: bool,
     ) -> Result<Self> {
-        let axis = |template: &PyController, psds: &[PyReadonlyArray1<'_, f64>; 3]| -> Result<AxisSpec> {
-            Ok(AxisSpec {
-                template: template.inner.clone(),
-                components: [
-                    psds[0].as_slice()?.to_vec(),
-                    psds[1].as_slice()?.to_vec(),
-                    psds[2].as_slice()?.to_vec(),
-                ],
-            })
-        };
-        let spec = PrepareSpec {
-            atmosphere: atmosphere.inner.clone(),
-            telescope: telescope.inner,
+        let spec = crate::system::prepare_spec(
+            atmosphere,
+            telescope,
             modes,
             max_separation_rad,
-            sensor: sensor.inner.clone(),
-            reconstructor: reconstructor.inner,
-            control: loop_spec.inner.clone(),
-            f_hz: f_hz.as_slice()?.to_vec(),
-            axes: [
-                axis(&controllers.0, &disturbance[0])?,
-                axis(&controllers.1, &disturbance[1])?,
-            ],
+            sensor,
+            reconstructor,
+            loop_spec,
+            controllers,
+            f_hz,
+            disturbance,
             open_loop,
             horizon,
             predict,
-        };
+        )?;
         let sys = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
         Ok(PyEndToEnd { spec, sys })
     }

@@ -111,6 +111,53 @@ fn budget_dict<'py>(py: Python<'py>, b: &[core::budget::Budget]) -> Result<Bound
 
 type StarReport = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<bool>);
 
+/// The core's preparation spec from the binding's typed inputs: one place for
+/// `_core.PreparedSystem` and `_core.EndToEnd` (the simulation prepares the budget's own design).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn prepare_spec(
+    atmosphere: &PyAtmosphere,
+    telescope: &PyTelescope,
+    modes: Vec<u32>,
+    max_separation_rad: f64,
+    sensor: &PySensorSpec,
+    reconstructor: &PyReconstructor,
+    loop_spec: &PyLoopSpec,
+    controllers: (PyRef<'_, PyController>, PyRef<'_, PyController>),
+    f_hz: PyReadonlyArray1<'_, f64>,
+    disturbance: [[PyReadonlyArray1<'_, f64>; 3]; 2],
+    open_loop: [[f64; 3]; 2],
+    horizon: bool,
+    predict: bool,
+) -> Result<PrepareSpec> {
+    let axis = |template: &PyController, psds: &[PyReadonlyArray1<'_, f64>; 3]| -> Result<AxisSpec> {
+        Ok(AxisSpec {
+            template: template.inner.clone(),
+            components: [
+                psds[0].as_slice()?.to_vec(),
+                psds[1].as_slice()?.to_vec(),
+                psds[2].as_slice()?.to_vec(),
+            ],
+        })
+    };
+    Ok(PrepareSpec {
+        atmosphere: atmosphere.inner.clone(),
+        telescope: telescope.inner,
+        modes,
+        max_separation_rad,
+        sensor: sensor.inner.clone(),
+        reconstructor: reconstructor.inner,
+        control: loop_spec.inner.clone(),
+        f_hz: f_hz.as_slice()?.to_vec(),
+        axes: [
+            axis(&controllers.0, &disturbance[0])?,
+            axis(&controllers.1, &disturbance[1])?,
+        ],
+        open_loop,
+        horizon,
+        predict,
+    })
+}
+
 #[pymethods]
 impl PyPreparedSystem {
     /// Prepare the system in one core call (seconds: the covariance, controller and
@@ -136,33 +183,21 @@ impl PyPreparedSystem {
         horizon: bool,
         predict: bool,
     ) -> Result<Self> {
-        let axis = |template: &PyController, psds: &[PyReadonlyArray1<'_, f64>; 3]| -> Result<AxisSpec> {
-            Ok(AxisSpec {
-                template: template.inner.clone(),
-                components: [
-                    psds[0].as_slice()?.to_vec(),
-                    psds[1].as_slice()?.to_vec(),
-                    psds[2].as_slice()?.to_vec(),
-                ],
-            })
-        };
-        let spec = PrepareSpec {
-            atmosphere: atmosphere.inner.clone(),
-            telescope: telescope.inner,
+        let spec = prepare_spec(
+            atmosphere,
+            telescope,
             modes,
             max_separation_rad,
-            sensor: sensor.inner.clone(),
-            reconstructor: reconstructor.inner,
-            control: loop_spec.inner.clone(),
-            f_hz: f_hz.as_slice()?.to_vec(),
-            axes: [
-                axis(&controllers.0, &disturbance[0])?,
-                axis(&controllers.1, &disturbance[1])?,
-            ],
+            sensor,
+            reconstructor,
+            loop_spec,
+            controllers,
+            f_hz,
+            disturbance,
             open_loop,
             horizon,
             predict,
-        };
+        )?;
         let inner = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
         Ok(PyPreparedSystem {
             inner,

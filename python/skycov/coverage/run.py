@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -22,29 +20,10 @@ import pyarrow as pa
 from .. import starfield
 from .._validate import bad, boolean, number, pair, positive, whole
 from .._validate import seed as seed_
+from ..progress import Progress
 from . import dataset, strata
 from .chunks import run_chunk, run_details
 from .statistics import CoverageResult
-
-
-class _Progress:
-    def __init__(self, total: int, enabled: bool):
-        self.total, self.done, self.enabled, self.t0 = total, 0, enabled and total > 0, time.perf_counter()
-
-    def update(self, n: int):
-        self.done += n
-        if not self.enabled:
-            return
-        frac = self.done / self.total
-        el = time.perf_counter() - self.t0
-        eta = el / frac * (1 - frac) if frac > 0 else 0.0
-        bar = "#" * int(30 * frac) + "-" * (30 - int(30 * frac))
-        sys.stderr.write(f"\r  [{bar}] {self.done:,}/{self.total:,} fields  {self.done / max(el, 1e-9):,.0f}/s  "
-                         f"eta {eta:,.0f} s ")
-        sys.stderr.flush()
-        if self.done >= self.total:
-            sys.stderr.write("\n")
-
 
 #: the largest keep-out accepted, arcsec: probe keep-outs are a few arcsec (HARMONI's 2''); 60''
 #: already merges a whole 1' field into one star
@@ -223,17 +202,17 @@ def _run_details(system, cfg: dict, out_dir, catalogue):
 def _run_chunks(system, cfg: dict, out_dir, catalogue, client, progress: bool) -> list:
     n_fields = cfg["n_fields"]
     n_chunks = math.ceil(n_fields / cfg["chunk_size"])
-    bar = _Progress(n_fields, progress)
+    bar = Progress(n_fields, progress, unit="fields", rate=True)
     parts = []
     if client is not None:
         futs = [client.submit(run_chunk, system, cfg, c, None if out_dir is None else str(out_dir), catalogue,
                               pure=False) for c in range(n_chunks)]
         for fut in futs:
             parts.append(fut.result())
-            bar.update(parts[-1].num_rows)
+            bar.update(n=parts[-1].num_rows)
     else:
         system.prepared()
         for c in range(n_chunks):
             parts.append(run_chunk(system, cfg, c, None if out_dir is None else str(out_dir), catalogue))
-            bar.update(parts[-1].num_rows)
+            bar.update(n=parts[-1].num_rows)
     return parts
