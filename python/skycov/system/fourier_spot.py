@@ -59,6 +59,7 @@ def tabulate(system) -> list[dict]:
     directions = [(float(d), 0.0) for d in dist]
     grid = system.psd_grid()
     psds = _totals(fourier.field_psds(ho, system.atmosphere, system.telescope, directions, **grid), len(directions))
+    system._on_axis_psd = psds[0]  # distance 0: the science table's PSD (one computation, not two)
     n_sub = system.lowfs.n_subapertures
     rows = []
     for band in system.lowfs.sensed_bands:

@@ -95,6 +95,7 @@ class System:
             raise bad("science", science, "a ScienceConfig (the [science] section)")
         self.science = science or ScienceConfig()
         self._science_tables: dict = {}
+        self._on_axis_psd = None  # set by the Fourier spot table, taken by the on-axis science table
 
     def _resolve_ho(self, ho: HighOrderLoopConfig | None) -> HighOrderLoopConfig:
         """The [ho] section with its pitch resolved (one DM pitch: ``dm_pitch_m``) and its rules
@@ -335,12 +336,14 @@ class System:
         state = dict(self.__dict__)
         state["_prepared"] = None
         state["_science_tables"] = {}  # ~2 MB a direction (its PSD): rebuilt where needed (~1 s)
+        state["_on_axis_psd"] = None
         return state
 
     def __setstate__(self, state):
         self.__dict__.update(state)
         self.__dict__.setdefault("_spot_table", None)
         self.__dict__.setdefault("_science_tables", {})
+        self.__dict__.setdefault("_on_axis_psd", None)
         self.__dict__.setdefault("science", ScienceConfig())
 
     def __repr__(self) -> str:

@@ -93,9 +93,14 @@ def tabulate(system, direction=(0.0, 0.0)) -> ScienceTables:
     the spaxel of ``system.science``."""
     from .. import psf
 
-    p = _psd(system, direction)
     out = ScienceTables()
-    out.psd, out.dk = np.asarray(p.total), float(p.dk)
+    cached = getattr(system, "_on_axis_psd", None) if tuple(direction) == (0.0, 0.0) else None
+    if cached is not None:  # the Fourier spot table's on-axis PSD (same loop, grid and direction)
+        out.psd, out.dk = cached
+        system._on_axis_psd = None
+    else:
+        p = _psd(system, direction)
+        out.psd, out.dk = np.asarray(p.total), float(p.dk)
     for band in system.science.bands:
         e = psf.LongExposure(p.total, p.dk, photometry.band_wavelength_m(band), system.telescope)
         out[band] = psf.JitterTable(e, square_mas=system.science.spaxel_mas)
