@@ -102,7 +102,7 @@ def tabulate(system, direction=(0.0, 0.0)) -> ScienceTables:
         p = _psd(system, direction)
         out.psd, out.dk = np.asarray(p.total), float(p.dk)
     for band in system.science.bands:
-        e = psf.LongExposure(p.total, p.dk, photometry.band_wavelength_m(band), system.telescope)
+        e = psf.LongExposure(out.psd, out.dk, photometry.band_wavelength_m(band), system.telescope)
         out[band] = psf.JitterTable(e, square_mas=system.science.spaxel_mas)
     return out
 
