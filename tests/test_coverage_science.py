@@ -257,3 +257,28 @@ def test_evaluate_asterism_science_is_the_direct_psf_and_off_axis_uses_its_direc
     b = skycov.evaluate_asterisms(harmoni, stars, [[0, 1]], science=(30.0, 0.0))
     assert b["strehl_K"][0].as_py() == pytest.approx(off.science["K"]["strehl"], abs=1e-4)
     assert (30.0, 0.0) in harmoni._science_tables and next(iter(harmoni._science_tables)) == (0.0, 0.0)
+
+
+def test_detail_table_honours_the_pickoff_limits():
+    """With the preset's two arms at ≥ 5″ the detail table holds exactly the asterisms the core
+    search may evaluate: none of 3 stars, none with a pair closer than 5″ (here two bright stars
+    3″ apart, beyond the 2″ keep-out, so not merged): 4 singles + the 6 pairs − the close one = 9
+    rows; and its chosen row is the field's result (the core search) to 1e-12."""
+    import pyarrow as pa
+
+    from skycov import starfield
+    from skycov.coverage import evaluate
+
+    s = skycov.System.harmoni_ltao()
+    cols = {"field_id": np.zeros(4, np.uint64), "star_id": np.arange(4, dtype=np.uint32),
+            "x_arcsec": np.array([10.0, 13.0, -20.0, 5.0]), "y_arcsec": np.array([0.0, 0.0, 15.0, -30.0])}
+    for b in starfield.BANDS_OUT:
+        cols[f"mag_{b}"] = np.array([13.0, 13.5, 14.0, 15.0], np.float32)
+    t = pa.table(cols).cast(pa.schema([(f.name, f.type) for f in starfield.random_fields(1).schema]))
+    d = evaluate.detail_table(s, t, [0], max_ngs=s.pickoff.max_ngs)
+    f = evaluate.evaluate_fields(s, t, np.array([0], np.uint64), max_ngs=s.pickoff.max_ngs)
+    ids = [sorted(i) for i in d["star_ids"].to_pylist()]
+    assert max(len(i) for i in ids) == 2 and [0, 1] not in ids
+    assert d.num_rows == 9
+    chosen = d.filter(d["chosen"]).to_pylist()
+    assert len(chosen) == 1 and abs(chosen[0]["jitter_mas"] - f["jitter_mas"][0].as_py()) < 1e-12

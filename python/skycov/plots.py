@@ -123,19 +123,27 @@ def jitter_map(res: dict, path: str | Path) -> Path:
     return _save(plt, fig, path)
 
 
-def coverage_curve(result, path: str | Path) -> Path:
-    """Coverage versus jitter threshold (with the 95 % Wilson band) and versus limiting H
-    magnitude (seed Fig. 11) beside the Poisson probability of a star in the field."""
+_METRIC_LABELS = {"strehl": "Strehl ratio threshold", "ee": "ensquared-energy threshold (spaxel)"}
+
+
+def coverage_curve(result, path: str | Path, metric: str = "jitter", band: str | None = None) -> Path:
+    """Coverage versus jitter threshold — or, with ``metric`` "strehl"/"ee", versus the science
+    metric's threshold in ``band`` (fields at or above it) — with the 95 % Wilson band, and versus
+    limiting H magnitude (seed Fig. 11) beside the Poisson probability of a star in the field."""
     plt = _plt()
     path = Path(path)
-    c = result.curve
+    if metric == "jitter":
+        c, key, xlabel, xlim = result.curve, "threshold_mas", "jitter threshold [mas, one axis]", None
+    else:
+        c, key, xlim = result.metric_curve(metric, band), "threshold", (0, 1)
+        xlabel = f"{_METRIC_LABELS[metric]} in {result.science_band(band)} (≥)"
     m = result.coverage_vs_magnitude()
     fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    t = c["threshold_mas"].to_numpy()
+    t = c[key].to_numpy()
     a.plot(t, 100 * c["coverage"].to_numpy(), color="C0")
     a.fill_between(t, 100 * c["coverage_lo"].to_numpy(), 100 * c["coverage_hi"].to_numpy(), color="C0", alpha=0.25)
     cfg = result.config
-    a.set(xlabel="jitter threshold [mas, one axis]", ylabel="sky coverage [%]", ylim=(0, 100),
+    a.set(xlabel=xlabel, ylabel="sky coverage [%]", ylim=(0, 100), xlim=xlim,
           title=f"{result.fields.num_rows:,} fields, b = {cfg['latitude_deg']:g}°, r = {cfg['radius_arcsec']:g}''")
     a.grid(True, alpha=0.3)
     b.plot(m["mag_H"].to_numpy(), 100 * m["coverage"].to_numpy(), marker="o", label="best asterism's star H ≤ m")

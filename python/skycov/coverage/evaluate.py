@@ -127,7 +127,8 @@ def _merge_keepout(x, y, flux, keepout_rad: float):
 def field_asterisms(system, arrays, keepout_arcsec: float, max_stars: int, max_ngs: int):
     """The asterisms the search evaluates in one field (its kernel star arrays): the merged stars'
     arrays, and the subsets (indices into them) in the search's order — k = 1 … max_ngs stars,
-    lexicographic in the brightness ranking of the ``max_stars`` brightest usable merged stars.
+    lexicographic in the brightness ranking of the ``max_stars`` brightest usable merged stars,
+    none with two stars closer than ``pickoff.min_separation_arcsec``.
     Usable = SNR above threshold at the slowest rate (the best SNR a star has) ⇔ the star alone
     forms a valid asterism. Returns (merged arrays, kept input indices, subsets)."""
     import itertools
@@ -143,7 +144,14 @@ def field_asterisms(system, arrays, keepout_arcsec: float, max_stars: int, max_n
     single = prep.core.evaluate_batch(merged, np.arange(n + 1, dtype=np.int64), np.arange(n, dtype=np.int64),
                                       np.zeros(1), np.zeros(1))
     cand = [i for i in range(n) if single["valid"][i]][:max_stars]
-    subsets = [list(c) for k in range(1, max_ngs + 1) for c in itertools.combinations(cand, k)]
+    # the pick-off arms' smallest separation, as the core search applies it (search.rs `separated`)
+    m2 = (system.pickoff.min_separation_arcsec / RAD_TO_ARCSEC) ** 2
+    mx, my = merged[0], merged[1]
+
+    def apart(c) -> bool:
+        return all((mx[i] - mx[j]) ** 2 + (my[i] - my[j]) ** 2 >= m2 for i, j in itertools.combinations(c, 2))
+
+    subsets = [list(c) for k in range(1, max_ngs + 1) for c in itertools.combinations(cand, k) if apart(c)]
     return merged, kept, subsets
 
 

@@ -176,36 +176,5 @@ class CoverageResult:
         the ensquared energy in ``band``) and against the limiting magnitude (seed Fig. 11)."""
         from .. import plots
 
-        if metric == "jitter":
-            return plots.coverage_curve(self, path)
-        return _plot_metric(self, metric, band, Path(path))
+        return plots.coverage_curve(self, path, metric, band)
 
-
-_LABELS = {"strehl": "Strehl ratio threshold", "ee": "ensquared-energy threshold (spaxel)"}
-
-
-def _plot_metric(result: CoverageResult, metric: str, band: str | None, path: Path) -> Path:
-    """The coverage figure of a science metric: coverage (metric ≥ t) with its Wilson band, and
-    seed Fig. 11 as in :func:`skycov.plots.coverage_curve`."""
-    from .. import plots
-
-    c = result.metric_curve(metric, band)
-    band = result.science_band(band)
-    m = result.coverage_vs_magnitude()
-    plt = plots._plt()
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
-    t = c["threshold"].to_numpy()
-    a.plot(t, 100 * c["coverage"].to_numpy(), color="C0")
-    a.fill_between(t, 100 * c["coverage_lo"].to_numpy(), 100 * c["coverage_hi"].to_numpy(), color="C0", alpha=0.25)
-    cfg = result.config
-    a.set(xlabel=f"{_LABELS[metric]} in {band} (≥)", ylabel="sky coverage [%]", ylim=(0, 100), xlim=(0, 1),
-          title=f"{result.fields.num_rows:,} fields, b = {cfg['latitude_deg']:g}°, r = {cfg['radius_arcsec']:g}''")
-    a.grid(True, alpha=0.3)
-    b.plot(m["mag_H"].to_numpy(), 100 * m["coverage"].to_numpy(), marker="o", label="best asterism's star H ≤ m")
-    b.plot(m["mag_H"].to_numpy(), 100 * m["p_at_least_one_star"].to_numpy(), ls="--",
-           label="P(≥ 1 star with H ≤ m), count tables")
-    b.set(xlabel="limiting H magnitude", ylabel="fraction of fields [%]", ylim=(0, 100),
-          title="coverage versus limiting magnitude (seed Fig. 11)")
-    b.grid(True, alpha=0.3)
-    b.legend(fontsize=8)
-    return plots._save(plt, fig, path)
