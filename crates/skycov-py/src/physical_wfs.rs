@@ -1,33 +1,18 @@
 //! Physical-optics LO Shack-Hartmann (skycov-core `physical_wfs`): the simulated noise curve
 //! `noise_curve` and the single-frame `PixelSensor`. Angles in rad, PSDs in nm²·m².
 
-use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
+
+use crate::psf::psd_grid;
 use pyo3::types::PyDict;
 use skycov_core as core;
-use skycov_core::fourier::FrequencyGrid;
 use skycov_core::math::rng::SplitMix64;
 use skycov_core::physical_wfs::{self as pw, Centroid, DetectorNoise, SensorSpec};
 
 use crate::atmosphere::PyTelescope;
 use crate::convert::{count, interruptible, seed_u64};
 use crate::error::{invalid, Result};
-
-/// A square n×n PSD array as (grid, flat values).
-fn psd_grid(psd: &PyReadonlyArray2<'_, f64>, dk: f64) -> Result<(FrequencyGrid, Vec<f64>)> {
-    let shape = psd.shape();
-    if shape[0] != shape[1] {
-        return Err(invalid(
-            "psd",
-            format!("shape ({}, {})", shape[0], shape[1]),
-            "must be a square n×n array",
-        ));
-    }
-    Ok((
-        FrequencyGrid::new(shape[0], dk)?,
-        psd.as_array().iter().copied().collect(),
-    ))
-}
 
 #[allow(clippy::too_many_arguments)]
 fn spec(

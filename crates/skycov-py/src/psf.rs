@@ -28,7 +28,7 @@ fn n_sub(obj: Option<&Bound<'_, PyAny>>) -> Result<Option<usize>> {
 }
 
 /// A square n×n PSD array as (sampling, flat values); the core checks n and dk.
-fn psd_grid(psd: &PyReadonlyArray2<'_, f64>, dk: f64) -> Result<(FrequencyGrid, Vec<f64>)> {
+pub(crate) fn psd_grid(psd: &PyReadonlyArray2<'_, f64>, dk: f64) -> Result<(FrequencyGrid, Vec<f64>)> {
     let shape = psd.shape();
     if shape[0] != shape[1] {
         return Err(invalid(
