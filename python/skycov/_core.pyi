@@ -349,6 +349,7 @@ class SensorSpec:
         slope_matrix: npt.NDArray[np.float64],
         background_e_per_s: float,
         snr_min: float,
+        snr_min_per_rate: list[float] | None = None,
     ) -> SensorSpec: ...
 
 @final

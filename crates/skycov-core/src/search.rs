@@ -6,7 +6,10 @@
 //!   flux added; position and spot stay the brighter star's — an unresolved pair centroids on
 //!   the brighter one to first order). Processing in order of decreasing flux makes it
 //!   deterministic.
-//! - Usable: SNR ≥ the threshold at the slowest candidate rate (the best SNR a star can have).
+//! - Usable: SNR ≥ the threshold at some candidate rate (lowfs.snr_min, or its per-rate
+//!   table). The SNR falls with the rate (photons and background per frame ∝ 1/rate,
+//!   [`crate::noise`] SNR), so only the rates that lower the threshold below every slower
+//!   rate's are tried, slowest first: with one threshold, the slowest rate alone.
 //! - Enumeration: subsets in lexicographic order of the brightness ranking; an asterism
 //!   replaces the best only when strictly better, so ties go to the earlier (brighter) set.
 //! - Bound: the budget of an asterism at a rate is at least the controller tables' smallest
@@ -77,6 +80,8 @@ pub struct SearchScratch {
     order: Vec<usize>,
     merged: Vec<(Star, u32)>,
     cand: Vec<(Star, u32)>,
+    /// frame-rate indices the usability pre-filter tries ([`PreparedSystem::screening_rates`])
+    screen: Vec<usize>,
     ast: Vec<Star>,
     /// horizon columns of the candidates, and of the current asterism
     cols: Vec<f64>,
@@ -93,7 +98,8 @@ impl PreparedSystem {
         sc: &mut SearchScratch,
     ) -> Result<FieldResult> {
         merge_keepout(stars, cfg.keepout, &mut sc.order, &mut sc.merged)?;
-        let n_usable = self.candidates(&sc.merged, cfg.max_stars, &mut sc.cand);
+        self.screening_rates(&mut sc.screen);
+        let n_usable = self.candidates(&sc.merged, &sc.screen, cfg.max_stars, &mut sc.cand);
         let mut best = FieldResult {
             budget: self.open_loop_budget(),
             stars: [u32::MAX; 4],
@@ -157,19 +163,37 @@ impl PreparedSystem {
         Ok(best)
     }
 
-    /// The usable merged stars (SNR threshold at the slowest candidate rate, the best SNR a
-    /// star can have), the brightest `max_stars` of them into `cand`; returns how many are
+    /// The frame-rate indices a star's usability is tried at, slowest first: a rate whose
+    /// threshold is no lower than a slower rate's cannot accept a star that rate rejects (the
+    /// SNR falls with the rate), so only the rates setting a new lowest threshold are kept.
+    fn screening_rates(&self, out: &mut Vec<usize>) {
+        let rates = self.frame_rates_hz();
+        out.clear();
+        out.extend(0..rates.len());
+        out.sort_by(|&a, &b| rates[a].total_cmp(&rates[b]));
+        let mut lowest = f64::INFINITY;
+        out.retain(|&ri| {
+            let t = self.sensor.snr_threshold(ri);
+            let keep = t < lowest;
+            lowest = lowest.min(t);
+            keep
+        });
+    }
+
+    /// The usable merged stars (SNR ≥ the threshold at one of the `screen` rates, i.e. at some
+    /// candidate rate), the brightest `max_stars` of them into `cand`; returns how many are
     /// usable.
-    fn candidates(&self, merged: &[(Star, u32)], max_stars: usize, cand: &mut Vec<(Star, u32)>) -> usize {
-        let slowest = self
-            .frame_rates_hz()
-            .iter()
-            .copied()
-            .fold(f64::INFINITY, f64::min);
+    fn candidates(
+        &self,
+        merged: &[(Star, u32)],
+        screen: &[usize],
+        max_stars: usize,
+        cand: &mut Vec<(Star, u32)>,
+    ) -> usize {
         cand.clear();
         let mut n_usable = 0;
         for &(s, i) in merged {
-            if self.usable_at(&s, slowest) {
+            if screen.iter().any(|&ri| self.usable_at(&s, ri)) {
                 n_usable += 1;
                 if cand.len() < max_stars {
                     cand.push((s, i));
@@ -409,6 +433,135 @@ mod tests {
                 .unwrap_err()
                 .to_string();
             assert!(e.contains(&format!("invalid {key}")), "{e}");
+        }
+    }
+
+    /// The fixture with the SNR threshold `per_rate` (one per fixture rate; empty: `SNR_MIN`
+    /// at every rate), or with the single rate `only` and no threshold.
+    fn with_thresholds(per_rate: &[f64], only: Option<f64>) -> PreparedSystem {
+        let mut spec = fixture::spec(Reconstructor::Mmse, false);
+        spec.sensor.snr_min_per_rate = per_rate.to_vec();
+        if let Some(r) = only {
+            spec.control.frame_rates_hz = vec![r];
+            spec.sensor.snr_min = 0.0;
+        }
+        PreparedSystem::prepare(&spec, &crate::cancel::never).unwrap()
+    }
+
+    /// Independent SNR of a fixture star with Strehl 1 (no halo) at `rate_hz`: the 1×1 quad
+    /// cell reads 4 pixels of 1 e⁻ read noise, no background, F = 1, so SNR = N/√(N + 4) with
+    /// N = flux/rate photo-electrons per frame [crate::noise SNR].
+    fn snr(flux: f64, rate_hz: f64) -> f64 {
+        let n = flux / rate_hz;
+        n / (n + 4.0 * fixture::READ_NOISE_E.powi(2)).sqrt()
+    }
+
+    #[test]
+    fn a_per_rate_threshold_picks_the_rate_and_stars_of_the_brute_force() {
+        // Thresholds 3, 3, 12 at 100, 250, 500 Hz. Star B (1e6 e⁻/s: SNR 44.7 at 500 Hz) is
+        // usable everywhere; star M (19 800 e⁻/s: SNR 13.9, 8.7, 6.0) passes at 100 and
+        // 250 Hz and fails the 500 Hz threshold (margins ≥ 2× on either side, so the
+        // decision does not hinge on rounding). Brute force written here: at each rate the
+        // stars the closed-form SNR above admits, evaluated by a one-rate system of the same
+        // fixture with no threshold; the kernel's chosen rate is the smallest total, its used
+        // stars that rate's admitted ones, and its budget that of the one-rate system
+        // (relative 1e-12: the same tables and solve, per-rate tables built alone).
+        let thr = [3.0, 3.0, 12.0];
+        let sys = with_thresholds(&thr, None);
+        let stars = [star(-6.0, 9.0, 1e6, 1.0), star(14.0, -3.0, 19_800.0, 1.0)];
+        let mut best = (f64::INFINITY, 0, Vec::new());
+        for (ri, &rate) in fixture::RATES_HZ.iter().enumerate() {
+            let admitted: Vec<usize> = (0..stars.len())
+                .filter(|&i| snr(stars[i].flux_e_per_s, rate) >= thr[ri])
+                .collect();
+            let one = with_thresholds(&[], Some(rate));
+            let ast: Vec<Star> = admitted.iter().map(|&i| stars[i]).collect();
+            let b = one
+                .evaluate(&ast, (0.0, 0.0), &mut Scratch::default(), None)
+                .unwrap();
+            assert!(b.valid && b.n_used == admitted.len(), "{rate} Hz: {b:?}");
+            if b.total_xy() < best.0 {
+                best = (b.total_xy(), ri, admitted);
+            }
+        }
+        let (want, want_rate, want_used) = best;
+        assert_eq!(want_used.len(), if want_rate == 2 { 1 } else { 2 });
+        let design = sys.loop_design(&stars, (0.0, 0.0)).unwrap().unwrap();
+        assert_eq!(design.budget.rate, want_rate);
+        assert_eq!(design.used, want_used);
+        let tot = design.budget.total_xy();
+        assert!((tot - want).abs() <= 1e-12 * want, "{tot} vs {want}");
+        // the per-star reports at the chosen rate follow that rate's threshold
+        let mut rep = Vec::new();
+        sys.evaluate(&stars, (0.0, 0.0), &mut Scratch::default(), Some(&mut rep))
+            .unwrap();
+        let usable: Vec<bool> = rep.iter().map(|r| r.usable).collect();
+        let want_flags: Vec<bool> = (0..2).map(|i| want_used.contains(&i)).collect();
+        assert_eq!(usable, want_flags);
+        // the threshold matters here: with 3 at every rate the answer differs
+        let uniform = fixture::system(Reconstructor::Mmse, false)
+            .evaluate(&stars, (0.0, 0.0), &mut Scratch::default(), None)
+            .unwrap();
+        assert_ne!(uniform.total_xy(), tot);
+    }
+
+    #[test]
+    fn the_search_admits_a_star_usable_only_at_a_fast_rate_with_a_lower_threshold() {
+        // Thresholds 20, 20, 2 at 100, 250, 500 Hz: a star of 14 250 e⁻/s has SNR 11.8 at
+        // 100 Hz (< 20) but 5.0 at 500 Hz (≥ 2): usable at 500 Hz only, which the slowest-rate
+        // screen would miss. Field: that star, one of 3e5 e⁻/s (SNR 54.7 at 100 Hz: usable at
+        // every rate), one of 50 e⁻/s (SNR 0.24 at 100 Hz: never). The search's best equals the
+        // brute force over every asterism (evaluated one by one, relative 1e-12 as above),
+        // and n_usable is the closed-form count (a star is usable if some rate admits it).
+        let thr = [20.0, 20.0, 2.0];
+        let sys = with_thresholds(&thr, None);
+        let stars = vec![
+            star(8.0, 8.0, 14_250.0, 1.0),
+            star(-20.0, 5.0, 3e5, 1.0),
+            star(3.0, -25.0, 50.0, 1.0),
+        ];
+        let want_usable = stars
+            .iter()
+            .filter(|s| (0..3).any(|ri| snr(s.flux_e_per_s, fixture::RATES_HZ[ri]) >= thr[ri]))
+            .count();
+        assert_eq!(want_usable, 2);
+        let cfg = SearchConfig {
+            keepout: fixture::arcsec(0.1),
+            max_stars: 8,
+            max_ngs: 3,
+            min_separation: 0.0,
+        };
+        let got = sys
+            .search_field(&stars, (0.0, 0.0), &cfg, &mut SearchScratch::default())
+            .unwrap();
+        assert_eq!((got.n_stars, got.n_usable), (3, want_usable));
+        let (want, pick) = brute_force(&sys, &stars, 3, 0.0);
+        let tot = got.budget.total_xy();
+        assert!((tot - want).abs() <= 1e-12 * want, "{tot} vs {want}");
+        let mut chosen: Vec<u32> = got.stars[..got.n_ngs].to_vec();
+        chosen.sort();
+        assert_eq!(chosen, pick);
+        // the fast-only star alone is a valid asterism, at the fastest rate
+        let alone = sys
+            .evaluate(&stars[..1], (0.0, 0.0), &mut Scratch::default(), None)
+            .unwrap();
+        assert!(alone.valid && alone.rate == 2, "{alone:?}");
+    }
+
+    #[test]
+    fn bad_per_rate_thresholds_are_refused_by_name() {
+        // one threshold per fixture rate (3), each finite and ≥ 0
+        for (thr, want) in [
+            (vec![3.0], "invalid snr_min_per_rate = 1 thresholds"),
+            (vec![3.0, f64::NAN, 3.0], "invalid snr_min_per_rate[1] = NaN"),
+            (vec![3.0, 3.0, -1.0], "invalid snr_min_per_rate[2] = -1"),
+        ] {
+            let mut spec = fixture::spec(Reconstructor::Mmse, false);
+            spec.sensor.snr_min_per_rate = thr;
+            let e = PreparedSystem::prepare(&spec, &crate::cancel::never)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{e}");
         }
     }
 

@@ -115,7 +115,8 @@ impl PyReconstructor {
 }
 
 /// The low-order sensor: detector, slope matrix D_u ((2 n_valid) × n_modes), background
-/// (e⁻/pixel/s) and the SNR threshold of a usable star.
+/// (e⁻/pixel/s) and the SNR threshold of a usable star: `snr_min` at every rate, or
+/// `snr_min_per_rate` (one per `LoopSpec` frame rate, in its order; checked by the core).
 #[pyclass(name = "SensorSpec", module = "skycov._core", frozen)]
 pub struct PySensorSpec {
     pub inner: core::budget::SensorSpec,
@@ -124,7 +125,7 @@ pub struct PySensorSpec {
 #[pymethods]
 impl PySensorSpec {
     #[new]
-    #[pyo3(signature = (centroider, pixel_scale_rad, read_noise_e, excess_noise, aliasing_var, slope_matrix, background_e_per_s, snr_min))]
+    #[pyo3(signature = (centroider, pixel_scale_rad, read_noise_e, excess_noise, aliasing_var, slope_matrix, background_e_per_s, snr_min, snr_min_per_rate=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         centroider: &PyCentroider,
@@ -135,6 +136,7 @@ impl PySensorSpec {
         slope_matrix: PyReadonlyArray2<'_, f64>,
         background_e_per_s: f64,
         snr_min: f64,
+        snr_min_per_rate: Option<Vec<f64>>,
     ) -> Result<Self> {
         let detector = core::noise::Detector {
             centroider: centroider.inner,
@@ -151,6 +153,7 @@ impl PySensorSpec {
                 slope_matrix,
                 background_e_per_s,
                 snr_min,
+                snr_min_per_rate: snr_min_per_rate.unwrap_or_default(),
             },
         })
     }

@@ -37,8 +37,7 @@ impl PreparedSystem {
             .evaluate_bounded(stars, science, sc, f64::INFINITY)?
             .unwrap_or_else(|| self.open_loop_budget());
         if let Some(rep) = reports {
-            let rate = self.frame_rates_hz()[out.rate];
-            self.star_reports(stars, rate, &mut sc.rate.slope, rep);
+            self.star_reports(stars, out.rate, &mut sc.rate.slope, rep);
         }
         Ok(out)
     }
@@ -179,7 +178,7 @@ impl PreparedSystem {
         )?;
         debug_assert_eq!(again.map(|x| x.nodes), Some(b.nodes));
         let mut used = Vec::new();
-        self.used_stars(&sc.rate.slope, &mut used);
+        self.used_stars(&sc.rate.slope, b.rate, &mut used);
         Ok(Some(LoopDesign {
             budget: b,
             rate_hz: self.frame_rates_hz()[b.rate],

@@ -91,6 +91,7 @@ pub(crate) fn spec(reconstructor: Reconstructor, horizon: bool) -> PrepareSpec {
             slope_matrix: vec![2.0, 0.0, 0.0, 2.0],
             background_e_per_s: 0.0,
             snr_min: SNR_MIN,
+            snr_min_per_rate: Vec::new(),
         },
         reconstructor,
         control: LoopSpec {

@@ -33,6 +33,9 @@ pub struct SensorSpec {
     /// Sky + dark photo-electrons per pixel per second.
     pub background_e_per_s: f64,
     pub snr_min: f64,
+    /// The threshold per candidate frame rate (`LoopSpec::frame_rates_hz`' order; empty:
+    /// `snr_min` at every rate).
+    pub snr_min_per_rate: Vec<f64>,
 }
 
 /// What the two axes' controller tables share: the candidate frame rates, the loop (delay,
@@ -105,7 +108,9 @@ impl PreparedSystem {
             spec.telescope.diameter_m,
             spec.sensor.background_e_per_s,
             spec.sensor.snr_min,
+            spec.sensor.snr_min_per_rate.clone(),
         )?;
+        sensor.check_thresholds(spec.control.frame_rates_hz.len())?;
         let tables = [axis_table(spec, 0, cancel)?, axis_table(spec, 1, cancel)?];
         let covariance = covariance_table(spec, cancel)?;
         let horizon = if spec.horizon {

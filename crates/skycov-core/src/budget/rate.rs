@@ -72,7 +72,7 @@ impl PreparedSystem {
         let nmod = self.covariance.model().n_modes();
         // 1. per-star noise → used stars
         self.star_noise(stars, rate, slope);
-        self.used_stars(slope, used);
+        self.used_stars(slope, ri, used);
         if used.is_empty() {
             return Ok(None);
         }

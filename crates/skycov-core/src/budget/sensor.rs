@@ -19,8 +19,11 @@ pub struct Sensor {
     pub n_valid: usize,
     /// Background photo-electrons per pixel per second (sky + dark).
     pub background_e_per_s: f64,
-    /// Minimum SNR per sub-aperture for a star to be used.
+    /// Minimum SNR per sub-aperture for a star to be used, at every frame rate...
     pub snr_min: f64,
+    /// ... unless given per frame rate (one per candidate rate, in the tables' order; empty:
+    /// `snr_min` at every rate). Checked by [`Sensor::check_thresholds`].
+    pub snr_min_per_rate: Vec<f64>,
     /// How a star's measurement enters the estimator ([`Sensor::new`]).
     pub model: MeasurementModel,
 }
@@ -47,6 +50,7 @@ impl Sensor {
         diameter_m: f64,
         background_e_per_s: f64,
         snr_min: f64,
+        snr_min_per_rate: Vec<f64>,
     ) -> Result<(Self, TiltExtraction)> {
         if n_modes < 2 || d_u.is_empty() || d_u.len() % n_modes != 0 || (d_u.len() / n_modes) % 2 != 0 {
             return Err(Error::invalid(
@@ -92,17 +96,48 @@ impl Sensor {
                 n_valid,
                 background_e_per_s,
                 snr_min,
+                snr_min_per_rate,
                 model,
             },
             extraction,
         ))
     }
 
-    /// Whether a star measured at `snr` per sub-aperture is used (SNR ≥ the threshold, and a
-    /// star without signal never is).
+    /// The SNR threshold at frame-rate index `ri`.
     #[inline]
-    pub fn usable(&self, snr: f64) -> bool {
-        snr >= self.snr_min && snr > 0.0
+    pub fn snr_threshold(&self, ri: usize) -> f64 {
+        self.snr_min_per_rate.get(ri).copied().unwrap_or(self.snr_min)
+    }
+
+    /// Whether a star measured at `snr` per sub-aperture at frame-rate index `ri` is used
+    /// (SNR ≥ that rate's threshold, and a star without signal never is).
+    #[inline]
+    pub fn usable(&self, snr: f64, ri: usize) -> bool {
+        snr >= self.snr_threshold(ri) && snr > 0.0
+    }
+
+    /// The thresholds against `n_rates` candidate frame rates: finite and ≥ 0 (0: any star
+    /// with signal), and one per rate when given per rate.
+    pub fn check_thresholds(&self, n_rates: usize) -> Result<()> {
+        if !(self.snr_min.is_finite() && self.snr_min >= 0.0) {
+            return Err(Error::invalid("snr_min", self.snr_min, "must be finite and ≥ 0"));
+        }
+        let t = &self.snr_min_per_rate;
+        if !t.is_empty() && t.len() != n_rates {
+            return Err(Error::invalid(
+                "snr_min_per_rate",
+                format!("{} thresholds", t.len()),
+                format!("one per candidate frame rate ({n_rates}), or none (snr_min at every rate)"),
+            ));
+        }
+        if let Some((i, v)) = t.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v >= 0.0)) {
+            return Err(Error::invalid(
+                format!("snr_min_per_rate[{i}]"),
+                v,
+                "must be finite and ≥ 0",
+            ));
+        }
+        Ok(())
     }
 
     /// Rows of one star's measurement.

@@ -1,6 +1,6 @@
 //! Guide stars as the kernel sees them, and the first step of the budget at a frame rate:
 //! each star's photo-electrons per sub-aperture per frame, slope noise and SNR
-//! ([`crate::noise`]); a star below the SNR threshold is not used at that rate.
+//! ([`crate::noise`]); a star below the rate's SNR threshold is not used at that rate.
 
 use super::PreparedSystem;
 use crate::error::{Error, Result};
@@ -107,19 +107,21 @@ impl PreparedSystem {
         });
     }
 
-    /// Indices of the stars usable at a rate, from their [`PreparedSystem::star_noise`].
+    /// Indices of the stars usable at frame-rate index `ri`, from their
+    /// [`PreparedSystem::star_noise`] at that rate.
     #[inline]
-    pub(super) fn used_stars(&self, slope: &[(f64, f64)], used: &mut Vec<usize>) {
+    pub(super) fn used_stars(&self, slope: &[(f64, f64)], ri: usize, used: &mut Vec<usize>) {
         used.clear();
         for (i, &(_, snr)) in slope.iter().enumerate() {
-            if self.sensor.usable(snr) {
+            if self.sensor.usable(snr, ri) {
                 used.push(i);
             }
         }
     }
 
-    /// Whether a star reaches the SNR threshold at `rate_hz`.
-    pub fn usable_at(&self, star: &Star, rate_hz: f64) -> bool {
+    /// Whether a star reaches the SNR threshold of frame-rate index `ri`.
+    pub fn usable_at(&self, star: &Star, ri: usize) -> bool {
+        let rate_hz = self.frame_rates_hz()[ri];
         let s = &self.sensor;
         let snr = s
             .detector
@@ -129,17 +131,19 @@ impl PreparedSystem {
                 &star.spot,
             )
             .snr;
-        s.usable(snr)
+        s.usable(snr, ri)
     }
 
-    /// Per-star figures at `rate_hz` into `out` (`slope`: scratch for the star noise).
+    /// Per-star figures at frame-rate index `ri` into `out` (`slope`: scratch for the star
+    /// noise).
     pub(super) fn star_reports(
         &self,
         stars: &[Star],
-        rate_hz: f64,
+        ri: usize,
         slope: &mut Vec<(f64, f64)>,
         out: &mut Vec<StarReport>,
     ) {
+        let rate_hz = self.frame_rates_hz()[ri];
         self.star_noise(stars, rate_hz, slope);
         out.clear();
         for (st, &(var, snr)) in stars.iter().zip(slope.iter()) {
@@ -147,7 +151,7 @@ impl PreparedSystem {
                 photons_per_subap_frame: self.photons_per_subap_frame(st, rate_hz),
                 snr,
                 sigma_rad: var.sqrt(),
-                usable: self.sensor.usable(snr),
+                usable: self.sensor.usable(snr, ri),
             });
         }
     }

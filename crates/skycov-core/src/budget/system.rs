@@ -150,13 +150,7 @@ impl PreparedSystem {
                 ));
             }
         }
-        if !(self.sensor.snr_min.is_finite() && self.sensor.snr_min >= 0.0) {
-            return Err(Error::invalid(
-                "snr_min",
-                self.sensor.snr_min,
-                "must be finite and ≥ 0",
-            ));
-        }
+        self.sensor.check_thresholds(self.frame_rates_hz().len())?;
         if !(self.sensor.background_e_per_s.is_finite() && self.sensor.background_e_per_s >= 0.0) {
             return Err(Error::invalid(
                 "background_e_per_s",

@@ -143,7 +143,7 @@ fn a_star_below_snr_min_is_not_used_and_no_usable_star_gives_the_open_loop() {
     // alone it leaves the asterism invalid with the open-loop variance of the fixture.
     let sys = fixture::system(Reconstructor::Mmse, false);
     let faint = star(10.0, 0.0, 1.0, 0.5);
-    assert!(!sys.usable_at(&faint, RATES_HZ[0]));
+    assert!(!sys.usable_at(&faint, 0));
     let bright = star(-5.0, 8.0, 1e6, 0.5);
     let mut sc = Scratch::default();
     let both = sys.evaluate(&[bright, faint], (0.0, 0.0), &mut sc, None).unwrap();
