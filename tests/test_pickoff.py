@@ -1,12 +1,15 @@
-"""The pick-off arms' hardware limits ([pickoff]): the core search honours max_ngs and the
-smallest separation (checked against an exhaustive enumeration written here), the coverage run
-takes its defaults from the system, evaluate_asterism refuses what the arms cannot do, and bad
-values are named."""
+"""The low-order sensor's hardware limits: the pick-off arms ([pickoff]) — the core search honours
+max_ngs and the smallest separation (checked against an exhaustive enumeration written here), the
+coverage run takes its defaults from the system, evaluate_asterism refuses what the arms cannot do
+— and the per-rate SNR threshold (lowfs.snr_min_per_rate), which decides a star's usability at
+each rate in the kernel, the search and the reports. Bad values are named."""
 
+import dataclasses
 import itertools
 import math
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 import skycov
@@ -108,8 +111,8 @@ def test_coverage_defaults_come_from_the_system():
     ({"field_inner_radius_arcsec": 60.0}, r"invalid pickoff.field_inner_radius_arcsec = 60.0: below the technical "
                                           r"field's radius field_radius_arcsec = 60 arcsec"),
     ({"field_inner_radius_arcsec": -2.0}, r"invalid pickoff.field_inner_radius_arcsec = -2"),
-    ({"snr_threshold_per_rate": {"500": 3.0}}, r"invalid pickoff.snr_threshold_per_rate .*50 Hz is missing"),
-    ({"snr_threshold_per_rate": {"abc": 3.0}}, r"invalid pickoff.snr_threshold_per_rate = 'abc'"),
+    ({"snr_threshold_per_rate": {"500": 3.0}}, r"invalid pickoff.snr_threshold_per_rate = \{'500': 3.0\}: moved to "
+                                                r"lowfs.snr_min_per_rate"),
 ])
 def test_bad_pickoff_values_are_named(kw, msg):
     with pytest.raises(ValueError, match=msg):
@@ -126,4 +129,95 @@ def test_pickoff_round_trips_through_toml(tmp_path):
     assert back.pickoff == s.pickoff
     p.write_text(p.read_text().replace("max_ngs = 1", "max_ngs = 0"))
     with pytest.raises(ValueError, match=r"invalid pickoff.max_ngs = 0"):
+        skycov.System.from_toml(p)
+
+
+def _with_thresholds(system, table):
+    return system.with_(lowfs=dataclasses.replace(system.lowfs, snr_min_per_rate=table))
+
+
+def test_a_fast_rate_threshold_excludes_a_star_the_slow_rates_accept(preset):
+    # A bright star B (H 12, SNR 62 at 800 Hz) and a fainter one M (H 16 and 16.5: SNR 4.9 and
+    # 3.5 at 800 Hz, above the preset's lowfs.snr_min = 3, so the default uses both at 800 Hz).
+    # The threshold 20 at 800 Hz only (the other rates keep 3) leaves the kernel two choices:
+    # B alone at 800 Hz, or both at a slower rate. Whichever it takes, every star's `usable` in
+    # the report is SNR ≥ that rate's threshold (exact: the report's SNR is the one compared),
+    # n_used counts them, and the jitter is no better than the default's (fewer options) and
+    # no worse than B alone. Both outcomes occur over the two magnitudes (the test sees each
+    # branch). The search over the field equals the best of its three asterisms evaluated one
+    # by one (relative 1e-12, as above). The brute force over rates and stars is the core's
+    # test search::tests::a_per_rate_threshold_picks_the_rate_and_stars_of_the_brute_force.
+    strict = _with_thresholds(preset, {"800": 20.0})
+    outcomes = set()
+    for m in (16.0, 16.5):
+        stars = [(10.0, 0.0, {b: 12.0 for b in BANDS}), (-12.0, 15.0, {b: m for b in BANDS})]
+        base = skycov.evaluate_asterism(preset, stars)
+        assert base.valid and base.frame_rate_hz == 800.0 and base.n_used == 2
+        assert 3.0 <= base.stars[1].snr < 20.0
+        got = skycov.evaluate_asterism(strict, stars)
+        thr = 20.0 if got.frame_rate_hz == 800.0 else 3.0
+        assert [st.usable for st in got.stars] == [st.snr >= thr for st in got.stars]
+        assert got.n_used == sum(st.usable for st in got.stars)
+        outcomes.add((got.frame_rate_hz == 800.0, got.n_used))
+        b_alone = skycov.evaluate_asterism(strict, stars[:1])
+        assert base.jitter_mas <= got.jitter_mas <= b_alone.jitter_mas
+        x, y, mags = skycov.asterism.stars_from(stars)
+        arrays = skycov.asterism.kernel_stars(strict, x, y, mags)
+        t = skycov.evaluate_asterisms(strict, stars, [(0,), (1,), (0, 1)])
+        b = strict.prepared().core.search_fields(arrays, np.array([0, 2], dtype=np.int64), (0.0, 0.0),
+                                                 2.0 / RAD_TO_ARCSEC, 8, 2)
+        found = math.sqrt(0.5 * sum(b[f"{k}_{a}"][0] for k in skycov.asterism.TERMS for a in "xy"))
+        assert found == pytest.approx(float(np.min(t["jitter_mas"].to_numpy())), rel=1e-12)
+        assert b["n_usable"][0] == 2  # M is usable at some rate either way
+    assert outcomes == {(True, 1), (False, 2)}
+
+
+def test_a_table_of_snr_min_at_every_rate_reproduces_the_default_bit_for_bit(preset):
+    # The per-rate path of the core (one threshold per rate) with lowfs.snr_min at every rate is
+    # the single-threshold path: the same search, bit for bit (==), on a small coverage run
+    # (200 random fields at the pole, seed 3) — every jitter, star choice and usable count.
+    same = _with_thresholds(preset, {f"{r:g}": preset.lowfs.snr_min for r in preset.lowfs.frame_rates_hz})
+    assert same.lowfs.snr_min_at_rates == [3.0] * len(preset.lowfs.frame_rates_hz)
+    assert preset.lowfs.snr_min_at_rates is None
+    a = run.run_coverage(preset, n_fields=200, seed=3).fields
+    b = run.run_coverage(same, n_fields=200, seed=3).fields
+    assert a.column_names == b.column_names and a.num_rows == 200
+    for col in a.column_names:
+        x, y = a[col], b[col]
+        if pa.types.is_floating(x.type):
+            assert np.array_equal(x.to_numpy(), y.to_numpy(), equal_nan=True), col
+        else:
+            assert x.to_pylist() == y.to_pylist(), col
+    assert 0 < int(np.sum(a["valid"].to_numpy())) < 200  # a run with valid and invalid fields
+
+
+@pytest.mark.parametrize("table, msg", [
+    ({"650": 3.0}, r"invalid lowfs.snr_min_per_rate = '650': keys are candidate frame rates in Hz "
+                   r"\(lowfs.frame_rates_hz: 50, 100, 150, 200, 300, 400, 500, 800\)"),
+    ({"fast": 3.0}, r"invalid lowfs.snr_min_per_rate = 'fast': keys are candidate frame rates"),
+    ({"800": -1.0}, r"invalid lowfs.snr_min_per_rate.800 = -1.0: must be ≥ 0"),
+    ({"800": float("nan")}, r"invalid lowfs.snr_min_per_rate.800 = nan: a finite number"),
+    ({"800": "high"}, r"invalid lowfs.snr_min_per_rate.800 = 'high': a number"),
+    ({800: 4.0, "800.0": 5.0}, r"invalid lowfs.snr_min_per_rate = '800.0': one threshold per rate; "
+                               r"800 Hz is given twice"),
+    ([5.0] * 8, r"invalid lowfs.snr_min_per_rate = \[5.0, .*a table \{frame rate in Hz: SNR threshold\}"),
+])
+def test_bad_snr_tables_are_named(table, msg):
+    lowfs = dataclasses.replace(skycov.System.harmoni_ltao().lowfs, snr_min_per_rate=table)
+    with pytest.raises(ValueError, match=msg):
+        skycov.System.harmoni_ltao(lowfs=lowfs)
+
+
+def test_snr_table_round_trips_through_toml_and_the_old_key_names_the_new(tmp_path):
+    lowfs = dataclasses.replace(skycov.System.harmoni_ltao().lowfs, snr_min_per_rate={800: 5.0, "500": 4})
+    s = skycov.System.harmoni_ltao(lowfs=lowfs)
+    assert s.lowfs.snr_min_per_rate == {"500": 4.0, "800": 5.0}
+    assert s.lowfs.snr_min_at_rates == [3.0] * 6 + [4.0, 5.0]
+    p = tmp_path / "s.toml"
+    s.to_toml(p)
+    back = skycov.System.from_toml(p)
+    assert back.lowfs.snr_min_per_rate == s.lowfs.snr_min_per_rate
+    p.write_text(p.read_text() + '\n[pickoff.snr_threshold_per_rate]\n800 = 5.0\n')
+    with pytest.raises(ValueError, match=r"invalid pickoff.snr_threshold_per_rate = \{'800': 5.0\}: moved to "
+                                         r"lowfs.snr_min_per_rate"):
         skycov.System.from_toml(p)

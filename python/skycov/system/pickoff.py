@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .._validate import bad, number, table, whole
+from .._validate import bad, number, whole
 
 #: the core search enumerates asterisms of up to 4 stars (search.rs SearchConfig::check)
 MAX_NGS = 4
@@ -25,10 +25,8 @@ class Pickoff:
     ``min_separation_arcsec``: two arms cannot patrol closer than this; no public HARMONI value
     was found — ASSUMPTION 5″ (a pick-off head of ≈ 18 mm at the 3.604 mm/″ plate scale),
     its effect measured in docs/validation.md "Residual floor and hardware limits".
-    ``snr_threshold_per_rate``: optional {frame rate Hz: SNR threshold}, documented for a sensor
-    whose usability threshold depends on the rate; the kernel applies one threshold
-    (``lowfs.snr_min``), so a table must give every candidate rate the same value (checked by
-    :meth:`check_system`)."""
+    ``snr_threshold_per_rate``: moved to ``lowfs.snr_min_per_rate`` (the threshold is the
+    sensor's, beside ``lowfs.snr_min``); kept here only to name the new key when given."""
 
     max_ngs: int = 2
     field_inner_radius_arcsec: float = 0.0
@@ -43,37 +41,15 @@ class Pickoff:
         self.min_separation_arcsec = number(f"{prefix}.min_separation_arcsec", self.min_separation_arcsec, lo=0.0,
                                             unit="arcsec")
         if self.snr_threshold_per_rate is not None:
-            t = table(f"{prefix}.snr_threshold_per_rate", self.snr_threshold_per_rate,
-                      "a table {frame rate in Hz: SNR threshold}")
-            out = {}
-            for k, v in t.items():
-                try:
-                    rate = float(k)
-                except (TypeError, ValueError):
-                    raise bad(f"{prefix}.snr_threshold_per_rate", k, "keys are frame rates in Hz") from None
-                if not (math.isfinite(rate) and rate > 0):
-                    raise bad(f"{prefix}.snr_threshold_per_rate", k, "keys are frame rates in Hz, > 0")
-                out[f"{rate:g}"] = number(f"{prefix}.snr_threshold_per_rate.{k}", v, lo=0.0)
-            self.snr_threshold_per_rate = out
+            raise bad(f"{prefix}.snr_threshold_per_rate", self.snr_threshold_per_rate,
+                      "moved to lowfs.snr_min_per_rate, the sensor's {frame rate Hz: SNR threshold} table "
+                      "beside lowfs.snr_min (rates it does not list keep snr_min)")
 
-    def check_system(self, field_radius_arcsec: float, frame_rates_hz, snr_min: float) -> None:
-        """Rules across [pickoff] and the rest: the inner radius below the field's, and a
-        per-rate SNR table the single-threshold kernel can honour."""
+    def check_system(self, field_radius_arcsec: float) -> None:
+        """Rules across [pickoff] and the rest: the inner radius below the field's."""
         if self.field_inner_radius_arcsec >= field_radius_arcsec:
             raise bad("pickoff.field_inner_radius_arcsec", self.field_inner_radius_arcsec,
                       f"below the technical field's radius field_radius_arcsec = {field_radius_arcsec:g} arcsec")
-        if self.snr_threshold_per_rate:
-            t = self.snr_threshold_per_rate
-            for r in frame_rates_hz:
-                key = f"{float(r):g}"
-                if key not in t:
-                    raise bad("pickoff.snr_threshold_per_rate", sorted(t),
-                              f"a threshold for every candidate rate lowfs.frame_rates_hz; {key} Hz is missing")
-            values = {t[f"{float(r):g}"] for r in frame_rates_hz}
-            if len(values) > 1 or not math.isclose(values.pop(), snr_min, rel_tol=1e-12):
-                raise bad("pickoff.snr_threshold_per_rate", t,
-                          f"one threshold for every rate, equal to lowfs.snr_min = {snr_min:g} (the kernel "
-                          "applies one SNR threshold; a per-rate threshold is not modelled yet)")
 
     @property
     def min_separation_rad(self) -> float:

@@ -135,7 +135,7 @@ class PreparedSystem:
         lo, hi = map(float, s.loop.noise_var_range_mas2)
         sensor = _core.SensorSpec(_centroider(w), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e, w.excess_noise,
                                   self.aliasing_var, np.ascontiguousarray(d_u, dtype=float), self.background_e_per_s,
-                                  w.snr_min)
+                                  w.snr_min, w.snr_min_at_rates)
         loop_spec = _core.LoopSpec([float(r) for r in rates], float(w.delay_frames),
                                    None if mir is None else mir._to_core(), float(s.loop.min_gain_margin_db),
                                    float(s.loop.min_phase_margin_deg), lo, hi, int(n_noise))

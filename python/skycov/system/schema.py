@@ -84,7 +84,7 @@ class System:
         if not isinstance(self.pickoff, Pickoff):
             raise bad("pickoff", pickoff, "a Pickoff (the [pickoff] section)")
         self.pickoff.validate()
-        self.pickoff.check_system(self.field_radius_arcsec, self.lowfs.frame_rates_hz, self.lowfs.snr_min)
+        self.pickoff.check_system(self.field_radius_arcsec)
         if self.spot.model == "table":
             for b in self.lowfs.sensed_bands:
                 if not any(r["band"] == b for r in self.spot.table):

@@ -11,7 +11,7 @@ import numpy as np
 
 from .. import control, photometry
 from .._validate import bad, boolean, number, number_list, pair, table, table_list, whole
-from . import physics
+from . import physics, snr_thresholds
 
 # Dark-sky surface brightness at Paranal, mag/arcsec² (Vega), zenith, new moon: V, R, I from
 # Patat 2008 (A&A 481, 575, Table 2: 21.6, 20.9, 19.7); J, H, Ks from Cuby et al. 2000 (ISAAC
@@ -59,8 +59,9 @@ class LowOrderWFS:
     F², so the HARMONI value 1.3 enters as F = √1.3, docs/system.md), ``qe`` and ``throughput`` (a number
     or a per-band table, telescope + instrument); ``sky_mag_per_arcsec2`` per band;
     ``frame_rates_hz`` the candidate rates; ``delay_frames`` the total loop delay;
-    ``snr_min`` the SNR below which a star is unusable; ``mag_system`` "vega" or "ab" for the
-    stars' magnitudes.
+    ``snr_min`` the SNR below which a star is unusable; ``snr_min_per_rate`` an optional
+    {frame rate Hz: SNR threshold} table overriding ``snr_min`` at the rates it lists
+    (:mod:`skycov.system.snr_thresholds`); ``mag_system`` "vega" or "ab" for the stars' magnitudes.
     """
 
     band: str = "H"
@@ -77,6 +78,7 @@ class LowOrderWFS:
     frame_rates_hz: tuple = (50.0, 100.0, 150.0, 200.0, 300.0, 400.0, 500.0, 800.0)
     delay_frames: float = 2.0
     snr_min: float = 3.0
+    snr_min_per_rate: dict | None = None
     fill_threshold: float = 0.5
     mag_system: str = "vega"
 
@@ -112,6 +114,9 @@ class LowOrderWFS:
         self.frame_rates_hz = tuple(float(r) for r in rates)
         self.delay_frames = number(f"{prefix}.delay_frames", self.delay_frames, lo=1.0)
         self.snr_min = number(f"{prefix}.snr_min", self.snr_min, lo=0.0)
+        if self.snr_min_per_rate is not None:
+            self.snr_min_per_rate = snr_thresholds.per_rate_table(f"{prefix}.snr_min_per_rate",
+                                                                  self.snr_min_per_rate, self.frame_rates_hz)
         self.fill_threshold = number(f"{prefix}.fill_threshold", self.fill_threshold, lo=0.0, lo_open=True, hi=1.0)
         if str(self.mag_system).lower() not in photometry.MAG_SYSTEMS:
             raise bad(f"{prefix}.mag_system", self.mag_system, "'vega' or 'ab'")
@@ -120,6 +125,11 @@ class LowOrderWFS:
     @property
     def sensed_bands(self) -> tuple[str, ...]:
         return photometry.WIDE_BAND_MEMBERS if self.band == photometry.WIDE_BAND else (self.band,)
+
+    @property
+    def snr_min_at_rates(self) -> list[float] | None:
+        """The SNR threshold at each of ``frame_rates_hz`` (None without a per-rate table)."""
+        return snr_thresholds.thresholds(self.snr_min, self.snr_min_per_rate, self.frame_rates_hz)
 
 
 @dataclass
