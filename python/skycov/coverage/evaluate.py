@@ -129,7 +129,7 @@ def field_asterisms(system, arrays, keepout_arcsec: float, max_stars: int, max_n
     arrays, and the subsets (indices into them) in the search's order — k = 1 … max_ngs stars,
     lexicographic in the brightness ranking of the ``max_stars`` brightest usable merged stars,
     none with two stars closer than ``pickoff.min_separation_arcsec``.
-    Usable = SNR above threshold at the slowest rate (the best SNR a star has) ⇔ the star alone
+    Usable = SNR above the threshold at some rate (search.rs `screening_rates`) ⇔ the star alone
     forms a valid asterism. Returns (merged arrays, kept input indices, subsets)."""
     import itertools
 
