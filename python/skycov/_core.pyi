@@ -307,7 +307,8 @@ class ControllerTable:
         turbulence: int | None = None,
     ) -> ControllerTable: ...
 
-_StarArrays = tuple[_FloatArray, _FloatArray, _FloatArray, _FloatArray, _FloatArray, _FloatArray]
+# x, y, flux, strehl, core_fwhm, halo_fwhm and optionally the measured window responses (n × 5)
+_StarArrays = tuple[npt.NDArray[np.float64], ...]
 
 @final
 class Centroider:
@@ -467,6 +468,7 @@ def slope_noise(
     strehl: float,
     core_fwhm_rad: float,
     halo_fwhm_rad: float,
+    window_response: tuple[float, float, float, float, float] | None = None,
 ) -> tuple[_FloatArray, _FloatArray]: ...
 def zernike_covariance_displaced(
     atm: Atmosphere, tel: Telescope, modes: list[int], displacements_m: list[tuple[float, float]]
@@ -628,6 +630,20 @@ def noise_curve(
     remove_tilt: bool = True,
     oversample: int | None = None,
 ) -> dict[str, Any]: ...
+def window_response(
+    psd_nm2m2: npt.NDArray[np.float64],
+    dk: float,
+    telescope: Telescope,
+    n_sub: int,
+    wavelength_m: float,
+    pixel_scale_rad: float,
+    window_px: int,
+    centroider: str,
+    frames: int,
+    seed: int,
+    remove_tilt: bool = True,
+    oversample: int | None = None,
+) -> dict[str, Any]: ...
 @final
 class PixelSensor:
     def __new__(
@@ -651,4 +667,4 @@ class PixelSensor:
     @property
     def gain(self) -> tuple[float, float]: ...
 
-__all__ += ["PixelSensor", "noise_curve"]
+__all__ += ["PixelSensor", "noise_curve", "window_response"]

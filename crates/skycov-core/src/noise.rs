@@ -20,7 +20,8 @@
 //!   uncorrelated by symmetry);
 //! - quad cell (2×2 pixels of size p, a = p): x̂ = (I_R − I_L)/K, K = Σ_c 2 N_c (φ_c(0) −
 //!   φ_c(p)) e_c, σ² = [F² M + 4 (σ_ron² + F² b)] / K², M = Σ_c N_c e_c² the photons in the
-//!   quad (at the old budget's order: no denominator term, see docs/validation.md);
+//!   quad (at the old budget's order: no denominator term, see docs/validation.md; the
+//!   measured response below carries it);
 //!
 //! with b the sky + dark background per pixel and F² the excess-noise variance multiplier
 //! (`excess_noise` is F: 1 for a CCD/CMOS, √2 for a high-gain EMCCD; TIPTOP's
@@ -35,6 +36,14 @@
 //! SNR = N_s / √(F² N_w + n_pix (σ_ron² + F² b_h)), N_s = S·N, b_h = b + the halo's peak
 //! photons per pixel, N_w = N_s + n_pix (halo per pixel); a star is usable when SNR ≥ the
 //! threshold.
+//!
+//! Both centroiders share one evaluator ([`Detector::slope_noise_with`]):
+//! σ² = (F² V N + (σ_ron² + F² b) P) / K² (× the normalising-flux factor for the CoG), with V
+//! the photon moment Σ w_i² ⟨I_i⟩/N and P = Σ w_i² the pixel moment over the window (CoG:
+//! w_i = x_i, V as above, P = p² N_w²(N_w² − 1)/12; quad cell: w_i = ±1, V = M/N, P = 4), plus
+//! the floor of the response (the aliasing floor for the Gaussian spot). The same fields can
+//! instead come from the physical-optics images ([`WindowResponse`], physical_wfs::response):
+//! the budget then evaluates the simulation-calibrated noise with the same formula.
 
 use crate::error::{positive, Error, Result};
 
@@ -165,6 +174,16 @@ impl Detector {
                 }
             }
         }
+        let pixel_moment = match self.centroider {
+            Centroider::QuadCell => {
+                v = m; // Σ w_i² ⟨I_i⟩/N with w_i = ±1: the photons in the quad
+                4.0
+            }
+            Centroider::Cog { window_px } => {
+                let w = window_px as f64;
+                p * p * w * w * (w * w - 1.0) / 12.0
+            }
+        };
         // halo photons per pixel for the SNR: peak surface density of a 2-D Gaussian,
         // 4 ln2/(π FWHM²), at most the halo spread evenly over the read pixels
         let halo_pix = ((1.0 - s) * 0.882_542_400_610_606 * p * p / (spot.halo_fwhm * spot.halo_fwhm))
@@ -174,8 +193,37 @@ impl Detector {
             in_window: m,
             gain: k,
             moment: v,
+            pixel_moment,
+            floor: self.aliasing_var,
+            // the Gaussian quad cell stays at the old budget's linear order (budget/tests.rs)
+            normalised: matches!(self.centroider, Centroider::Cog { .. }),
             halo_pix,
             half_width: half,
+        }
+    }
+
+    /// The response of [`Detector::response`] with the window's noise fields replaced by those
+    /// measured on the physical-optics images (`measured`); the SNR's fields (Strehl, halo per
+    /// pixel) stay the Gaussian spot's, so the usability threshold keeps the model's definition.
+    #[inline]
+    pub fn response_measured(&self, spot: &Spot, measured: &WindowResponse) -> SpotResponse {
+        SpotResponse {
+            in_window: measured.in_window,
+            gain: measured.gain,
+            moment: measured.moment,
+            pixel_moment: measured.pixel_moment,
+            floor: measured.floor,
+            normalised: true,
+            ..self.response(spot)
+        }
+    }
+
+    /// The response of a star: measured when it carries one, else the Gaussian spot's.
+    #[inline]
+    pub fn response_of(&self, spot: &Spot, measured: Option<&WindowResponse>) -> SpotResponse {
+        match measured {
+            Some(m) => self.response_measured(spot, m),
+            None => self.response(spot),
         }
     }
 
@@ -192,23 +240,20 @@ impl Detector {
         let halo_pix = r.halo_pix * n;
         let noise_e2 = f2 * (ns + halo_pix * npix) + npix * (ron2 + f2 * (bg + halo_pix));
         let snr = if noise_e2 > 0.0 { ns / noise_e2.sqrt() } else { 0.0 };
-        // centroid variance with the calibrated gain
+        // centroid variance with the calibrated gain: (F² V N + (σ_ron² + F² b) P)/K²
         let m = r.in_window * n;
         let k = r.gain * n;
         let pixel_var = ron2 + f2 * bg;
-        let (raw, range) = match self.centroider {
-            Centroider::QuadCell => ((f2 * m + 4.0 * pixel_var) / (k * k), r.in_window / r.gain),
-            Centroider::Cog { window_px } => {
-                let w = window_px as f64;
-                let p = self.pixel_scale;
-                let sum_x2 = p * p * w * w * (w * w - 1.0) / 12.0;
-                let lin = (f2 * r.moment * n + pixel_var * sum_x2) / (k * k);
-                let c2 = (f2 * m + npix * pixel_var) / (m * m);
-                (
-                    lin * (1.0 + c2 * (3.0 + 15.0 * c2)),
-                    r.half_width * r.in_window / r.gain,
-                )
-            }
+        let lin = (f2 * r.moment * n + pixel_var * r.pixel_moment) / (k * k);
+        let range = match self.centroider {
+            Centroider::QuadCell => r.in_window / r.gain,
+            Centroider::Cog { .. } => r.half_width * r.in_window / r.gain,
+        };
+        let raw = if r.normalised {
+            let c2 = (f2 * m + npix * pixel_var) / (m * m);
+            lin * (1.0 + c2 * (3.0 + 15.0 * c2))
+        } else {
+            lin
         };
         let max = range * range / 3.0;
         let sat = if raw.is_finite() {
@@ -217,7 +262,7 @@ impl Detector {
             max
         };
         SlopeNoise {
-            var: sat + self.aliasing_var,
+            var: sat + r.floor,
             snr,
         }
     }
@@ -233,12 +278,58 @@ pub struct SpotResponse {
     /// Calibrated signal K/N: d(Σ x_i I_i)/d(shift) per photon (CoG), d(I_R − I_L)/d(shift)
     /// per photon (quad cell), rad⁻¹·rad.
     pub gain: f64,
-    /// Σ x_i² ⟨I_i⟩ / N over the window (rad²; CoG only).
+    /// Photon moment V = Σ w_i² ⟨I_i⟩ / N over the window (CoG: w_i = x_i, rad²; quad cell:
+    /// w_i = ±1, the fraction in the quad).
     pub moment: f64,
+    /// Pixel moment P = Σ w_i² over the window (the read-noise and background weight).
+    pub pixel_moment: f64,
+    /// Photon-independent floor of the slope noise (rad² per axis): the detector's aliasing
+    /// floor for the Gaussian spot, the noise-free images' centroid error when measured.
+    pub floor: f64,
+    /// Whether σ² carries the normalising-flux factor 1 + 3c² + 15c⁴ of the estimate's own
+    /// denominator (the CoG; the quad cell when measured — the Gaussian quad cell is kept at
+    /// the old budget's linear order, docs/validation.md).
+    pub normalised: bool,
     /// Halo photons per pixel per photon of the star (for the SNR).
     pub halo_pix: f64,
     /// Half-width of the window (rad).
     pub half_width: f64,
+}
+
+/// The noise fields of a [`SpotResponse`] measured on the physical-optics images of the star's
+/// sensor at its field position and band (physical_wfs::response documents the mapping), per
+/// photon of the star; linear in the photons, so a wide band is their photon-weighted mean.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WindowResponse {
+    pub in_window: f64,
+    pub gain: f64,
+    pub moment: f64,
+    pub pixel_moment: f64,
+    pub floor: f64,
+}
+
+impl WindowResponse {
+    /// Finite, window fraction in (0, 1], gain > 0, moments ≥ 0 and the floor ≥ 0; `name` is
+    /// the field the error names.
+    pub fn check(&self, name: &str) -> Result<()> {
+        let ok = self.in_window.is_finite()
+            && self.in_window > 0.0
+            && self.in_window <= 1.0 + 1e-9
+            && self.gain.is_finite()
+            && self.gain > 0.0
+            && [self.moment, self.pixel_moment, self.floor]
+                .iter()
+                .all(|v| v.is_finite() && *v >= 0.0);
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::invalid(
+                name,
+                format!("{self:?}"),
+                "a measured window response: in_window in (0, 1], gain > 0, moments and floor finite and ≥ 0",
+            ))
+        }
+    }
 }
 
 const SQRT_2PI: f64 = 2.506_628_274_631_000_5;

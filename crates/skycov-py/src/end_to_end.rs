@@ -15,53 +15,9 @@ use crate::controller::PyController;
 use crate::convert::{interruptible, seed_u64};
 use crate::error::{invalid, Result};
 use crate::prepare::{PyLoopSpec, PyReconstructor, PySensorSpec};
+use crate::system::{stars_from, StarArrays};
 
 /// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad).
-type StarArrays<'py> = (
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-);
-
-fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> {
-    let cols = [
-        a.0.as_slice()?,
-        a.1.as_slice()?,
-        a.2.as_slice()?,
-        a.3.as_slice()?,
-        a.4.as_slice()?,
-        a.5.as_slice()?,
-    ];
-    let n = cols[0].len();
-    for (name, v) in ["y", "flux", "strehl", "core_fwhm", "halo_fwhm"]
-        .iter()
-        .zip(&cols[1..])
-    {
-        if v.len() != n {
-            return Err(invalid(
-                *name,
-                format!("{} values", v.len()),
-                format!("expected {n} (one per star)"),
-            ));
-        }
-    }
-    Ok((0..n)
-        .map(|i| core::budget::Star {
-            x: cols[0][i],
-            y: cols[1][i],
-            flux_e_per_s: cols[2][i],
-            spot: core::noise::Spot {
-                strehl: cols[3][i],
-                core_fwhm: cols[4][i],
-                halo_fwhm: cols[5][i],
-            },
-        })
-        .collect())
-}
-
 /// A size argument ≥ 0 (its range is the core's check).
 fn size(name: &str, v: i64) -> Result<usize> {
     usize::try_from(v).map_err(|_| invalid(name, v, "must be ≥ 0"))

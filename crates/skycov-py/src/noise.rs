@@ -21,9 +21,11 @@ pub fn centroider(name: &str, window_px: u32) -> Result<core::noise::Centroider>
 }
 
 /// Slope noise variance (rad² per axis) and SNR of one sub-aperture for arrays of photon
-/// counts and spots (see skycov-core noise).
+/// counts and spots (see skycov-core noise). `window_response`: the window's noise fields
+/// measured on the physical-optics images (in_window, gain, moment, pixel_moment, floor;
+/// `_core.window_response`) in place of the Gaussian spot's; the SNR stays the spot's.
 #[pyfunction]
-#[pyo3(signature = (centroider, window_px, pixel_scale_rad, read_noise_e, excess_noise, aliasing_var, n_ph, background_e, strehl, core_fwhm_rad, halo_fwhm_rad))]
+#[pyo3(signature = (centroider, window_px, pixel_scale_rad, read_noise_e, excess_noise, aliasing_var, n_ph, background_e, strehl, core_fwhm_rad, halo_fwhm_rad, window_response=None))]
 #[allow(clippy::too_many_arguments)]
 fn slope_noise<'py>(
     py: Python<'py>,
@@ -38,8 +40,9 @@ fn slope_noise<'py>(
     strehl: f64,
     core_fwhm_rad: f64,
     halo_fwhm_rad: f64,
+    window_response: Option<[f64; 5]>,
 ) -> Result<SeriesPair<'py>> {
-    use core::noise::{Detector, Spot};
+    use core::noise::{Detector, Spot, WindowResponse};
     let det = Detector {
         centroider: self::centroider(centroider, window_px)?,
         pixel_scale: pixel_scale_rad,
@@ -53,11 +56,26 @@ fn slope_noise<'py>(
         core_fwhm: core_fwhm_rad,
         halo_fwhm: halo_fwhm_rad,
     };
+    let measured = match window_response {
+        Some([in_window, gain, moment, pixel_moment, floor]) => {
+            let w = WindowResponse {
+                in_window,
+                gain,
+                moment,
+                pixel_moment,
+                floor,
+            };
+            w.check("window_response")?;
+            Some(w)
+        }
+        None => None,
+    };
+    let response = det.response_of(&spot, measured.as_ref());
     let (v, s): (Vec<f64>, Vec<f64>) = n_ph
         .as_slice()?
         .iter()
         .map(|&n| {
-            let r = det.slope_noise(n, background_e, &spot);
+            let r = det.slope_noise_with(&response, n, background_e);
             (r.var, r.snr)
         })
         .unzip();

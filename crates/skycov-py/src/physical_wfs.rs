@@ -121,6 +121,73 @@ fn noise_curve<'py>(
     Ok(d)
 }
 
+/// The budget's noise response of one LO sub-aperture measured on `frames` noise-free
+/// short-exposure images (core physical_wfs::response): a dict of the noise.rs fields per
+/// photon of the star (in_window, gain, moment, pixel_moment, floor) and the delta-method
+/// coefficients behind them (window, calibrated_gain, photon, pixel, their standard errors
+/// photon_se, pixel_se, floor_se, frames). The detector does not enter (the coefficients are
+/// per photon and per unit pixel variance).
+#[pyfunction]
+#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, frames, seed, remove_tilt=true, oversample=None))]
+#[allow(clippy::too_many_arguments)]
+fn window_response<'py>(
+    py: Python<'py>,
+    psd_nm2m2: PyReadonlyArray2<'py, f64>,
+    dk: f64,
+    telescope: &PyTelescope,
+    n_sub: Bound<'py, PyAny>,
+    wavelength_m: f64,
+    pixel_scale_rad: f64,
+    window_px: Bound<'py, PyAny>,
+    centroider: &str,
+    frames: Bound<'py, PyAny>,
+    seed: Bound<'py, PyAny>,
+    remove_tilt: bool,
+    oversample: Option<Bound<'py, PyAny>>,
+) -> Result<Bound<'py, PyDict>> {
+    let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
+    let q = match oversample {
+        None => 0,
+        Some(o) => count("oversample", &o, pw::image::MAX_OVERSAMPLE)?,
+    };
+    let spec = spec(
+        telescope,
+        &n_sub,
+        wavelength_m,
+        pixel_scale_rad,
+        &window_px,
+        centroider,
+        0.0,
+        0.0,
+        1.0,
+        0.0,
+        remove_tilt,
+        q,
+    )?;
+    let frames = count("frames", &frames, pw::MAX_FRAMES)?;
+    let seed = seed_u64(&seed)?;
+    let r = interruptible(py, |cancel| {
+        let sim = pw::Simulator::new(spec, &psd, grid, seed)?;
+        pw::response(&sim, frames, seed, cancel)
+    })?;
+    let w = r.window_response();
+    let d = PyDict::new(py);
+    d.set_item("in_window", w.in_window)?;
+    d.set_item("gain", w.gain)?;
+    d.set_item("moment", w.moment)?;
+    d.set_item("pixel_moment", w.pixel_moment)?;
+    d.set_item("floor", w.floor)?;
+    d.set_item("window", r.window)?;
+    d.set_item("calibrated_gain", r.gain)?;
+    d.set_item("photon", r.photon)?;
+    d.set_item("pixel", r.pixel)?;
+    d.set_item("photon_se", r.photon_se)?;
+    d.set_item("pixel_se", r.pixel_se)?;
+    d.set_item("floor_se", r.floor_se)?;
+    d.set_item("frames", r.frames)?;
+    Ok(d)
+}
+
 /// The single-frame pixel sensor: `measure(tilt_x_rad, tilt_y_rad, photons)` draws a fresh
 /// residual screen, adds the tilt, images, detects and returns the gain-corrected slope (rad).
 #[pyclass(name = "PixelSensor", module = "skycov._core")]
@@ -198,6 +265,7 @@ impl PyPixelSensor {
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(noise_curve, m)?)?;
+    m.add_function(wrap_pyfunction!(window_response, m)?)?;
     m.add_class::<PyPixelSensor>()?;
     Ok(())
 }

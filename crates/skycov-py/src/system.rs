@@ -4,9 +4,9 @@
 //! side reads.
 
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
+use pyo3::types::{PyDict, PyTuple};
 use skycov_core as core;
 
 use core::budget::{AxisSpec, PrepareSpec};
@@ -27,51 +27,92 @@ struct PyPreparedSystem {
     min_separation_rad: f64,
 }
 
-/// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad).
-type StarArrays<'py> = (
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-    PyReadonlyArray1<'py, f64>,
-);
+/// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad), and optionally
+/// a seventh, the window responses measured on the physical-optics images (n × 5: in_window,
+/// gain, moment, pixel_moment, floor per photon of the star, core noise::WindowResponse;
+/// `[lowfs] noise_model = "physical"`). The one reader of the kernel's star arrays.
+pub(crate) type StarArrays<'py> = Bound<'py, PyTuple>;
 
-fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> {
-    let (x, y, flux, strehl, core_fwhm, halo) = (
-        a.0.as_slice()?,
-        a.1.as_slice()?,
-        a.2.as_slice()?,
-        a.3.as_slice()?,
-        a.4.as_slice()?,
-        a.5.as_slice()?,
-    );
-    let n = x.len();
-    for (name, v) in [
-        ("y", y),
-        ("flux", flux),
-        ("strehl", strehl),
-        ("core_fwhm", core_fwhm),
-        ("halo_fwhm", halo),
-    ] {
+/// Column names of the star arrays (for the errors).
+const STAR_COLUMNS: [&str; 6] = ["x", "y", "flux", "strehl", "core_fwhm", "halo_fwhm"];
+
+pub(crate) fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> {
+    let k = a.len();
+    if !(k == 6 || k == 7) {
+        return Err(invalid(
+            "stars",
+            format!("a tuple of {k} arrays"),
+            "6 arrays (x, y, flux, strehl, core_fwhm, halo_fwhm) or 7 (and the measured window responses, n × 5)",
+        ));
+    }
+    let mut cols: Vec<PyReadonlyArray1<'_, f64>> = Vec::with_capacity(6);
+    for (i, name) in STAR_COLUMNS.iter().enumerate() {
+        let item = a.get_item(i)?;
+        cols.push(item.extract().map_err(|_| {
+            invalid(
+                *name,
+                item.get_type().name().map(|t| t.to_string()).unwrap_or_default(),
+                "a 1-D float64 array",
+            )
+        })?);
+    }
+    let cols: Vec<&[f64]> = cols
+        .iter()
+        .map(|c| c.as_slice())
+        .collect::<std::result::Result<_, _>>()?;
+    let n = cols[0].len();
+    for (name, v) in STAR_COLUMNS.iter().zip(&cols).skip(1) {
         if v.len() != n {
             return Err(invalid(
-                name,
+                *name,
                 format!("{} values", v.len()),
                 format!("expected {n} (one per star)"),
             ));
         }
     }
+    let window: Option<PyReadonlyArray2<'_, f64>> = if k == 7 {
+        let item = a.get_item(6)?;
+        Some(item.extract().map_err(|_| {
+            invalid(
+                "window_response",
+                item.get_type().name().map(|t| t.to_string()).unwrap_or_default(),
+                "a 2-D float64 array (n × 5)",
+            )
+        })?)
+    } else {
+        None
+    };
+    let window = match &window {
+        Some(w) => {
+            let shape = w.shape();
+            if shape != [n, 5] {
+                return Err(invalid(
+                    "window_response",
+                    format!("shape {shape:?}"),
+                    format!("({n}, 5): in_window, gain, moment, pixel_moment, floor per star"),
+                ));
+            }
+            Some(w.as_array())
+        }
+        None => None,
+    };
     Ok((0..n)
         .map(|i| core::budget::Star {
-            x: x[i],
-            y: y[i],
-            flux_e_per_s: flux[i],
+            x: cols[0][i],
+            y: cols[1][i],
+            flux_e_per_s: cols[2][i],
             spot: core::noise::Spot {
-                strehl: strehl[i],
-                core_fwhm: core_fwhm[i],
-                halo_fwhm: halo[i],
+                strehl: cols[3][i],
+                core_fwhm: cols[4][i],
+                halo_fwhm: cols[5][i],
             },
+            window: window.as_ref().map(|w| core::noise::WindowResponse {
+                in_window: w[[i, 0]],
+                gain: w[[i, 1]],
+                moment: w[[i, 2]],
+                pixel_moment: w[[i, 3]],
+                floor: w[[i, 4]],
+            }),
         })
         .collect())
 }

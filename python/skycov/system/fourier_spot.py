@@ -26,6 +26,15 @@ from .. import photometry
 STEP_ARCSEC = 5.0
 #: at most this many distances (a 10′ field is tabulated in 25 steps of 25″)
 MAX_DISTANCES = 25
+#: noise-free frames of the measured window response per distance and band
+#: (``noise_model = "physical"``; its standard error and cost: docs/validation.md)
+RESPONSE_FRAMES = 200
+#: the response's fixed seed (screens, gain calibration)
+RESPONSE_SEED = 2016
+#: the response images the central RESPONSE_CROP_N² frequencies of the PSD
+#: (:func:`skycov.noise_curves.residual_psd` ``crop_n``: same dk, the fitting residual beyond
+#: (crop/2)·dk scatters outside a LO window); None: the whole grid
+RESPONSE_CROP_N = 128
 
 
 def distances_arcsec(field_radius_arcsec: float) -> np.ndarray:
@@ -45,14 +54,39 @@ def _totals(result, count: int) -> list[tuple[np.ndarray, float]]:
     return items
 
 
+def _crop(w: np.ndarray, crop_n: int | None) -> np.ndarray:
+    n = w.shape[0]
+    if crop_n is None or crop_n >= n:
+        return np.ascontiguousarray(w)
+    lo = n // 2 - crop_n // 2
+    return np.ascontiguousarray(w[lo:lo + crop_n, lo:lo + crop_n])
+
+
+def window_response(system, psd: np.ndarray, dk: float, band: str, *, frames: int = RESPONSE_FRAMES,
+                    seed: int = RESPONSE_SEED, crop_n: int | None = RESPONSE_CROP_N) -> dict:
+    """The budget's window response of the system's low-order sensor in ``band`` on one residual
+    PSD (``_core.window_response``: the delta-method coefficients of ``frames`` noise-free
+    short exposures, core physical_wfs/response.rs), the PSD cropped to ``crop_n``."""
+    from .. import _core
+    from ..units import RAD_TO_MAS
+
+    w = system.lowfs
+    return _core.window_response(_crop(psd, crop_n), dk, system.telescope._core, w.n_subapertures,
+                                 photometry.band_wavelength_m(band), w.pixel_scale_mas / RAD_TO_MAS, w.window_px,
+                                 w.centroider, frames, seed)
+
+
 def tabulate(system) -> list[dict]:
     """Rows {distance_arcsec, band, strehl, fwhm_mas} of the Fourier NGS spot of ``system``: for
     each sensed band (its pivot wavelength) and each distance of :func:`distances_arcsec`, the
     tilt-removed long exposure of one sub-aperture of the N×N low-order sensor (the whole
     annular pupil for N = 1, not a D × D square); the FWHM is the mean of the x and y cuts. A
     value the PSF cannot give (Strehl outside [0, 1], FWHM not finite and > 0) is an error,
-    never replaced."""
+    never replaced. With ``[lowfs] noise_model = "physical"`` (the default) each row also holds
+    the measured window response (:func:`window_response`, the fields of
+    :data:`skycov.system.physics.WINDOW_RESPONSE_FIELDS`)."""
     from .. import fourier, psf
+    from .physics import WINDOW_RESPONSE_FIELDS, noise_model
 
     ho = system.high_order_loop()
     dist = distances_arcsec(system.field_radius_arcsec)
@@ -61,6 +95,7 @@ def tabulate(system) -> list[dict]:
     psds = _totals(fourier.field_psds(ho, system.atmosphere, system.telescope, directions, **grid), len(directions))
     system._on_axis_psd = psds[0]  # distance 0: the science table's PSD (one computation, not two)
     n_sub = system.lowfs.n_subapertures
+    physical = noise_model(system) == "physical"
     rows = []
     for band in system.lowfs.sensed_bands:
         lam = photometry.band_wavelength_m(band)
@@ -73,5 +108,9 @@ def tabulate(system) -> list[dict]:
                 raise ValueError(f"invalid spot.model = 'fourier': the PSF at ({x:.3g}″, {y:.3g}″) in {band} has "
                                  f"Strehl {s!r} and FWHM {fw!r} mas (Strehl in [0, 1] and a finite FWHM > 0 "
                                  "needed; check the [ho] grid: ho.psd_n, ho.psd_dk_per_m)")
-            rows.append({"distance_arcsec": float(x), "band": band, "strehl": s, "fwhm_mas": fw})
+            row = {"distance_arcsec": float(x), "band": band, "strehl": s, "fwhm_mas": fw}
+            if physical:
+                r = window_response(system, w, dk, band)
+                row.update({f: float(r[f]) for f in WINDOW_RESPONSE_FIELDS})
+            rows.append(row)
     return rows

@@ -15,7 +15,8 @@ from .._validate import bad
 from ..units import RAD_TO_ARCSEC, RAD_TO_MAS
 
 __all__ = ["aliasing_variance_rad2", "background_e_per_s", "cog_slope_noise_mas", "disturbance", "telescope_jitter",
-           "integrator_max_gain", "spot_at", "spot_strehl_fwhm", "star_arrays", "star_flux", "table_strehl_fwhm"]
+           "integrator_max_gain", "noise_model", "spot_at", "spot_strehl_fwhm", "star_arrays", "star_flux", "table_strehl_fwhm",
+           "window_response_at"]
 
 
 def spot_strehl_fwhm(spot, distance_arcsec, band: str, wavelength_m: float, core_fwhm_rad: float, rows=None):
@@ -66,6 +67,18 @@ def star_flux(system, mags) -> np.ndarray:
                                          mag_system=w.mag_system)
 
 
+def _band_weights(system, d, mags) -> dict:
+    """{band: photon rate} of each sensed band for the stars (ones for a single band): the
+    weights of the wide band's photon-weighted spot and window response."""
+    bands = system.lowfs.sensed_bands
+    if len(bands) == 1:
+        return {bands[0]: np.ones_like(d)}
+    w = system.lowfs
+    return {b: photometry.photons_per_second(mags[b], b, area_m2=1.0, throughput=w.throughput[b], qe=w.qe[b],
+                                             airmass=system.airmass, mag_system=w.mag_system) * np.ones_like(d)
+            for b in bands}
+
+
 def spot_at(system, distance_arcsec, mags=None):
     """(Strehl, core FWHM rad, halo FWHM rad) arrays at off-axis distances. For the wide
     band the three are photon-weighted over I–K with the star's colours (``mags``)."""
@@ -74,13 +87,7 @@ def spot_at(system, distance_arcsec, mags=None):
     sub = system.subaperture_size_m()
     bands = system.lowfs.sensed_bands
     rows = system.spot_table() if system.spot.model == "fourier" else None
-    if len(bands) == 1:
-        weights = {bands[0]: np.ones_like(d)}
-    else:
-        w = system.lowfs
-        weights = {b: photometry.photons_per_second(mags[b], b, area_m2=1.0, throughput=w.throughput[b],
-                                                    qe=w.qe[b], airmass=system.airmass, mag_system=w.mag_system)
-                   for b in bands}
+    weights = _band_weights(system, d, mags)
     total = sum(weights.values())
     s_acc = np.zeros_like(d)
     core_acc = np.zeros_like(d)
@@ -96,6 +103,45 @@ def spot_at(system, distance_arcsec, mags=None):
         core_acc += weights[b] * c
         halo_acc += weights[b] * halo
     return s_acc / total, core_acc / total, halo_acc / total
+
+
+#: the measured window response's fields per photon of the star (core noise::WindowResponse), the
+#: columns of the kernel's seventh star array and of the Fourier spot table's rows
+WINDOW_RESPONSE_FIELDS = ("in_window", "gain", "moment", "pixel_moment", "floor")
+
+
+def noise_model(system) -> str:
+    """The budget's centroid-noise model, ``[lowfs] noise_model`` resolved: "physical" (the
+    default for the Fourier spot: the window response measured on its physical-optics images)
+    or "analytic" (the Gaussian core + halo; the default, and the only choice, for spots without
+    a residual PSD: "ltao", "table")."""
+    m = system.lowfs.noise_model
+    if m is None:
+        return "physical" if system.spot.model == "fourier" else "analytic"
+    if m == "physical" and system.spot.model != "fourier":
+        raise bad("lowfs.noise_model", m, f"'analytic' for spot.model = {system.spot.model!r}: the physical "
+                  "response is measured on the images of the Fourier spot's residual PSD (spot.model = 'fourier')")
+    return m
+
+
+def window_response_at(system, distance_arcsec, mags=None) -> np.ndarray:
+    """The measured window responses (n × 5, :data:`WINDOW_RESPONSE_FIELDS`) at off-axis
+    distances from the Fourier spot table: linear in distance between its nodes (clamped at the
+    ends, like the Strehl), photon-weighted over the bands of the wide band (every field is per
+    photon of the star, core physical_wfs/response.rs)."""
+    d = np.atleast_1d(np.asarray(distance_arcsec, dtype=float))
+    rows = system.spot_table()
+    weights = _band_weights(system, d, mags)
+    total = sum(weights.values())
+    out = np.zeros((d.size, len(WINDOW_RESPONSE_FIELDS)))
+    for b, wgt in weights.items():
+        rb = sorted((r for r in rows if r["band"] == b), key=lambda r: r["distance_arcsec"])
+        if not rb or any(f not in rb[0] for f in WINDOW_RESPONSE_FIELDS):
+            raise bad("lowfs.noise_model", "physical", f"the Fourier spot table has no window response in {b}")
+        x = np.array([r["distance_arcsec"] for r in rb])
+        for j, f in enumerate(WINDOW_RESPONSE_FIELDS):
+            out[:, j] += wgt * np.interp(d, x, [r[f] for r in rb])
+    return out / np.asarray(total)[:, None]
 
 
 def background_e_per_s(system, n_valid: int) -> float:
@@ -171,14 +217,19 @@ def telescope_jitter(system, f_hz):
 
 def star_arrays(system, x_arcsec, y_arcsec, flux, mags) -> tuple[np.ndarray, ...]:
     """The kernel's per-star arrays (x rad, y rad, e⁻/s over the pupil, Strehl, core FWHM rad,
-    halo FWHM rad) for stars at (x, y) arcsec with ``flux`` e⁻/s and magnitudes ``mags`` (the
-    wide band weights its spot with them): the one builder used by the coverage, the asterism
+    halo FWHM rad, and with ``noise_model = "physical"`` the measured window responses n × 5)
+    for stars at (x, y) arcsec with ``flux`` e⁻/s and magnitudes ``mags`` (the wide band weights
+    its spot and response with them): the one builder used by the coverage, the asterism
     evaluation and the studies."""
     x = np.asarray(x_arcsec, dtype=float)
     y = np.asarray(y_arcsec, dtype=float)
     flux = np.asarray(flux, dtype=float) * np.ones(x.size)
-    s, c, h = spot_at(system, np.hypot(x, y), mags)
-    return tuple(np.ascontiguousarray(v, dtype=float) for v in (x / RAD_TO_ARCSEC, y / RAD_TO_ARCSEC, flux, s, c, h))
+    d = np.hypot(x, y)
+    s, c, h = spot_at(system, d, mags)
+    cols = [x / RAD_TO_ARCSEC, y / RAD_TO_ARCSEC, flux, s, c, h]
+    if noise_model(system) == "physical":
+        cols.append(window_response_at(system, d, mags).reshape(x.size, len(WINDOW_RESPONSE_FIELDS)))
+    return tuple(np.ascontiguousarray(v, dtype=float) for v in cols)
 
 
 # -- the high-order loop ([ho]) ------------------------------------------------------------------

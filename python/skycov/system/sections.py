@@ -46,6 +46,10 @@ def band_table(key: str, value, bands) -> dict[str, float]:
     return {b: v for b in photometry.BANDS}
 
 
+#: the budget's centroid-noise models (``[lowfs] noise_model``)
+NOISE_MODELS = ("physical", "analytic")
+
+
 @dataclass
 class LowOrderWFS:
     """Low-order (tip/tilt) Shack-Hartmann sensor of the NGS loop.
@@ -60,7 +64,10 @@ class LowOrderWFS:
     or a per-band table, telescope + instrument); ``sky_mag_per_arcsec2`` per band;
     ``frame_rates_hz`` the candidate rates; ``delay_frames`` the total loop delay;
     ``snr_min`` the SNR below which a star is unusable; ``mag_system`` "vega" or "ab" for the
-    stars' magnitudes.
+    stars' magnitudes; ``noise_model`` the budget's centroid noise: "physical" (the window's
+    response measured on the physical-optics images of the Fourier spot, tabulated at
+    preparation; needs ``spot.model = "fourier"``) or "analytic" (the Gaussian core + halo spot of
+    noise.rs); None (the default): "physical" for the Fourier spot, "analytic" otherwise.
     """
 
     band: str = "H"
@@ -79,6 +86,7 @@ class LowOrderWFS:
     snr_min: float = 3.0
     fill_threshold: float = 0.5
     mag_system: str = "vega"
+    noise_model: str | None = None
 
     def validate(self, prefix: str = "lowfs") -> None:
         try:
@@ -116,6 +124,10 @@ class LowOrderWFS:
         if str(self.mag_system).lower() not in photometry.MAG_SYSTEMS:
             raise bad(f"{prefix}.mag_system", self.mag_system, "'vega' or 'ab'")
         self.mag_system = str(self.mag_system).lower()
+        if self.noise_model is not None and self.noise_model not in NOISE_MODELS:
+            raise bad(f"{prefix}.noise_model", self.noise_model,
+                      "'physical' (measured on the physical-optics images of the Fourier spot) or 'analytic' "
+                      "(the Gaussian core + halo spot)")
 
     @property
     def sensed_bands(self) -> tuple[str, ...]:

@@ -50,6 +50,7 @@ pub(crate) fn star(x_arcsec: f64, y_arcsec: f64, flux_e_per_s: f64, strehl: f64)
             core_fwhm: CORE_FWHM_RAD,
             halo_fwhm: arcsec(0.6),
         },
+        window: None,
     }
 }
 

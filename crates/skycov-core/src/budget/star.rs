@@ -4,14 +4,14 @@
 
 use super::PreparedSystem;
 use crate::error::{Error, Result};
-use crate::noise::{Detector, Spot, SpotResponse};
+use crate::noise::{Detector, Spot, SpotResponse, WindowResponse};
 use std::cell::RefCell;
 
 thread_local! {
     /// The stars' flux-independent noise responses of the last asterism on this thread: the
     /// kernel asks for the same stars at every candidate rate, and the response (two erf/exp
     /// per star) costs more than the rest of the noise model (docs/performance.md).
-    static RESPONSES: RefCell<Vec<(Detector, Spot, SpotResponse)>> = const { RefCell::new(Vec::new()) };
+    static RESPONSES: RefCell<Vec<(Detector, Spot, Option<WindowResponse>, SpotResponse)>> = const { RefCell::new(Vec::new()) };
 }
 
 /// A guide star as the kernel sees it.
@@ -24,6 +24,9 @@ pub struct Star {
     pub flux_e_per_s: f64,
     /// Spot at the star's position in the sensing band.
     pub spot: Spot,
+    /// The window's noise response measured on the physical-optics images at the star's
+    /// position (`[lowfs] noise_model = "physical"`); None: the Gaussian spot's (noise.rs).
+    pub window: Option<WindowResponse>,
 }
 
 /// Per-star figures at the chosen frame rate.
@@ -67,6 +70,9 @@ pub(super) fn check_stars(stars: &[Star]) -> Result<()> {
                 "Strehl in [0, 1] and finite FWHMs > 0",
             ));
         }
+        if let Some(w) = &st.window {
+            w.check(&format!("stars[{i}] window response"))?;
+        }
     }
     Ok(())
 }
@@ -90,13 +96,14 @@ impl PreparedSystem {
             cache.truncate(stars.len());
             for (i, st) in stars.iter().enumerate() {
                 let r = match cache.get(i) {
-                    Some((d, sp, r)) if d == det && *sp == st.spot => *r,
+                    Some((d, sp, w, r)) if d == det && *sp == st.spot && *w == st.window => *r,
                     _ => {
-                        let r = det.response(&st.spot);
+                        let r = det.response_of(&st.spot, st.window.as_ref());
+                        let entry = (*det, st.spot, st.window, r);
                         if i < cache.len() {
-                            cache[i] = (*det, st.spot, r);
+                            cache[i] = entry;
                         } else {
-                            cache.push((*det, st.spot, r));
+                            cache.push(entry);
                         }
                         r
                     }

@@ -9,6 +9,8 @@
 //!   matrix Fourier transform with the pixel integrated by sub-sampling.
 //! * [`detector`] — Poisson photons and background, excess noise, read noise, threshold.
 //! * [`centroid`] — CoG / quad cell and the gain calibration.
+//! * [`response`] — the delta-method noise coefficients of the noise-free frames, mapped onto
+//!   the budget's noise model (issue #12 item 2).
 //! * [`curves`] — the noise curves over frames (rayon, seeded per frame) and [`PixelSensor`],
 //!   the single-frame sensor of the end-to-end loop Monte Carlo.
 //!
@@ -21,14 +23,18 @@ pub mod curves;
 pub mod detector;
 mod detector_poisson;
 pub mod image;
+pub mod response;
+#[cfg(test)]
+mod response_tests;
 pub mod screens;
 #[cfg(test)]
 mod tests;
 
 pub use centroid::Centroid;
-pub use curves::{noise_curve, CurvePoint, NoiseCurve, PixelSensor, SensorSpec};
+pub use curves::{noise_curve, CurvePoint, NoiseCurve, PixelSensor, SensorSpec, Simulator};
 pub use detector::DetectorNoise;
 pub use image::{ImagingGeometry, SubaperturePupil};
+pub use response::{response, ResponseCoefficients};
 pub use screens::ScreenGenerator;
 
 use crate::math::rng::{mix64, SplitMix64};

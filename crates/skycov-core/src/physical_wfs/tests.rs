@@ -18,10 +18,10 @@ use crate::psf::pupil::PupilOtf;
 use crate::psf::structure::{structure_function, variance};
 use crate::psf::{LongExposure, Window};
 
-const MAS: f64 = 4.848_136_811_095_36e-9;
+pub(super) const MAS: f64 = 4.848_136_811_095_36e-9;
 
 /// A von Kármán-like residual PSD (nm²·m²): A (k² + k0²)^{−11/6}, zero at k = 0.
-fn vk_psd(g: &FrequencyGrid, a: f64, k0: f64) -> Vec<f64> {
+pub(super) fn vk_psd(g: &FrequencyGrid, a: f64, k0: f64) -> Vec<f64> {
     let n = g.n;
     (0..n * n)
         .map(|k| {
@@ -285,7 +285,7 @@ fn erf(x: f64) -> f64 {
 }
 
 /// A Gaussian spot (σ) integrated over pixels of side p (erf differences), centred.
-fn gaussian_pixels(nw: usize, p: f64, sigma: f64, x0: f64) -> Vec<f64> {
+pub(super) fn gaussian_pixels(nw: usize, p: f64, sigma: f64, x0: f64) -> Vec<f64> {
     let cdf = |x: f64| 0.5 * (1.0 + erf(x / (sigma * std::f64::consts::SQRT_2)));
     let edge = |i: usize| (i as f64 - 0.5 * nw as f64) * p;
     let m: Vec<f64> = (0..nw)
@@ -413,7 +413,7 @@ fn quad_cell_gain_of_a_gaussian() {
 }
 
 /// A small 8 m telescope with a residual PSD, H band, 20 mas pixels, an 8×8 CoG window.
-fn small_spec(ron: f64) -> (SensorSpec, Vec<f64>, FrequencyGrid) {
+pub(super) fn small_spec(ron: f64) -> (SensorSpec, Vec<f64>, FrequencyGrid) {
     let g = FrequencyGrid::new(64, 1.0 / 16.0).unwrap();
     let psd = vk_psd(&g, 50.0, 0.2);
     let spec = SensorSpec {

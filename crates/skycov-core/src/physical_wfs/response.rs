@@ -1,0 +1,248 @@
+//! The budget's centroid noise from the physical-optics images (issue #12 item 2): the
+//! first-order (delta-method) noise coefficients of the simulated sensor's ratio estimator,
+//! measured on noise-free short-exposure frames and mapped onto the analytic model's
+//! [`SpotResponse`] fields, so that [`Detector::slope_noise_with`] stays the only evaluator.
+//!
+//! Estimator (centroid.rs): c = Σ w_i n_i / Σ n_i over the window, w_i = x_i (CoG, rad) or ±1
+//! per axis (quad cell), n_i = N I_i + noise the background-subtracted pixels at N photons per
+//! sub-aperture, Var(n_i) = F² N I_i + σ_r² + F² b (detector.rs). To first order in the noise
+//! (the delta method of a ratio; e.g. Thomas et al. 2006 MNRAS 371, 323 §2), for frame k with
+//! noise-free image I_k (photon fractions), window flux W_k = Σ I_ki and estimate c_k:
+//!   Var(c | k) = F² A_k / N + (σ_r² + F² b) B_k / N²,
+//!   A_k = Σ (w_i − c_k)² I_ki / W_k²,   B_k = Σ (w_i − c_k)² / W_k².
+//! The slope is c/g (g the simulator's calibrated gain) and the true slope t_k the Z-tilt, so
+//! over frames σ²(N) = floor + [F² ⟨A⟩/N + (σ_r² + F² b) ⟨B⟩/N²]/g², floor = Var_k(c_k/g − t_k)
+//! (the noise-free images' error: the aliasing of the seed's Fig. 2 roll-off, the speckle's
+//! motion of the window flux and the centroid).
+//!
+//! Mapping onto noise.rs (σ² = (F² V N + (σ_r² + F² b) P)/K², K = gain·N): with
+//!   in_window = ⟨W⟩, gain = g ⟨W⟩, moment V = ⟨A⟩ ⟨W⟩², pixel_moment P = ⟨B⟩ ⟨W⟩²,
+//! F² V N/K² = F² ⟨A⟩/(g² N) and (σ_r² + F² b) P/K² = (σ_r² + F² b) ⟨B⟩/(g² N²), exactly the
+//! sum above; the saturation range (CoG: half_width·in_window/gain = half_width/g; quad cell:
+//! in_window/gain = 1/g) is the simulator's clamp over its gain; the normalising-flux factor
+//! 1 + 3c² + 15c⁴ (c² = Var ΣI/⟨ΣI⟩² with ⟨ΣI⟩ = ⟨W⟩ N: the second order of the estimate's own
+//! denominator) and the clamp are the model's; the measured response applies the factor to the
+//! quad cell too (its ratio has the same denominator; without it the 1×1 quad cell of the tests
+//! is 27 % low at window SNR 3.9).
+//! Every field is per photon of the star, so mixing bands by photons mixes them linearly
+//! (exact when the bands' images share W and c; the floor's mix is an approximation).
+//!
+//! Temporal assumption of the floor: the per-frame error is booked as white noise at the frame
+//! rate, reduced by the loop like the photon noise (as the seed's Fig. 2 curves carry it into the
+//! noise); the HO residual's speckle decorrelates in ~D/v ≈ 4 ms for the ELT, a few frames.
+//!
+//! Frames: pair p of `frame_rng(seed, 0, p)` as in curves.rs; per axis the average of x and y.
+
+use super::centroid::Centroid;
+use super::curves::Simulator;
+use super::{frame_rng, MAX_FRAMES};
+use crate::cancel::Cancel;
+use crate::error::{Error, Result};
+use crate::noise::WindowResponse;
+use rayon::prelude::*;
+
+/// Frames per parallel chunk (summed in order: independent of the thread count).
+const CHUNK_PAIRS: usize = 128;
+
+/// The delta-method coefficients of one noise-free frame for one axis.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FrameCoefficients {
+    /// Window flux W (fraction of the sub-aperture's photons).
+    pub window: f64,
+    /// Noise-free raw estimate c (CoG: rad; quad cell: the normalised difference).
+    pub estimate: f64,
+    /// A = Σ (w_i − c)² I_i / W² and B = Σ (w_i − c)² / W².
+    pub photon: f64,
+    pub pixel: f64,
+}
+
+/// The coefficients of `image` (photon fractions, `nw`×`nw`, row-major (iy, ix)) for axis
+/// `axis` (0: x, 1: y) of `centroid`, pixels of `pixel_rad`. W = 0 gives infinite A and B.
+pub fn frame_coefficients(
+    centroid: Centroid,
+    image: &[f64],
+    nw: usize,
+    pixel_rad: f64,
+    axis: usize,
+) -> FrameCoefficients {
+    let c = centroid.estimate(image, nw, pixel_rad)[axis];
+    let weight = |i: usize| -> f64 {
+        let j = if axis == 0 { i % nw } else { i / nw };
+        match centroid {
+            Centroid::Cog => (j as f64 + 0.5 - 0.5 * nw as f64) * pixel_rad,
+            Centroid::QuadCell => {
+                if j >= nw / 2 {
+                    1.0
+                } else {
+                    -1.0
+                }
+            }
+        }
+    };
+    let (mut w, mut a, mut b) = (0.0, 0.0, 0.0);
+    for (i, &v) in image.iter().enumerate() {
+        let d = weight(i) - c;
+        w += v;
+        a += d * d * v;
+        b += d * d;
+    }
+    FrameCoefficients {
+        window: w,
+        estimate: c,
+        photon: a / (w * w),
+        pixel: b / (w * w),
+    }
+}
+
+/// The frame averages of the coefficients and their standard errors (per axis averaged).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ResponseCoefficients {
+    pub frames: usize,
+    /// ⟨W⟩, the calibrated gain g (mean of the axes), ⟨A⟩, ⟨B⟩ and the floor (rad²).
+    pub window: f64,
+    pub gain: f64,
+    pub photon: f64,
+    pub pixel: f64,
+    pub floor: f64,
+    /// Standard errors of ⟨A⟩, ⟨B⟩ (sd/√M of the axis-mean per frame) and of the floor
+    /// (√((m₄ − m₂²)/M), averaged over the axes).
+    pub photon_se: f64,
+    pub pixel_se: f64,
+    pub floor_se: f64,
+}
+
+impl ResponseCoefficients {
+    /// The noise fields of noise.rs's response (the mapping of the module comment).
+    pub fn window_response(&self) -> WindowResponse {
+        let w = self.window;
+        WindowResponse {
+            in_window: w,
+            gain: self.gain * w,
+            moment: self.photon * w * w,
+            pixel_moment: self.pixel * w * w,
+            floor: self.floor,
+        }
+    }
+
+    /// First-order σ² (rad² per axis) at `photons` per sub-aperture per frame, background
+    /// `background_e` per pixel, read noise σ_r, excess variance F²: floor + [F² ⟨A⟩/N +
+    /// (σ_r² + F² b) ⟨B⟩/N²]/g², without the normalising-flux factor and the clamp (those are
+    /// noise.rs's; this is the bare delta method, for the tests and the standard error).
+    pub fn first_order_var(
+        &self,
+        photons: f64,
+        background_e: f64,
+        read_noise_e: f64,
+        excess_var: f64,
+    ) -> f64 {
+        let pv = read_noise_e * read_noise_e + excess_var * background_e;
+        let g2 = self.gain * self.gain;
+        self.floor + (excess_var * self.photon / photons + pv * self.pixel / (photons * photons)) / g2
+    }
+
+    /// Standard error of [`ResponseCoefficients::first_order_var`] (the three terms' SEs
+    /// combined as independent; the gain is the simulator's, not re-estimated).
+    pub fn first_order_se(&self, photons: f64, background_e: f64, read_noise_e: f64, excess_var: f64) -> f64 {
+        let pv = read_noise_e * read_noise_e + excess_var * background_e;
+        let g2 = self.gain * self.gain;
+        let a = excess_var * self.photon_se / photons / g2;
+        let b = pv * self.pixel_se / (photons * photons) / g2;
+        (a * a + b * b + self.floor_se * self.floor_se).sqrt()
+    }
+}
+
+/// Per frame: axis-mean A and B, per-axis W-weighted parts and the floor's errors.
+struct Frame {
+    window: f64,
+    photon: f64,
+    pixel: f64,
+    error: [f64; 2],
+}
+
+/// The response of `sim`'s sensor over `frames` noise-free frames (screens of stream 0 of
+/// `seed`); `cancel` is polled between chunks.
+pub fn response(
+    sim: &Simulator,
+    frames: usize,
+    seed: u64,
+    cancel: Cancel<'_>,
+) -> Result<ResponseCoefficients> {
+    if !(2..=MAX_FRAMES).contains(&frames) {
+        return Err(Error::invalid(
+            "frames",
+            frames,
+            format!("the number of frames must be 2 … {MAX_FRAMES}"),
+        ));
+    }
+    let nw = sim.imaging.window_px;
+    let p = sim.imaging.pixel_scale_rad;
+    let centroid = sim.spec.centroid;
+    let pairs = frames.div_ceil(2);
+    let mut all: Vec<Frame> = Vec::with_capacity(frames);
+    let mut start = 0;
+    while start < pairs {
+        crate::cancel::poll(cancel)?;
+        let end = (start + CHUNK_PAIRS).min(pairs);
+        let chunk: Vec<Vec<Frame>> = (start..end)
+            .into_par_iter()
+            .map(|pair| {
+                let (a, b) = sim.screens.draw_pair(&mut frame_rng(seed, 0, pair as u64));
+                let mut out = Vec::with_capacity(2);
+                for (h, screen) in [a, b].iter().enumerate() {
+                    if 2 * pair + h >= frames {
+                        break;
+                    }
+                    let t = sim.true_tilt(screen);
+                    let img = sim.image(screen, [0.0; 2]);
+                    let cx = frame_coefficients(centroid, &img, nw, p, 0);
+                    let cy = frame_coefficients(centroid, &img, nw, p, 1);
+                    out.push(Frame {
+                        window: cx.window,
+                        photon: 0.5 * (cx.photon + cy.photon),
+                        pixel: 0.5 * (cx.pixel + cy.pixel),
+                        error: [cx.estimate / sim.gain[0] - t[0], cy.estimate / sim.gain[1] - t[1]],
+                    });
+                }
+                out
+            })
+            .collect();
+        all.extend(chunk.into_iter().flatten());
+        start = end;
+    }
+    let m = all.len() as f64;
+    let mean_se = |f: &dyn Fn(&Frame) -> f64| -> (f64, f64) {
+        let mu = all.iter().map(f).sum::<f64>() / m;
+        let var = all.iter().map(|x| (f(x) - mu).powi(2)).sum::<f64>() / (m - 1.0);
+        (mu, (var / m).sqrt())
+    };
+    let (window, _) = mean_se(&|f| f.window);
+    let (photon, photon_se) = mean_se(&|f| f.photon);
+    let (pixel, pixel_se) = mean_se(&|f| f.pixel);
+    let (mut floor, mut floor_se) = (0.0, 0.0);
+    for a in 0..2 {
+        let mu = all.iter().map(|f| f.error[a]).sum::<f64>() / m;
+        let m2 = all.iter().map(|f| (f.error[a] - mu).powi(2)).sum::<f64>() / m;
+        let m4 = all.iter().map(|f| (f.error[a] - mu).powi(4)).sum::<f64>() / m;
+        floor += 0.5 * m2 * m / (m - 1.0);
+        floor_se += 0.5 * ((m4 - m2 * m2).max(0.0) / m).sqrt();
+    }
+    let out = ResponseCoefficients {
+        frames: all.len(),
+        window,
+        gain: 0.5 * (sim.gain[0] + sim.gain[1]),
+        photon,
+        pixel,
+        floor,
+        photon_se,
+        pixel_se,
+        floor_se,
+    };
+    if !(window > 0.0 && photon.is_finite() && pixel.is_finite()) {
+        return Err(Error::invalid(
+            "window response",
+            format!("{out:?}"),
+            "the noise-free images put no light in the window in some frame (check pixel_scale and window_px)",
+        ));
+    }
+    Ok(out)
+}
