@@ -28,8 +28,8 @@ from . import _core, photometry
 from ._validate import bad
 from .units import RAD_TO_MAS
 
-__all__ = ["DEFAULT_PHOTONS", "DEFAULT_SIZES", "MAX_FRAMES", "analytic_curve", "residual_psd", "sensor_system",
-           "simulate", "simulate_size"]
+__all__ = ["DEFAULT_PHOTONS", "DEFAULT_SIZES", "MAX_FRAMES", "analytic_curve", "physical_curve", "residual_psd",
+           "sensor_system", "simulate", "simulate_size"]
 
 #: the seed's sensor sizes (N of N×N)
 DEFAULT_SIZES = (1, 2, 4, 10, 20)
@@ -87,6 +87,30 @@ def analytic_curve(system, photons, distance_arcsec: float, frame_rate_hz: float
                                  _background_per_frame(system, frame_rate_hz), float(s[0]), float(core_fwhm[0]),
                                  float(halo[0]))
     return np.asarray(var), np.asarray(snr)
+
+
+def physical_curve(system, psd: np.ndarray, dk: float, photons, frame_rate_hz: float, *, frames: int | None = None,
+                   seed: int | None = None, crop_n: int | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(σ² rad² per axis, SNR, response) of the budget's physical noise model (``[lowfs]
+    noise_model = "physical"``) at ``photons`` per sub-aperture per frame: the window response of
+    the system's sensor measured on ``psd`` (:func:`skycov.system.fourier_spot.window_response`,
+    its frames, seed and crop by default) through ``_core.slope_noise``, the budget's evaluator;
+    the SNR stays the analytic spot's (the usability criterion) at distance 0."""
+    from .system import fourier_spot
+    from .system.physics import WINDOW_RESPONSE_FIELDS
+
+    w = system.lowfs
+    kw = {"frames": frames if frames is not None else fourier_spot.RESPONSE_FRAMES,
+          "seed": seed if seed is not None else fourier_spot.RESPONSE_SEED,
+          "crop_n": crop_n}
+    r = fourier_spot.window_response(system, psd, dk, w.sensed_bands[0], **kw)
+    s, core_fwhm, halo = system.spot_at(0.0)
+    var, snr = _core.slope_noise(w.centroider, w.window_px, w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
+                                 w.excess_noise, system.aliasing_variance_rad2(),
+                                 np.ascontiguousarray(photons, dtype=float),
+                                 _background_per_frame(system, frame_rate_hz), float(s[0]), float(core_fwhm[0]),
+                                 float(halo[0]), window_response=tuple(float(r[f]) for f in WINDOW_RESPONSE_FIELDS))
+    return np.asarray(var), np.asarray(snr), r
 
 
 def simulate_size(system, psd: np.ndarray, dk: float, *, photons, frames: int, seed: int, frame_rate_hz: float,

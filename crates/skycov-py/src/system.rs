@@ -30,7 +30,8 @@ struct PyPreparedSystem {
 /// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad), and optionally
 /// a seventh, the window responses measured on the physical-optics images (n × 5: in_window,
 /// gain, moment, pixel_moment, floor per photon of the star, core noise::WindowResponse;
-/// `[lowfs] noise_model = "physical"`). The one reader of the kernel's star arrays.
+/// `[lowfs] noise_model = "physical"`; a row whose in_window is NaN — no measured response at
+/// the star's position — keeps the analytic response). The one reader of the kernel's star arrays.
 pub(crate) type StarArrays<'py> = Bound<'py, PyTuple>;
 
 /// Column names of the star arrays (for the errors).
@@ -106,13 +107,16 @@ pub(crate) fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> 
                 core_fwhm: cols[4][i],
                 halo_fwhm: cols[5][i],
             },
-            window: window.as_ref().map(|w| core::noise::WindowResponse {
-                in_window: w[[i, 0]],
-                gain: w[[i, 1]],
-                moment: w[[i, 2]],
-                pixel_moment: w[[i, 3]],
-                floor: w[[i, 4]],
-            }),
+            window: window
+                .as_ref()
+                .filter(|w| !w[[i, 0]].is_nan())
+                .map(|w| core::noise::WindowResponse {
+                    in_window: w[[i, 0]],
+                    gain: w[[i, 1]],
+                    moment: w[[i, 2]],
+                    pixel_moment: w[[i, 3]],
+                    floor: w[[i, 4]],
+                }),
         })
         .collect())
 }

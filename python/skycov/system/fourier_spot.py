@@ -27,14 +27,17 @@ STEP_ARCSEC = 5.0
 #: at most this many distances (a 10′ field is tabulated in 25 steps of 25″)
 MAX_DISTANCES = 25
 #: noise-free frames of the measured window response per distance and band
-#: (``noise_model = "physical"``; its standard error and cost: docs/validation.md)
-RESPONSE_FRAMES = 200
-#: the response's fixed seed (screens, gain calibration)
+#: (``noise_model = "physical"``): standard error ≈ 18 % on the floor, ≤ 4.5 % on the photon
+#: term, 0.1 % on axis; cost ≈ 0.32 CPU-s per node and band (docs/validation.md "Budget noise
+#: from the physical-optics images"; 3 % on the floor would take ~2000 frames per node)
+RESPONSE_FRAMES = 64
+#: the response's fixed seed (node i of band j uses RESPONSE_SEED + 100 j + i: independent nodes)
 RESPONSE_SEED = 2016
-#: the response images the central RESPONSE_CROP_N² frequencies of the PSD
-#: (:func:`skycov.noise_curves.residual_psd` ``crop_n``: same dk, the fitting residual beyond
-#: (crop/2)·dk scatters outside a LO window); None: the whole grid
-RESPONSE_CROP_N = 128
+#: the response images the central RESPONSE_CROP_N² frequencies of the PSD (same dk; on the
+#: default 512² grid at 0.0125/m the crop keeps |f| ≤ 1.6/m, the whole DM-corrected band and the
+#: first fitting octave); the light of the frequencies dropped is scattered far outside a LO
+#: window, which :func:`window_response` books as a Strehl factor; None: the whole grid
+RESPONSE_CROP_N = 256
 
 
 def distances_arcsec(field_radius_arcsec: float) -> np.ndarray:
@@ -54,26 +57,44 @@ def _totals(result, count: int) -> list[tuple[np.ndarray, float]]:
     return items
 
 
-def _crop(w: np.ndarray, crop_n: int | None) -> np.ndarray:
+def _crop(w: np.ndarray, crop_n: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """(the central crop_n² frequencies, a copy of ``w`` with them zeroed: what is dropped)."""
     n = w.shape[0]
     if crop_n is None or crop_n >= n:
-        return np.ascontiguousarray(w)
+        return np.ascontiguousarray(w), np.zeros_like(w)
     lo = n // 2 - crop_n // 2
-    return np.ascontiguousarray(w[lo:lo + crop_n, lo:lo + crop_n])
+    rest = np.array(w, dtype=float)
+    rest[lo:lo + crop_n, lo:lo + crop_n] = 0.0
+    return np.ascontiguousarray(w[lo:lo + crop_n, lo:lo + crop_n]), rest
 
 
 def window_response(system, psd: np.ndarray, dk: float, band: str, *, frames: int = RESPONSE_FRAMES,
                     seed: int = RESPONSE_SEED, crop_n: int | None = RESPONSE_CROP_N) -> dict:
     """The budget's window response of the system's low-order sensor in ``band`` on one residual
     PSD (``_core.window_response``: the delta-method coefficients of ``frames`` noise-free
-    short exposures, core physical_wfs/response.rs), the PSD cropped to ``crop_n``."""
+    short exposures, core physical_wfs/response.rs), the PSD cropped to ``crop_n``.
+
+    The cropped frequencies (variance σ²_c of phase) scatter their light to angles beyond
+    λ·(crop_n/2)·dk (0.5″ in H), far outside the window: the image in the window is the cropped
+    one times the coherent fraction f = exp(−σ²_c) (extended Maréchal), so the photons per star
+    in the window, the signal and the photon moment scale by f (in_window, gain, moment), the
+    pixel moment and the floor not (response.rs mapping: P = B W², B ∝ 1/W²). Measured on the
+    HARMONI preset on axis: with the factor the crop to 256² gives W, A, B of the whole 512²
+    grid within 0.2 %, without it 5–9 % off (docs/validation.md)."""
     from .. import _core
     from ..units import RAD_TO_MAS
 
     w = system.lowfs
-    return _core.window_response(_crop(psd, crop_n), dk, system.telescope._core, w.n_subapertures,
-                                 photometry.band_wavelength_m(band), w.pixel_scale_mas / RAD_TO_MAS, w.window_px,
-                                 w.centroider, frames, seed)
+    kept, dropped = _crop(psd, crop_n)
+    lam = photometry.band_wavelength_m(band)
+    sigma2 = float(dropped.sum()) * dk * dk * (2 * math.pi / (lam * 1e9)) ** 2  # nm² → rad² of phase
+    out = dict(_core.window_response(kept, dk, system.telescope._core, w.n_subapertures, lam,
+                                     w.pixel_scale_mas / RAD_TO_MAS, w.window_px, w.centroider, frames, seed))
+    f = math.exp(-sigma2)
+    for k in ("in_window", "gain", "moment"):
+        out[k] *= f
+    out["cropped_phase_var_rad2"] = sigma2
+    return out
 
 
 def tabulate(system) -> list[dict]:
@@ -84,7 +105,10 @@ def tabulate(system) -> list[dict]:
     value the PSF cannot give (Strehl outside [0, 1], FWHM not finite and > 0) is an error,
     never replaced. With ``[lowfs] noise_model = "physical"`` (the default) each row also holds
     the measured window response (:func:`window_response`, the fields of
-    :data:`skycov.system.physics.WINDOW_RESPONSE_FIELDS`)."""
+    :data:`skycov.system.physics.WINDOW_RESPONSE_FIELDS`); where the sensor's gain calibration
+    finds no response to a tilt (the I band beyond ~40″ for HARMONI's 30 mas window) the fields
+    are NaN and the row says so under "response": the kernel gives those stars the analytic
+    response (documented in docs/system.md, not silent)."""
     from .. import fourier, psf
     from .physics import WINDOW_RESPONSE_FIELDS, noise_model
 
@@ -97,9 +121,9 @@ def tabulate(system) -> list[dict]:
     n_sub = system.lowfs.n_subapertures
     physical = noise_model(system) == "physical"
     rows = []
-    for band in system.lowfs.sensed_bands:
+    for j, band in enumerate(system.lowfs.sensed_bands):
         lam = photometry.band_wavelength_m(band)
-        for (x, y), (w, dk) in zip(directions, psds, strict=True):
+        for i, ((x, y), (w, dk)) in enumerate(zip(directions, psds, strict=True)):
             e = psf.LongExposure(w, dk, lam, system.telescope, remove_tilt=True,
                                  subaperture=None if n_sub == 1 else n_sub)
             # one core width for the noise model: the mean of the x and y cuts
@@ -110,7 +134,16 @@ def tabulate(system) -> list[dict]:
                                  "needed; check the [ho] grid: ho.psd_n, ho.psd_dk_per_m)")
             row = {"distance_arcsec": float(x), "band": band, "strehl": s, "fwhm_mas": fw}
             if physical:
-                r = window_response(system, w, dk, band)
-                row.update({f: float(r[f]) for f in WINDOW_RESPONSE_FIELDS})
+                try:
+                    r = window_response(system, w, dk, band, seed=RESPONSE_SEED + 100 * j + i)
+                    row.update({f: float(r[f]) for f in WINDOW_RESPONSE_FIELDS})
+                except ValueError as exc:
+                    if "centroid gain" not in str(exc):
+                        raise
+                    # the RTC's calibration finds no tilt response (a speckle halo filling the
+                    # window): no measured response exists; the stars there keep the analytic
+                    # one (NaN fields, read by the kernel as "analytic"; counted in the row)
+                    row.update({f: math.nan for f in WINDOW_RESPONSE_FIELDS})
+                    row["response"] = "none: the calibration finds no tilt response"
             rows.append(row)
     return rows

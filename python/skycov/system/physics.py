@@ -15,8 +15,8 @@ from .._validate import bad
 from ..units import RAD_TO_ARCSEC, RAD_TO_MAS
 
 __all__ = ["aliasing_variance_rad2", "background_e_per_s", "cog_slope_noise_mas", "disturbance", "telescope_jitter",
-           "integrator_max_gain", "noise_model", "spot_at", "spot_strehl_fwhm", "star_arrays", "star_flux", "table_strehl_fwhm",
-           "window_response_at"]
+           "integrator_max_gain", "noise_model", "spot_at", "spot_strehl_fwhm", "star_arrays", "star_flux",
+           "table_strehl_fwhm", "window_response_at"]
 
 
 def spot_strehl_fwhm(spot, distance_arcsec, band: str, wavelength_m: float, core_fwhm_rad: float, rows=None):
@@ -128,7 +128,9 @@ def window_response_at(system, distance_arcsec, mags=None) -> np.ndarray:
     """The measured window responses (n × 5, :data:`WINDOW_RESPONSE_FIELDS`) at off-axis
     distances from the Fourier spot table: linear in distance between its nodes (clamped at the
     ends, like the Strehl), photon-weighted over the bands of the wide band (every field is per
-    photon of the star, core physical_wfs/response.rs)."""
+    photon of the star, core physical_wfs/response.rs). A star next to a node without a
+    response (NaN fields: no tilt response, :func:`skycov.system.fourier_spot.tabulate`) gets
+    NaN, which the kernel reads as "the analytic response" for that star."""
     d = np.atleast_1d(np.asarray(distance_arcsec, dtype=float))
     rows = system.spot_table()
     weights = _band_weights(system, d, mags)

@@ -1,0 +1,95 @@
+"""The budget's centroid noise from the physical-optics images (``[lowfs] noise_model``, issue #12
+item 2): the key's validation, the Fourier spot table's window responses reaching the kernel's star
+arrays (linear in distance like the Strehl), the PSD crop's Strehl factor against the whole grid,
+and the budget's evaluator on the measured response against the full photon-drawing simulation of
+the HARMONI preset. The closed forms and the 8 m test-pupil comparison (1×1, 2×2, CoG, quad cell)
+are in crates/skycov-core/src/physical_wfs/response_tests.rs."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import skycov
+from skycov import _core, noise_curves
+from skycov.system import fourier_spot, physics
+
+
+def _harmoni(**lowfs):
+    base = skycov.System.harmoni_ltao()
+    return skycov.System.harmoni_ltao(lowfs=dataclasses.replace(base.lowfs, **lowfs))
+
+
+@pytest.fixture(scope="module")
+def harmoni():
+    return skycov.System.harmoni_ltao()
+
+
+def test_noise_model_key_is_validated():
+    """A value outside "physical"/"analytic" is refused naming lowfs.noise_model; "physical" with a
+    spot without a residual PSD ("ltao") is refused when the star arrays are built."""
+    with pytest.raises(ValueError, match=r"lowfs\.noise_model"):
+        _harmoni(noise_model="gaussian")
+    s = skycov.System.harmoni_ltao(spot=skycov.NgsSpot(model="ltao"),
+                                   lowfs=dataclasses.replace(skycov.System.harmoni_ltao().lowfs,
+                                                             noise_model="physical"))
+    with pytest.raises(ValueError, match=r"lowfs\.noise_model.*'fourier'"):
+        physics.star_arrays(s, [10.0], [0.0], [1e5], {"H": np.array([15.0])})
+    assert physics.noise_model(skycov.System.harmoni_ltao(spot=skycov.NgsSpot(model="ltao"))) == "analytic"
+
+
+def test_star_arrays_carry_the_response(harmoni):
+    """The default (Fourier spot) is "physical": a seventh (n × 5) array, at a node the node's
+    row, midway between two nodes their mean (linear in distance, as the Strehl); "analytic"
+    gives the six arrays of the Gaussian spot."""
+    assert physics.noise_model(harmoni) == "physical"
+    rows = sorted((r for r in harmoni.spot_table() if r["band"] == "H"), key=lambda r: r["distance_arcsec"])
+    a = physics.star_arrays(harmoni, [30.0, 32.5], [0.0, 0.0], [1e5, 1e5], {"H": np.array([15.0, 15.0])})
+    assert len(a) == 7 and a[6].shape == (2, 5)
+    for j, f in enumerate(physics.WINDOW_RESPONSE_FIELDS):
+        assert a[6][0, j] == pytest.approx(rows[6][f], rel=1e-12)
+        assert a[6][1, j] == pytest.approx(0.5 * (rows[6][f] + rows[7][f]), rel=1e-12)
+    # the window loses light off axis: 63 % on axis, 7 % at 30″ (the Strehl 0.74 → 0.05)
+    assert rows[0]["in_window"] == pytest.approx(0.635, abs=0.01)
+    assert rows[6]["in_window"] == pytest.approx(0.074, abs=0.01)
+    b = physics.star_arrays(_harmoni(noise_model="analytic"), [30.0], [0.0], [1e5], {"H": np.array([15.0])})
+    assert len(b) == 6
+
+
+def test_crop_strehl_factor_against_the_whole_grid(harmoni):
+    """The response on the PSD cropped to 256² with the Strehl factor exp(−σ²_c) of the dropped
+    frequencies gives the whole 512² grid's window flux, signal and photon moment within 1 %
+    (48 frames each, on axis: the per-frame scatter of W is ~1 %, so the SE is ~0.2 %); without the
+    factor the crop is 4.6 % high (σ²_c = 0.046 rad², pinned)."""
+    psd, dk = noise_curves.residual_psd(harmoni, 0.0)
+    full = fourier_spot.window_response(harmoni, psd, dk, "H", frames=48, crop_n=None)
+    crop = fourier_spot.window_response(harmoni, psd, dk, "H", frames=48, crop_n=256)
+    assert crop["cropped_phase_var_rad2"] == pytest.approx(0.046, abs=0.002)
+    for k in ("in_window", "gain", "moment", "pixel_moment"):
+        assert crop[k] == pytest.approx(full[k], rel=0.01), k
+    assert crop["window"] / full["window"] - 1.0 == pytest.approx(0.047, abs=0.01)
+
+
+def test_budget_against_the_full_simulation(harmoni):
+    """HARMONI preset, H, on axis, 1×1 CoG (5 mas, 6×6, 1 e⁻, F² = 1.3, dark + sky at 800 Hz) on the
+    PSD cropped to 256² for both: the budget's physical σ² (response of 200 frames, another seed)
+    against noise_curve (600 frames, Poisson photons) within 10 % + 3 combined SE at 10², 10³ and
+    10⁴ PDE (model SNR 6–75); the analytic model is 2–4× below there (docs/validation.md)."""
+    psd, dk = noise_curves.residual_psd(harmoni, 0.0, crop_n=256)
+    ph = np.array([1e2, 1e3, 1e4])
+    rate = 800.0
+    sim = noise_curves.simulate_size(harmoni, psd, dk, photons=ph, frames=600, seed=5, frame_rate_hz=rate)
+    var, snr, r = noise_curves.physical_curve(harmoni, psd, dk, ph, rate, frames=200, seed=6)
+    v = 0.5 * (sim["var_x"] + sim["var_y"])
+    se = 0.5 * np.hypot(sim["var_se_x"], sim["var_se_y"])
+    se = np.hypot(se, r["floor_se"])
+    assert np.all(snr >= 3.0)
+    assert np.all(np.abs(var - v) < 0.1 * v + 3 * se), (var / v, se / v)
+    va, _ = noise_curves.analytic_curve(harmoni, ph, 0.0, rate)
+    assert np.all(va < 0.6 * v)
+
+
+def test_slope_noise_names_a_bad_response():
+    with pytest.raises(ValueError, match="window_response"):
+        _core.slope_noise("cog", 6, 2.4e-8, 1.0, 1.0, 0.0, np.array([100.0]), 0.5, 0.5, 4e-8, 3e-6,
+                          window_response=(0.0, 1.0, 1.0, 1.0, 0.0))
