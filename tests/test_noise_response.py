@@ -93,3 +93,20 @@ def test_slope_noise_names_a_bad_response():
     with pytest.raises(ValueError, match="window_response"):
         _core.slope_noise("cog", 6, 2.4e-8, 1.0, 1.0, 0.0, np.array([100.0]), 0.5, 0.5, 4e-8, 3e-6,
                           window_response=(0.0, 1.0, 1.0, 1.0, 0.0))
+
+
+def test_kernel_reads_a_nan_response_as_the_analytic_one(harmoni):
+    """A star whose response row is NaN (no tilt response at its node) is evaluated with the
+    analytic response: the budget equals the six-array (analytic) evaluation bit for bit; a
+    response array of the wrong shape is refused naming window_response."""
+    prep = harmoni.prepared()
+    a = physics.star_arrays(harmoni, [10.0], [0.0], [2e5], {"H": np.array([15.0])})
+    nan = a[:6] + (np.full((1, 5), np.nan),)
+    b7, _ = prep.core.evaluate(nan, (0.0, 0.0))
+    b6, _ = prep.core.evaluate(a[:6], (0.0, 0.0))
+    for k in b6:
+        np.testing.assert_array_equal(b7[k], b6[k])
+    bp, _ = prep.core.evaluate(a, (0.0, 0.0))
+    assert bp["noise_x"][0] > b6["noise_x"][0]  # the measured response is noisier here
+    with pytest.raises(ValueError, match="window_response"):
+        prep.core.evaluate(a[:6] + (np.zeros((1, 4)),), (0.0, 0.0))
