@@ -7,11 +7,14 @@ use crate::error::{Error, Result};
 use crate::noise::{Detector, Spot, SpotResponse, WindowResponse};
 use std::cell::RefCell;
 
+/// One cached star: the detector and the star's spot and measured response it was built for.
+type CachedResponse = (Detector, Spot, Option<WindowResponse>, SpotResponse);
+
 thread_local! {
     /// The stars' flux-independent noise responses of the last asterism on this thread: the
     /// kernel asks for the same stars at every candidate rate, and the response (two erf/exp
     /// per star) costs more than the rest of the noise model (docs/performance.md).
-    static RESPONSES: RefCell<Vec<(Detector, Spot, Option<WindowResponse>, SpotResponse)>> = const { RefCell::new(Vec::new()) };
+    static RESPONSES: RefCell<Vec<CachedResponse>> = const { RefCell::new(Vec::new()) };
 }
 
 /// A guide star as the kernel sees it.
