@@ -46,6 +46,10 @@ def band_table(key: str, value, bands) -> dict[str, float]:
     return {b: v for b in photometry.BANDS}
 
 
+#: the budget's centroid-noise models (``[lowfs] noise_model``)
+NOISE_MODELS = ("physical", "analytic")
+
+
 @dataclass
 class LowOrderWFS:
     """Low-order (tip/tilt) Shack-Hartmann sensor of the NGS loop.
@@ -61,7 +65,11 @@ class LowOrderWFS:
     ``frame_rates_hz`` the candidate rates; ``delay_frames`` the total loop delay;
     ``snr_min`` the SNR below which a star is unusable; ``snr_min_per_rate`` an optional
     {frame rate Hz: SNR threshold} table overriding ``snr_min`` at the rates it lists
-    (:mod:`skycov.system.snr_thresholds`); ``mag_system`` "vega" or "ab" for the stars' magnitudes.
+    (:mod:`skycov.system.snr_thresholds`); ``mag_system`` "vega" or "ab" for the stars'
+    magnitudes; ``noise_model`` the budget's centroid noise: "physical" (the window's
+    response measured on the physical-optics images of the Fourier spot, tabulated at
+    preparation; needs ``spot.model = "fourier"``) or "analytic" (the Gaussian core + halo spot of
+    noise.rs); None (the default): "physical" for the Fourier spot, "analytic" otherwise.
     """
 
     band: str = "H"
@@ -81,6 +89,7 @@ class LowOrderWFS:
     snr_min_per_rate: dict | None = None
     fill_threshold: float = 0.5
     mag_system: str = "vega"
+    noise_model: str | None = None
 
     def validate(self, prefix: str = "lowfs") -> None:
         try:
@@ -121,6 +130,10 @@ class LowOrderWFS:
         if str(self.mag_system).lower() not in photometry.MAG_SYSTEMS:
             raise bad(f"{prefix}.mag_system", self.mag_system, "'vega' or 'ab'")
         self.mag_system = str(self.mag_system).lower()
+        if self.noise_model is not None and self.noise_model not in NOISE_MODELS:
+            raise bad(f"{prefix}.noise_model", self.noise_model,
+                      "'physical' (measured on the physical-optics images of the Fourier spot) or 'analytic' "
+                      "(the Gaussian core + halo spot)")
 
     @property
     def sensed_bands(self) -> tuple[str, ...]:
