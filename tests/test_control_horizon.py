@@ -12,7 +12,9 @@ temporal frequency ν = −f·v_l, so the residual a(β, t) − (T ŷ)(t) is, pe
 books tomography against the science tilt a horizon τ later plus ∫|1 − e^{2πiντ}T|²·PSD;
 the residual is the same for any τ, the budget drops a cross term, and the loop horizon τ*
 (the pure delay best fitting T) makes that term smallest: exact within ~1 % for integrator
-loops, conservative (above the exact residual) for LQG loops."""
+loops, conservative (above the exact residual) for LQG loops. The core's exact bookkeeping
+(reconstruction.tomography = "exact": C_ββ − 2ρ·X_T + ρᵀY_Tρ through the loop's impulse
+response) is tested against the same quadrature at the end."""
 
 import math
 
@@ -161,3 +163,80 @@ def test_prediction_never_loses_and_wins_with_two_stars(sky):
         pred = _exact(sky, stars, _mmse(sky, stars, dt), loop)
         assert pred <= plain * (1 + 1e-9)
     assert pred < 0.98 * plain
+
+
+def _core_exact(sky, stars, r, loop):
+    """The core's exact loop-filtered tip residual (mas²) for the modal reconstructor row r[0]."""
+    rad = [(x / RAD_TO_ARCSEC, y / RAD_TO_ARCSEC) for x, y in stars]
+    return _core.loop_filtered_residual(sky["atm"]._core, sky["tel"]._core, loop._core, rad,
+                                        [float(v) for v in r[0]], 0) * sky["m2"]
+
+
+#: the loops of the table in docs/validation.md: (controller, rate, mirrors, stars)
+_TABLE_LOOPS = {
+    "int-0.5-200Hz-1star": (("int", 0.5), 200.0, False, [(30.0, 0.0)]),
+    "int-0.25-200Hz-2stars": (("int", 0.25), 200.0, False, [(30.0, 0.0), (-20.0, 40.0)]),
+    "int-0.3-200Hz-M4M5-2stars": (("int", 0.3), 200.0, True, [(30.0, 0.0), (-20.0, 40.0)]),
+    "lqg-0.05-200Hz-1star": (("lqg", 0.05), 200.0, False, [(30.0, 0.0)]),
+    "lqg-0.05-500Hz-2stars": (("lqg", 0.05), 500.0, False, [(30.0, 0.0), (-20.0, 40.0)]),
+    "lqg-0.5-500Hz-M4M5-2stars": (("lqg", 0.5), 500.0, True, [(30.0, 0.0), (-20.0, 40.0)]),
+}
+
+
+@pytest.mark.parametrize("case", list(_TABLE_LOOPS), ids=list(_TABLE_LOOPS))
+def test_exact_loop_filtered_tomography_matches_the_quadrature(sky, case):
+    """The core's exact bookkeeping C_ββ − 2ρ·X_T + ρᵀY_Tρ (impulse response at the frame lags
+    collapsed onto the frozen-flow table's horizons) against the direct spatial-frequency
+    quadrature of the closed-loop residual, for every loop of docs/validation.md's table
+    (integrators and the LQG rows where the horizon bookkeeping is up to +27 % high; the noisy
+    LQG row is beyond the exact form's bound, next test). Tolerance
+    1 %: the quadrature's polar grid reproduces the tilt variance to 1e-3 of ~100 mas², i.e.
+    ~0.1 mas² absolute on a ~1 mas² residual is its stated floor, and the table interpolation is
+    2e-5 of the variance per entry; observed ≤ 0.5 %."""
+    (kind, par), rate, mirrors, stars = _TABLE_LOOPS[case]
+    f = np.geomspace(1e-3, rate / 2, 3000)
+    tip, _ = psd.turbulence_tilt(sky["atm"], sky["tel"], f)
+    ctl = control.Integrator(par) if kind == "int" else control.LQG.fit(2, f, tip, rate, par)
+    loop = control.Loop(ctl, frame_rate_hz=rate, delay_frames=2.0,
+                        mirrors=control.EltM4M5() if mirrors else None)
+    r = _mmse(sky, stars, 0.0)
+    exact = _exact(sky, stars, r, loop)
+    got = _core_exact(sky, stars, r, loop)
+    assert got == pytest.approx(exact, rel=1e-2)
+
+
+def test_exact_bookkeeping_refuses_a_response_longer_than_its_bound(sky):
+    """The noisy LQG row (σ² = 5, 500 Hz: τ* at the 10-frame cap) rings for more than 2 s (its AR2
+    model's slow pole): the exact form is refused with the bound named, and the kernel books such
+    a node at its horizon (docs/system.md §Loop horizon)."""
+    rate, stars = 500.0, [(30.0, 0.0), (-20.0, 40.0)]
+    f = np.geomspace(1e-3, rate / 2, 3000)
+    tip, _ = psd.turbulence_tilt(sky["atm"], sky["tel"], f)
+    loop = control.Loop(control.LQG.fit(2, f, tip, rate, 5.0), frame_rate_hz=rate, delay_frames=2.0)
+    with pytest.raises(ValueError, match="impulse response shorter than 1000 frames"):
+        _core_exact(sky, stars, _mmse(sky, stars, 0.0), loop)
+
+
+def test_exact_bookkeeping_pins_the_lqg_m4m5_row(sky):
+    """The worst row of the horizon bookkeeping (LQG σ² = 0.5, 500 Hz, M4/M5, two stars: +27 %):
+    the exact bookkeeping is within 1 % of the quadrature, whose value is pinned to 0.327 mas²
+    (docs/validation.md, 1 %)."""
+    rate, stars = 500.0, [(30.0, 0.0), (-20.0, 40.0)]
+    f = np.geomspace(1e-3, rate / 2, 3000)
+    tip, _ = psd.turbulence_tilt(sky["atm"], sky["tel"], f)
+    loop = control.Loop(control.LQG.fit(2, f, tip, rate, 0.5), frame_rate_hz=rate, delay_frames=2.0,
+                        mirrors=control.EltM4M5())
+    r = _mmse(sky, stars, 0.0)
+    exact = _exact(sky, stars, r, loop)
+    assert exact == pytest.approx(0.327, rel=1e-2)
+    assert _core_exact(sky, stars, r, loop) == pytest.approx(exact, rel=1e-2)
+
+
+def test_bad_tomography_booking_is_named():
+    """reconstruction.tomography: the value and what is allowed in the error; "exact" needs
+    tip/tilt-only tables (n_modes = 3)."""
+    with pytest.raises(ValueError, match=r"reconstruction\.tomography.*exactly.*exact, horizon"):
+        skycov.Reconstruction(tomography="exactly").validate()
+    with pytest.raises(ValueError, match=r"reconstruction\.tomography.*n_modes = 5"):
+        skycov.Reconstruction(tomography="exact", n_modes=5).validate()
+    skycov.Reconstruction(tomography="exact").validate()

@@ -25,6 +25,7 @@ __all__ = [
     "ar_fit",
     "bessel_j",
     "check_psd",
+    "loop_filtered_residual",
     "nm_to_noll",
     "noll_to_nm",
     "offload_transient",
@@ -250,6 +251,9 @@ class Loop:
 
 def ar_fit(f_hz: _FloatArray, psd: _FloatArray, period_s: float, order: int) -> tuple[list[float], float]: ...
 def solve_dare(a: _FloatArray, b: _FloatArray, q: _FloatArray, r: _FloatArray) -> _FloatArray: ...
+def loop_filtered_residual(
+    atm: Atmosphere, tel: Telescope, lp: Loop, stars_rad: list[tuple[float, float]], rho: list[float], axis: int
+) -> float: ...
 def turbulence_tilt(
     atm: Atmosphere, tel: Telescope, f_hz: _FloatArray
 ) -> tuple[tuple[_FloatArray, _FloatArray], float]: ...
@@ -384,6 +388,7 @@ class PreparedSystem:
         open_loop: list[list[float]],
         horizon: bool = True,
         predict: bool = False,
+        tomography: str = "horizon",
     ) -> PreparedSystem: ...
     @property
     def tables(self) -> tuple[ControllerTable, ControllerTable]: ...
@@ -592,6 +597,7 @@ class EndToEnd:
         open_loop: list[list[float]],
         horizon: bool = True,
         predict: bool = False,
+        tomography: str = "horizon",
     ) -> EndToEnd: ...
     def simulate(
         self,

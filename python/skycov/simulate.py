@@ -107,7 +107,8 @@ def _core_inputs(system):
     (:attr:`skycov.system.PreparedSystem.core_args`), so that the simulation's design is the
     budget's."""
     prep = system.prepared()
-    return (*prep.core_args, prep.core_kwargs["horizon"], prep.core_kwargs["predict"])
+    kw = prep.core_kwargs
+    return (*prep.core_args, kw["horizon"], kw["predict"], kw["tomography"])
 
 
 #: one core preparation per system object (seconds), released with the system

@@ -220,9 +220,37 @@ fn solve_dare<'py>(
     Ok(reshape2(x, n, n).into_pyarray(py))
 }
 
+/// The exact loop-filtered residual (m²) of the science tip (axis 0) or tilt (1) on axis for
+/// `lp` and the modal reconstructor row `rho` (2 per star) of stars at offsets `stars_rad`,
+/// under the atmosphere's frozen flow: the budget kernel's exact tomography
+/// (core `budget::loop_filtered`), exposed for tests against an independent quadrature.
+#[pyfunction]
+fn loop_filtered_residual(
+    py: Python<'_>,
+    atm: &crate::atmosphere::PyAtmosphere,
+    tel: &crate::atmosphere::PyTelescope,
+    lp: &PyLoop,
+    stars_rad: Vec<(f64, f64)>,
+    rho: Vec<f64>,
+    axis: usize,
+) -> Result<f64> {
+    Ok(py.detach(|| {
+        let model =
+            core::CovarianceModel::new(&atm.inner, &tel.inner, &[2, 3], f64::INFINITY, f64::INFINITY)?;
+        let wind: Vec<(f64, f64)> = atm
+            .inner
+            .layers()
+            .iter()
+            .map(core::covariance::displacement::layer_wind_mps)
+            .collect();
+        core::budget::loop_filtered::loop_filtered_residual(&model, &wind, &lp.inner, &stars_rad, &rho, axis)
+    })?)
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyMargins>()?;
     m.add_class::<PyLoop>()?;
+    m.add_function(wrap_pyfunction!(loop_filtered_residual, m)?)?;
     m.add_function(wrap_pyfunction!(ar_fit, m)?)?;
     m.add_function(wrap_pyfunction!(solve_dare, m)?)?;
     Ok(())

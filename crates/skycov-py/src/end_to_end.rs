@@ -79,7 +79,7 @@ struct PyEndToEnd {
 #[pymethods]
 impl PyEndToEnd {
     #[new]
-    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false))]
+    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false, tomography="horizon"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -96,6 +96,7 @@ impl PyEndToEnd {
         open_loop: [[f64; 3]; 2],
         horizon: bool,
         predict: bool,
+        tomography: &str,
     ) -> Result<Self> {
         let spec = crate::system::prepare_spec(
             atmosphere,
@@ -111,6 +112,7 @@ impl PyEndToEnd {
             open_loop,
             horizon,
             predict,
+            tomography,
         )?;
         let sys = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
         Ok(PyEndToEnd { spec, sys })

@@ -128,6 +128,7 @@ pub(crate) fn prepare_spec(
     open_loop: [[f64; 3]; 2],
     horizon: bool,
     predict: bool,
+    tomography: &str,
 ) -> Result<PrepareSpec> {
     let axis = |template: &PyController, psds: &[PyReadonlyArray1<'_, f64>; 3]| -> Result<AxisSpec> {
         Ok(AxisSpec {
@@ -155,6 +156,7 @@ pub(crate) fn prepare_spec(
         open_loop,
         horizon,
         predict,
+        tomography: core::budget::TomographyBooking::parse(tomography)?,
     })
 }
 
@@ -165,7 +167,7 @@ impl PyPreparedSystem {
     /// `disturbance`: per axis the [atmosphere, wind shake, vibrations] PSDs (mas²/Hz) on
     /// `f_hz`; `open_loop`: the variance reported for invalid asterisms, split alike.
     #[new]
-    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false))]
+    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false, tomography="horizon"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -182,6 +184,7 @@ impl PyPreparedSystem {
         open_loop: [[f64; 3]; 2],
         horizon: bool,
         predict: bool,
+        tomography: &str,
     ) -> Result<Self> {
         let spec = prepare_spec(
             atmosphere,
@@ -197,6 +200,7 @@ impl PyPreparedSystem {
             open_loop,
             horizon,
             predict,
+            tomography,
         )?;
         let inner = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
         Ok(PyPreparedSystem {

@@ -148,7 +148,8 @@ class PreparedSystem:
             _reconstructor(s, self.vdm_range_m), loop_spec, (templates["x"]._to_core(), templates["y"]._to_core()),
             f, tuple(tuple(np.ascontiguousarray(c, dtype=float) for c in dist[a]) for a in ("x", "y")),
             [list(map(float, r)) for r in self.open_loop])
-        self.core_kwargs = {"horizon": True, "predict": bool(s.reconstruction.prediction)}
+        self.core_kwargs = {"horizon": True, "predict": bool(s.reconstruction.prediction),
+                            "tomography": s.reconstruction.tomography}
         self.core = _core.PreparedSystem(*self.core_args, **self.core_kwargs)
         tx, ty = self.core.tables
         self.tables = {"x": _table(tx, templates["x"], w.delay_frames, mir),

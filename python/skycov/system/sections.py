@@ -274,6 +274,10 @@ class LoopConfig:
         return None if self.mirrors == "none" else control.EltM4M5(low_pass_hz=self.low_pass_hz)
 
 
+#: reconstruction.tomography: the exact loop-filtered residual, or the loop-horizon bookkeeping
+TOMOGRAPHY_BOOKINGS = ("exact", "horizon")
+
+
 @dataclass
 class Reconstruction:
     """Tomographic tilt estimate (seed §4.2): ``kind`` "mmse" (spatio-angular, default),
@@ -291,12 +295,20 @@ class Reconstruction:
     correction; 1/g frames for an integrator of gain g). Every budget, predicting or not,
     assesses its tomography at that horizon (docs/system.md §Loop horizon), so the
     prediction's gain is the MMSE's own.
+
+    ``tomography``: how the budget books the atmosphere's tomography and loop lag. "horizon"
+    (default) books the tomography at the node's loop horizon plus the advanced temporal term,
+    dropping their cross term (exact for integrators, up to tens of % high for slow LQG loops;
+    within 0.1 % on HARMONI's chosen nodes); "exact" is the exact frozen-flow closed-loop
+    residual through each controller node's impulse response, C_ββ − 2ρ·X_T + ρᵀY_Tρ (tip and
+    tilt only: n_modes = 3; a slower kernel). docs/system.md §Loop horizon.
     """
 
     kind: str = "mmse"
     vdm_altitude_m: float | None = None
     n_modes: int = 3
     prediction: bool = False
+    tomography: str = "horizon"
 
     def validate(self, prefix: str = "reconstruction") -> None:
         if self.kind not in RECONSTRUCTORS:
@@ -307,6 +319,11 @@ class Reconstruction:
         if self.n_modes > 66:
             raise bad(f"{prefix}.n_modes", self.n_modes, "at most 66 (radial order 10)")
         self.prediction = boolean(f"{prefix}.prediction", self.prediction)
+        if self.tomography not in TOMOGRAPHY_BOOKINGS:
+            raise bad(f"{prefix}.tomography", self.tomography, ", ".join(TOMOGRAPHY_BOOKINGS))
+        if self.tomography == "exact" and self.n_modes != 3:
+            raise bad(f"{prefix}.tomography", self.tomography,
+                      f"\"horizon\" with n_modes = {self.n_modes}: the exact form covers tip and tilt only")
         if self.prediction and self.kind != "mmse":
             raise bad(f"{prefix}.prediction", self.prediction,
                        f"false with kind = {self.kind!r}: temporal prediction needs the MMSE reconstructor")

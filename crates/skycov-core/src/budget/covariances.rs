@@ -17,6 +17,8 @@ pub(super) struct AsterismCovariances {
     pub(super) cyy: [f64; 4],
     /// Horizon columns of the stars (star-major), when read here.
     pub(super) hcols: Vec<f64>,
+    /// With the exact bookkeeping: the columns of the star pairs i < j ([`super::loop_filtered`]).
+    pub(super) pcols: Vec<f64>,
     /// Look-up scratch of the covariance table, one block, the zero-separation block.
     table_scratch: Vec<f64>,
     blk: Vec<f64>,
@@ -90,6 +92,6 @@ impl PreparedSystem {
                 )?;
             }
         }
-        Ok(())
+        self.pair_columns(stars, &mut ac.pcols)
     }
 }

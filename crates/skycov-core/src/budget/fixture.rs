@@ -108,6 +108,8 @@ pub(crate) fn spec(reconstructor: Reconstructor, horizon: bool) -> PrepareSpec {
         open_loop: OPEN_LOOP,
         horizon,
         predict: false,
+        // the pinned tests of the horizon bookkeeping; loop_filtered.rs tests the exact one
+        tomography: super::TomographyBooking::Horizon,
     }
 }
 

@@ -20,7 +20,10 @@ impl PreparedSystem {
 
     /// Anisoplanatism per axis of the reconstructor `r` (m²) against the science tilt at the
     /// horizons `dt_s`; `t` holds its terms at Δt = 0 on `p` (projection in `ws`). NaN when
-    /// a horizon is not finite (an infeasible node). Without a horizon table: `t.aniso`.
+    /// a horizon is not finite (an infeasible node). Without a horizon table: `t.aniso`. With
+    /// the exact bookkeeping ([`super::loop_filtered`]) it is the exact loop-filtered residual
+    /// of the atmosphere at the nodes `nodes` less the tables' temporal term at τ*, so that
+    /// the budget's tomography + temporal is that exact residual; `aux` is a scratch buffer.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     pub(super) fn tomography_at_horizon(
@@ -29,10 +32,12 @@ impl PreparedSystem {
         r: &[f64],
         ws: &Workspace,
         t: &ErrorTerms,
-        hcols: &[f64],
+        cols: (&[f64], &[f64]),
         used: &[usize],
+        n_stars: usize,
+        nodes: [usize; 2],
         dt_s: [f64; 2],
-        cyx_h: &mut Vec<f64>,
+        aux: &mut Vec<f64>,
     ) -> Result<[f64; 2]> {
         let Some(tab) = &self.horizon else {
             return Ok(t.aniso);
@@ -40,9 +45,46 @@ impl PreparedSystem {
         if !dt_s.iter().all(|d| d.is_finite()) {
             return Ok([f64::NAN; 2]);
         }
+        let (hcols, pcols) = cols;
+        let mut exact = [None; 2];
+        if let Some(lf) = &self.loop_filtered {
+            modal_reconstructor(p, r, aux);
+            let m2 = self.mas2_per_m2();
+            for (a, o) in exact.iter_mut().enumerate() {
+                let rho = &aux[a * p.nx..(a + 1) * p.nx];
+                *o = lf
+                    .residual(a, nodes[a], rho, hcols, pcols, used, n_stars)
+                    .map(|e| e - self.tables[a].component(nodes[a], 0) / m2);
+            }
+            if let [Some(x), Some(y)] = exact {
+                return Ok([x, y]);
+            }
+        }
+        // the horizon bookkeeping (for the axes without an exact value)
         let nmod = self.covariance.model().n_modes();
-        horizon_cyx(tab, hcols, used, dt_s, nmod, cyx_h)?;
-        Ok(p.terms_against(r, ws, cyx_h, t).aniso)
+        horizon_cyx(tab, hcols, used, dt_s, nmod, aux)?;
+        let at = p.terms_against(r, ws, aux, t).aniso;
+        Ok([exact[0].unwrap_or(at[0]), exact[1].unwrap_or(at[1])])
+    }
+}
+
+/// The reconstructor on the stars' modes, ρ = R H (2 × nx; R itself without H) into `out`.
+fn modal_reconstructor(p: &Problem, r: &[f64], out: &mut Vec<f64>) {
+    let (nx, nm) = (p.nx, p.nm);
+    out.clear();
+    match p.h {
+        None => out.extend_from_slice(&r[..2 * nm]),
+        Some(h) => {
+            out.resize(2 * nx, 0.0);
+            for a in 0..2 {
+                for i in 0..nm {
+                    let ri = r[a * nm + i];
+                    for (o, &hv) in out[a * nx..(a + 1) * nx].iter_mut().zip(&h[i * nx..(i + 1) * nx]) {
+                        *o += ri * hv;
+                    }
+                }
+            }
+        }
     }
 }
 

@@ -29,7 +29,8 @@
 //! Files, in the order of the computation: [`sensor`] (the measurement model of one star),
 //! [`star`] (stars, their noise and usability), [`covariances`] (the asterism's covariances),
 //! [`rate`] (the steps at one frame rate), [`reconstruct`] (MMSE, GLAO, virtual DM),
-//! [`horizon`] (the loop-horizon covariances), [`terms`] (the budget, its total and jitter),
+//! [`horizon`] (the loop-horizon covariances), [`loop_filtered`] (the exact loop-filtered
+//! tomography), [`terms`] (the budget, its total and jitter),
 //! [`evaluate`] (the rate choice), [`batch`] (many asterisms in parallel); [`system`] holds the
 //! prepared system ([`PreparedSystem`]) and its check, [`prepare`] builds it in one call from a
 //! typed [`PrepareSpec`].
@@ -38,6 +39,7 @@ pub mod batch;
 pub mod covariances;
 pub mod evaluate;
 pub mod horizon;
+pub mod loop_filtered;
 pub mod prepare;
 pub mod rate;
 pub mod reconstruct;
@@ -48,6 +50,7 @@ pub mod terms;
 
 pub(crate) use batch::check_offsets;
 pub use evaluate::{LoopDesign, Scratch};
+pub use loop_filtered::{LoopFiltered, TomographyBooking};
 pub use prepare::{AxisSpec, LoopSpec, PrepareSpec, SensorSpec};
 pub use sensor::{MeasurementModel, Sensor, TiltExtraction};
 pub use star::{Star, StarReport};

@@ -11,6 +11,7 @@
 //! 4. with loop horizons, the frozen-flow science–star table over the tables' horizons, from
 //!    each profile layer's wind ([`layer_wind_mps`], the one home of the wind vector).
 
+use super::loop_filtered::{self, LoopFiltered, TomographyBooking};
 use super::sensor::Sensor;
 use super::PreparedSystem;
 use crate::atmosphere::{Atmosphere, Telescope};
@@ -81,6 +82,9 @@ pub struct PrepareSpec {
     pub horizon: bool,
     /// Temporal prediction by the MMSE (needs `horizon`).
     pub predict: bool,
+    /// With `horizon`: the exact loop-filtered tomography or the horizon bookkeeping
+    /// ([`super::loop_filtered`]).
+    pub tomography: TomographyBooking,
 }
 
 /// Component of the disturbance that is frozen-flow turbulence (booked at the loop horizon).
@@ -108,10 +112,31 @@ impl PreparedSystem {
         )?;
         let tables = [axis_table(spec, 0, cancel)?, axis_table(spec, 1, cancel)?];
         let covariance = covariance_table(spec, cancel)?;
+        // the exact bookkeeping: the nodes' impulse responses, whose lags the table must cover
+        let responses = match (spec.horizon, spec.tomography) {
+            (true, TomographyBooking::Exact) => Some(loop_filtered::node_responses(
+                &tables,
+                spec.control.delay_frames,
+                spec.control.mirrors,
+                cancel,
+            )?),
+            _ => None,
+        };
+        let lags = responses.as_ref().map(loop_filtered::lag_range_s);
         let horizon = if spec.horizon {
-            Some(horizon_table(&spec.atmosphere, &covariance, &tables, cancel)?)
+            Some(horizon_table(
+                &spec.atmosphere,
+                &covariance,
+                &tables,
+                lags,
+                cancel,
+            )?)
         } else {
             None
+        };
+        let loop_filtered = match (&responses, &horizon) {
+            (Some(r), Some(tab)) => Some(LoopFiltered::new(r, tab)?),
+            _ => None,
         };
         let sys = PreparedSystem {
             diameter_m: spec.telescope.diameter_m,
@@ -122,6 +147,7 @@ impl PreparedSystem {
             tilt,
             open_loop: spec.open_loop,
             horizon,
+            loop_filtered,
             predict: spec.predict,
             telescope_jitter: Default::default(),
         };
@@ -198,15 +224,17 @@ fn horizon_table(
     atm: &Atmosphere,
     covariance: &CovarianceTable,
     tables: &[ControllerTable; 2],
+    lags: Option<(f64, f64)>,
     cancel: Cancel<'_>,
 ) -> Result<PredictedCrossTable> {
     let wind: Vec<(f64, f64)> = atm.layers().iter().map(layer_wind_mps).collect();
     let (ax, bx) = tables[0].horizon_range_s();
     let (ay, by) = tables[1].horizon_range_s();
+    let (al, bl) = lags.unwrap_or((0.0, 0.0));
     covariance.model().predicted_cross_table_interruptible(
         &wind,
-        ax.min(ay),
-        bx.max(by),
+        ax.min(ay).min(al),
+        bx.max(by).max(bl),
         covariance.max_separation(),
         None,
         cancel,

@@ -32,7 +32,8 @@ pub(super) struct RateBuffers {
     noise: Vec<f64>,
     noise_cl: Vec<f64>,
     h: Vec<f64>,
-    /// Σ_yx at the prediction horizon and at the assessment horizon.
+    /// Σ_yx at the prediction horizon and at the assessment horizon (or ρ = R H of the exact
+    /// bookkeeping).
     cyx_pred: Vec<f64>,
     cyx_h: Vec<f64>,
 }
@@ -122,7 +123,8 @@ impl PreparedSystem {
         }
         // 7. the tomography at each axis's loop horizon
         let dts = self.horizons_s(nodes, rate);
-        let aniso = self.tomography_at_horizon(&p1, r, ws, &t, hcols, used, dts, cyx_h)?;
+        let cols = (hcols, &ac.pcols[..]);
+        let aniso = self.tomography_at_horizon(&p1, r, ws, &t, cols, used, stars.len(), nodes, dts, cyx_h)?;
         // 8. the terms
         Ok(self.terms_at_nodes(ri, used.len(), nodes, dts, &t, aniso, m2))
     }

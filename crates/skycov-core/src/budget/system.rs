@@ -33,6 +33,9 @@ pub struct PreparedSystem {
     /// carrying the matching advanced atmosphere component
     /// ([`crate::control::ControllerTable::with_turbulence_horizon`]). docs/system.md §Loop horizon.
     pub horizon: Option<PredictedCrossTable>,
+    /// The exact loop-filtered tomography's weights per controller node (None: the horizon
+    /// bookkeeping). docs/system.md §Loop horizon, [`super::loop_filtered`].
+    pub loop_filtered: Option<super::LoopFiltered>,
     /// Temporal prediction: the MMSE estimates the science tilt at the loop horizon instead of
     /// now [seed §4.2; Correia et al. 2015] (needs `horizon` and the MMSE reconstructor).
     pub predict: bool,
@@ -132,6 +135,13 @@ impl PreparedSystem {
                     ));
                 }
             }
+        }
+        if self.loop_filtered.is_some() && self.horizon.is_none() {
+            return Err(Error::invalid(
+                "reconstruction.tomography",
+                "\"exact\"",
+                "the exact loop-filtered tomography needs the horizon table",
+            ));
         }
         if self.predict {
             if self.horizon.is_none() {

@@ -232,13 +232,29 @@ impl PredictedCrossTable {
         }
         let nm = self.n_modes;
         let m = 2 * nm;
+        let (it, wt) = self.horizon_weights(dt_s);
+        for (k, o) in out[..nm].iter_mut().enumerate() {
+            *o = (0..4).map(|q| wt[q] * col[(it + q) * m + r * nm + k]).sum();
+        }
+        Ok(())
+    }
+
+    /// Number of tabulated horizons (a column holds `n_horizons` blocks of 2 × n_modes).
+    pub fn n_horizons(&self) -> usize {
+        self.n_dt
+    }
+
+    /// The interpolation in the horizon as weights on the table's horizons: the value at `dt_s`
+    /// is Σ_q w_q · (value at horizon node it + q), cubic Lagrange through the four nodes
+    /// around Δt (fourth-order error). Clamped to the covered range (callers check it).
+    #[inline]
+    pub fn horizon_weights(&self, dt_s: f64) -> (usize, [f64; 4]) {
         let nt = self.n_dt;
         let ut = if self.ddt > 0.0 {
             ((dt_s - self.dt_min_s) / self.ddt).clamp(0.0, (nt - 1) as f64)
         } else {
             0.0
         };
-        // cubic Lagrange through the four horizons around Δt (fourth-order error)
         let it = (ut.floor() as usize).saturating_sub(1).min(nt - 4);
         let u = ut - it as f64;
         let wt = [
@@ -247,10 +263,7 @@ impl PredictedCrossTable {
             -u * (u - 1.0) * (u - 3.0) / 2.0,
             u * (u - 1.0) * (u - 2.0) / 6.0,
         ];
-        for (k, o) in out[..nm].iter_mut().enumerate() {
-            *o = (0..4).map(|q| wt[q] * col[(it + q) * m + r * nm + k]).sum();
-        }
-        Ok(())
+        (it, wt)
     }
 }
 
