@@ -35,7 +35,7 @@ struct PyEndToEnd {
 #[pymethods]
 impl PyEndToEnd {
     #[new]
-    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false))]
+    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false, tomography="horizon"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -52,6 +52,7 @@ impl PyEndToEnd {
         open_loop: [[f64; 3]; 2],
         horizon: bool,
         predict: bool,
+        tomography: &str,
     ) -> Result<Self> {
         let spec = crate::system::prepare_spec(
             atmosphere,
@@ -67,6 +68,7 @@ impl PyEndToEnd {
             open_loop,
             horizon,
             predict,
+            tomography,
         )?;
         let sys = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
         Ok(PyEndToEnd { spec, sys })
