@@ -41,3 +41,16 @@ def test_bad_stars_and_terms_are_one_line_errors(capsys):
     assert "--duration" in capsys.readouterr().err
     assert main(["simulate", "--stars", "0,0,12", "--science", "1"]) == 2
     assert "invalid --science = '1'" in capsys.readouterr().err
+
+
+def test_simulate_pixel_sensor_runs_and_refuses_a_negative_correlation(capsys):
+    """``--sensor pixel`` closes the loop on simulated images: the header names the sensor and the
+    noise-only row is printed beside the budget's (no number pinned here: tests/test_simulate.py
+    checks the pixel sensor's noise against the physical-optics noise curve)."""
+    assert main(["simulate", "--stars", "0,0,12", "--sensor", "pixel", "--duration", "1", "--terms", "noise",
+                 "--controller", "integrator"]) == 0
+    out = capsys.readouterr().out
+    assert "pixel sensor" in out
+    assert any(line.startswith("noise") for line in out.splitlines())
+    assert main(["simulate", "--stars", "0,0,12", "--sensor", "pixel", "--speckle-correlation", "-1"]) == 2
+    assert "invalid --speckle-correlation = -1.0" in capsys.readouterr().err

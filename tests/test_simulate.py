@@ -101,3 +101,60 @@ def test_bad_inputs_are_refused_by_name(discrete):
     with pytest.raises(ValueError, match="invalid stars"):
         simulate_asterism(discrete, [(0.0, 0.0, {"H": 30.0})], duration_s=1.0, terms=())
     assert TERMS == ("turbulence", "noise", "windshake", "vibration")
+
+
+# --- the loop closed on simulated images (sensor="pixel", core end_to_end::pixel_sensor) ---
+
+
+def test_pixel_noise_only_run_is_the_noise_curve_times_the_integrator_closed_form(discrete):
+    # Independent truth: the physical-optics slope-error variance σ²_po of skycov.noise_curves
+    # (core physical_wfs::noise_curve: its own screens, seed and frames, tilt 0) at the flux
+    # the loop's sensor receives (the star's e⁻/s over the pupil / the chosen rate, 1×1), the
+    # background at that rate and the same cropped PSD; through the one-star reconstructor
+    # (R = the common-mode gain G) the tilt estimate's noise is G_aa² σ²_a + G_ab² σ²_b, and the
+    # discrete integrator of gain g with a 2-frame delay passes white noise to the residual by
+    # g(1+g)/((1−g)(2+g)) (Parseval, as above). Noise only: the sensor's screens are drawn afresh
+    # every frame (white speckle). Tolerance 2 SE, the MC's batch-means SE and the curve's
+    # variance SE in quadrature (4 s at 800 Hz and 3000 curve frames: ≈ 3 % each).
+    from skycov import noise_curves
+    from skycov.simulate import PIXEL_PSD_N
+
+    r = simulate_asterism(discrete, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel")
+    g = r.budget.controller["x"].gain
+    npc = g * (1 + g) / ((1 - g) * (2 + g))
+    rate = r.frame_rate_hz
+    flux = float(discrete.star_flux({"H": np.array([12.0])})[0])
+    psd, dk = noise_curves.residual_psd(discrete, 0.0, crop_n=PIXEL_PSD_N)
+    c = noise_curves.simulate_size(discrete, psd, dk, photons=[flux / rate], frames=3000, seed=11, frame_rate_hz=rate)
+    (gxx, gxy), (gyx, gyy) = r.common_gain
+    k = RAD_TO_MAS**2  # the curve is in rad², the run in mas²
+    var = (c["var_x"][0] * k, c["var_y"][0] * k)
+    var_se = (c["var_se_x"][0] * k, c["var_se_y"][0] * k)
+    m = r.terms["noise"]
+    for ms, se, ga, gb, a, b in ((m.x, m.se_x, gxx, gxy, 0, 1), (m.y, m.se_y, gyy, gyx, 1, 0)):
+        expect = npc * (ga**2 * var[a] + gb**2 * var[b])
+        tol = 2 * np.hypot(se, npc * np.hypot(ga**2 * var_se[a], gb**2 * var_se[b]))
+        assert abs(ms - expect) < tol, (ms, se, expect, tol)
+    # measured (seed 5): MC 0.01897 ± 0.00073 / 0.01663 ± 0.00047 mas² (x / y) against the curve ×
+    # NPC 0.01855 ± 0.00046 / 0.01733 ± 0.00044 (+0.5 / −1.1 SE), G = 1.0000; the budget's
+    # analytic noise term is 0.00337 mas²: the physical-optics noise of the 1×1 on axis is 5.1–5.5×
+    # the budget's at this flux (docs/validation.md, "The loop closed on simulated images").
+    # Pinned: 800 Hz, g = 0.5 (NPC 0.6).
+    assert rate == 800.0 and g == pytest.approx(0.5, abs=1e-4)
+    print(f"pixel noise-only: MC x {m.x:.4g} ± {m.se_x:.2g}, y {m.y:.4g} ± {m.se_y:.2g}; curve × NPC "
+          f"{npc * var[0]:.4g} ± {npc * var_se[0]:.2g}, {npc * var[1]:.4g} ± {npc * var_se[1]:.2g}; G {gxx:.4f} "
+          f"{gyy:.4f}; budget {r.budget_x['noise']:.4g} {r.budget_y['noise']:.4g}")
+
+
+def test_pixel_sensor_refusals_name_the_field():
+    s = skycov.System.harmoni_ltao()
+    with pytest.raises(ValueError, match="invalid sensor = 'camera'"):
+        simulate_asterism(s, BRIGHT, duration_s=1.0, terms=(), sensor="camera")
+    ltao = s.with_(spot=dataclasses.replace(s.spot, model="ltao"))
+    with pytest.raises(ValueError, match="invalid spot.model = 'ltao' for sensor = 'pixel'"):
+        simulate_asterism(ltao, BRIGHT, duration_s=1.0, terms=(), sensor="pixel")
+    two = s.with_(lowfs=dataclasses.replace(s.lowfs, n_subapertures=2))
+    with pytest.raises(ValueError, match="invalid lowfs.n_subapertures = 2 for sensor = 'pixel'"):
+        simulate_asterism(two, BRIGHT, duration_s=1.0, terms=(), sensor="pixel")
+    with pytest.raises(ValueError, match="invalid speckle_correlation_s = -1"):
+        simulate_asterism(s, BRIGHT, duration_s=1.0, terms=(), sensor="pixel", speckle_correlation_s=-1.0)

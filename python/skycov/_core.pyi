@@ -577,22 +577,7 @@ __all__ += ["HighOrderLoop", "fourier_field"]
 # --- the end-to-end Monte Carlo of the tip/tilt loop (crates/skycov-py/src/end_to_end.rs) ---
 @final
 class EndToEnd:
-    def __new__(
-        cls,
-        atmosphere: Atmosphere,
-        telescope: Telescope,
-        modes: list[int],
-        max_separation_rad: float,
-        sensor: SensorSpec,
-        reconstructor: Reconstructor,
-        loop_spec: LoopSpec,
-        controllers: tuple[Controller, Controller],
-        f_hz: _FloatArray,
-        disturbance: tuple[_Components, _Components],
-        open_loop: list[list[float]],
-        horizon: bool = True,
-        predict: bool = False,
-    ) -> EndToEnd: ...
+    def __new__(cls, prepared: PreparedSystem) -> EndToEnd: ...
     def simulate(
         self,
         stars: _StarArrays,
@@ -604,6 +589,10 @@ class EndToEnd:
         sub_steps: int = 4,
         pupil_px: int = 32,
         n_batches: int = 20,
+        psds: list[npt.NDArray[np.float64]] | None = None,
+        dk: float = 0.0,
+        wavelength_m: float = 0.0,
+        correlation_s: float = 0.0,
     ) -> dict[str, Any] | None: ...
 
 __all__ += ["EndToEnd"]

@@ -9,9 +9,12 @@ analytic budget of the same asterism.
 
 The loop runs on the budget's own design (frame rate, used stars, reconstructor, controller per
 axis); the tilt is measured on frozen-flow von Kármán layer screens, the noise drawn from the
-budget's noise model, the wind shake and vibrations added as time series (docs/validation.md,
-"End-to-end Monte Carlo of the tip/tilt loop"). Variances in mas² per axis; each term is a run
-with only that input on (same seed: the same screens and draws).
+budget's noise model (``sensor="gaussian"``) or the loop closed on simulated images of the
+physical-optics sensor (``sensor="pixel"``: short-exposure residual screens of the HO loop at each
+star, pixels, photon/background/read/excess noise, the calibrated CoG — skycov.noise_curves'
+sensor), the wind shake and vibrations added as time series (docs/validation.md, "End-to-end
+Monte Carlo of the tip/tilt loop"). Variances in mas² per axis; each term is a run with only that
+input on (same seed: the same screens and draws).
 """
 
 from __future__ import annotations
@@ -28,6 +31,11 @@ from .units import RAD_TO_ARCSEC
 
 #: inputs of the loop that can be switched on alone (turbulence, noise, wind shake, vibrations)
 TERMS = ("turbulence", "noise", "windshake", "vibration")
+#: the loop's low-order sensor: the budget's Gaussian noise, or simulated images
+SENSORS = ("gaussian", "pixel")
+#: the pixel sensor's residual PSDs are cropped to this side (skycov.noise_curves.residual_psd:
+#: the fitting residual beyond it falls outside the LO window; 4× faster screens than 512²)
+PIXEL_PSD_N = 256
 #: the budget's terms each simulated input is compared with
 BUDGET_OF = {"turbulence": ("tomography", "temporal"), "noise": ("noise",), "windshake": ("windshake",),
              "vibration": ("vibration",)}
@@ -102,23 +110,48 @@ class SimulationResult:
         return "\n".join(lines)
 
 
-def _core_inputs(system):
-    """The arguments of ``_core.EndToEnd``: those of the system's own ``_core.PreparedSystem``
-    (:attr:`skycov.system.PreparedSystem.core_args`), so that the simulation's design is the
-    budget's."""
-    prep = system.prepared()
-    return (*prep.core_args, prep.core_kwargs["horizon"], prep.core_kwargs["predict"])
-
-
-#: one core preparation per system object (seconds), released with the system
+#: one loop per system object (its preparation is the system's own), released with the system
 _PREPARED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def _end_to_end(system) -> _core.EndToEnd:
+    """The loop on the system's own ``_core.PreparedSystem`` (:meth:`skycov.System.prepared`:
+    the budget's design, telescope jitter and pick-off included), so that the simulated loop is
+    the budget's."""
     e = _PREPARED.get(system)
     if e is None:
-        e = _PREPARED[system] = _core.EndToEnd(*_core_inputs(system))
+        e = _PREPARED[system] = _core.EndToEnd(system.prepared().core)
     return e
+
+
+def _pixel_optics(system, x_arcsec, y_arcsec, correlation_s) -> dict:
+    """The pixel sensor's keywords of ``_core.EndToEnd.simulate``: the HO residual PSD at each
+    star's distance (the Fourier spot's PSDs, skycov.noise_curves.residual_psd, cropped to
+    :data:`PIXEL_PSD_N`), the sensing band's wavelength and the speckle's correlation time."""
+    from . import photometry
+    from .noise_curves import residual_psd
+
+    if system.spot.model != "fourier":
+        raise ValueError(f"invalid spot.model = {system.spot.model!r} for sensor = 'pixel': the pixel sensor images "
+                         "the HO loop's residual screens, which the budget's noise sees only with the Fourier spot "
+                         "(spot.model = 'fourier')")
+    w = system.lowfs
+    if w.n_subapertures != 1:
+        raise ValueError(f"invalid lowfs.n_subapertures = {w.n_subapertures} for sensor = 'pixel': the pixel sensor "
+                         "of the loop images the whole pupil (1×1)")
+    if len(w.sensed_bands) != 1:
+        raise ValueError(f"invalid lowfs.band = {w.band!r} for sensor = 'pixel': one band (the images are "
+                         "monochromatic; not the wide band IK)")
+    c = float(correlation_s)
+    if not (math.isfinite(c) and c >= 0.0):
+        raise ValueError(f"invalid speckle_correlation_s = {correlation_s!r}: finite and ≥ 0 s (0: white)")
+    crop = PIXEL_PSD_N if system.ho.psd_n > PIXEL_PSD_N else None
+    psds = []
+    for d in np.hypot(x_arcsec, y_arcsec):
+        p, dk = residual_psd(system, float(d), crop_n=crop)
+        psds.append(p)
+    return {"psds": psds, "dk": dk, "wavelength_m": photometry.band_wavelength_m(w.sensed_bands[0]),
+            "correlation_s": c}
 
 
 def _measured(d) -> Measured:
@@ -128,20 +161,29 @@ def _measured(d) -> Measured:
 
 def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.0, seed: int = 1,
                       terms=TERMS, burn_in_s: float = 0.2, sub_steps: int = 4, pupil_px: int = 32,
-                      n_batches: int = 20, total: bool = True, progress=None) -> SimulationResult:
+                      n_batches: int = 20, total: bool = True, progress=None, sensor: str = "gaussian",
+                      speckle_correlation_s: float = 0.0) -> SimulationResult:
     """Simulate the closed loop of one asterism (``stars`` and ``science`` as in
     :func:`skycov.evaluate_asterism`, arcsec) for ``duration_s`` after a ``burn_in_s`` burn-in:
     the total with every input on (unless ``total=False``), then each of ``terms`` alone (a
     subset of :data:`TERMS`).
+    ``sensor``: "gaussian" (the budget's noise model) or "pixel" (simulated images; needs the
+    Fourier spot and a 1×1 sensor in one band), its residual screen drawn afresh every frame
+    (white speckle) or, with ``speckle_correlation_s`` = τ > 0, evolved as an AR(1) of time
+    constant τ (core ``end_to_end::pixel_sensor``).
     ``progress(message)`` (e.g. ``print``) is told of every run. Raises ValueError when no star
     is usable (the budget has no loop to close)."""
     bad = [t for t in terms if t not in TERMS]
     if bad:
         raise ValueError(f"invalid terms = {bad[0]!r}: choose from {', '.join(TERMS)}")
+    if sensor not in SENSORS:
+        raise ValueError(f"invalid sensor = {sensor!r}: choose from {', '.join(SENSORS)}")
+    x, y, mags = stars_from(stars)
+    # the pixel sensor's inputs (and refusals) before the budget's preparation
+    optics = _pixel_optics(system, x, y, speckle_correlation_s) if sensor == "pixel" else {}
     budget = evaluate_asterism(system, stars, science)
     if not budget.valid:
         raise ValueError("invalid stars: no star is usable at any frame rate (the budget has no loop to close)")
-    x, y, mags = stars_from(stars)
     _check_duplicates(x, y, np.arange(x.size))
     arrays = kernel_stars(system, x, y, mags)
     sx, sy = _science(science)
@@ -156,7 +198,7 @@ def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.
             progress(f"run {i + 1}/{len(runs)}: {name} ({duration_s:g} s)")
         flags = tuple(t in on for t in TERMS)
         d = e2e.simulate(arrays, sci, float(duration_s), float(burn_in_s), seed, flags, sub_steps=sub_steps,
-                         pupil_px=pupil_px, n_batches=n_batches)
+                         pupil_px=pupil_px, n_batches=n_batches, **optics)
         if d is None:  # the budget found a loop above: the same preparation cannot differ
             raise ValueError("invalid stars: no star is usable at any frame rate")
         out[name] = d

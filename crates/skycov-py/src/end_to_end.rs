@@ -1,20 +1,23 @@
-//! The end-to-end Monte Carlo of the tip/tilt loop (core `end_to_end`): `_core.EndToEnd`
-//! prepares the system from the same typed inputs as `_core.PreparedSystem` (the budget's design
-//! comes from that preparation) and runs asterisms, the GIL released and Ctrl-C honoured.
+//! The end-to-end Monte Carlo of the tip/tilt loop (core `end_to_end`): `_core.EndToEnd` takes
+//! a `_core.PreparedSystem` (the budget's design and the spec it was prepared from) and runs
+//! asterisms on the budget's Gaussian noise or on simulated images, the GIL released and
+//! Ctrl-C honoured.
 
-use numpy::PyReadonlyArray1;
+use std::sync::Arc;
+
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use skycov_core as core;
 
 use core::budget::PrepareSpec;
-use core::end_to_end::{simulate_asterism, SimConfig, Terms};
+use core::end_to_end::{simulate_asterism, simulate_asterism_pixel, PixelOptics, SimConfig, Terms};
+use core::fourier::FrequencyGrid;
 
-use crate::atmosphere::{PyAtmosphere, PyTelescope};
-use crate::controller::PyController;
 use crate::convert::{interruptible, seed_u64};
 use crate::error::{invalid, Result};
-use crate::prepare::{PyLoopSpec, PyReconstructor, PySensorSpec};
+use crate::psf::psd_grid;
+use crate::system::PyPreparedSystem;
 
 /// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad).
 type StarArrays<'py> = (
@@ -67,60 +70,33 @@ fn size(name: &str, v: i64) -> Result<usize> {
     usize::try_from(v).map_err(|_| invalid(name, v, "must be ≥ 0"))
 }
 
-/// The prepared system with the spec it was prepared from (the same typed inputs as
-/// `_core.PreparedSystem`): the budget's design and the loop's disturbances in one object, so
-/// that several runs share one preparation.
+/// The loop's inputs from one `_core.PreparedSystem`: its prepared system (the budget's design)
+/// and the spec it was prepared from (the loop's disturbances), so that several runs share one
+/// preparation and the simulated loop is the budget's.
 #[pyclass(name = "EndToEnd", module = "skycov._core", frozen)]
 struct PyEndToEnd {
-    spec: PrepareSpec,
+    spec: Arc<PrepareSpec>,
     sys: core::budget::PreparedSystem,
 }
 
 #[pymethods]
 impl PyEndToEnd {
     #[new]
-    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false))]
-    #[allow(clippy::too_many_arguments)]
-    fn new(
-        py: Python<'_>,
-        atmosphere: &PyAtmosphere,
-        telescope: &PyTelescope,
-        modes: Vec<u32>,
-        max_separation_rad: f64,
-        sensor: &PySensorSpec,
-        reconstructor: &PyReconstructor,
-        loop_spec: &PyLoopSpec,
-        controllers: (PyRef<'_, PyController>, PyRef<'_, PyController>),
-        f_hz: PyReadonlyArray1<'_, f64>,
-        disturbance: [[PyReadonlyArray1<'_, f64>; 3]; 2],
-        open_loop: [[f64; 3]; 2],
-        horizon: bool,
-        predict: bool,
-    ) -> Result<Self> {
-        let spec = crate::system::prepare_spec(
-            atmosphere,
-            telescope,
-            modes,
-            max_separation_rad,
-            sensor,
-            reconstructor,
-            loop_spec,
-            controllers,
-            f_hz,
-            disturbance,
-            open_loop,
-            horizon,
-            predict,
-        )?;
-        let sys = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
-        Ok(PyEndToEnd { spec, sys })
+    fn new(prepared: &PyPreparedSystem) -> Self {
+        PyEndToEnd {
+            spec: Arc::clone(&prepared.spec),
+            sys: prepared.inner.clone(),
+        }
     }
 
     /// Run the loop of one asterism. `terms`: (turbulence, noise, windshake, vibration).
-    /// None when no star is usable, else a dict: mean_square, std_error, open_loop,
+    /// With `psds` (one residual PSD n×n nm²·m² per star, spacing `dk`, sensed at
+    /// `wavelength_m`) the loop is closed on simulated images (core `PixelTiltSensor`; its
+    /// speckle an AR(1) of `correlation_s` seconds, 0: white), else on the budget's Gaussian
+    /// noise. None when no star is usable, else a dict: mean_square, std_error, open_loop,
     /// reconstruction, estimate_noise (mas², [x, y]), common_gain, rate_hz, n_frames, used, nodes, and the
     /// budget's terms budget_<term> (mas², [x, y]).
-    #[pyo3(signature = (stars, science, duration_s, burn_in_s, seed, terms, sub_steps=4, pupil_px=32, n_batches=20))]
+    #[pyo3(signature = (stars, science, duration_s, burn_in_s, seed, terms, sub_steps=4, pupil_px=32, n_batches=20, psds=None, dk=0.0, wavelength_m=0.0, correlation_s=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn simulate<'py>(
         &self,
@@ -134,6 +110,10 @@ impl PyEndToEnd {
         sub_steps: i64,
         pupil_px: i64,
         n_batches: i64,
+        psds: Option<Vec<PyReadonlyArray2<'py, f64>>>,
+        dk: f64,
+        wavelength_m: f64,
+        correlation_s: f64,
     ) -> Result<Option<Bound<'py, PyDict>>> {
         let st = stars_from(&stars)?;
         let cfg = SimConfig {
@@ -150,8 +130,33 @@ impl PyEndToEnd {
             pupil_px: size("pupil_px", pupil_px)?,
             n_batches: size("n_batches", n_batches)?,
         };
-        let out = interruptible(py, |cancel| {
-            simulate_asterism(&self.spec, &self.sys, &st, science, &cfg, cancel)
+        // the pixel sensor's PSDs, all on one grid
+        let mut grids = Vec::new();
+        for (i, p) in psds.iter().flatten().enumerate() {
+            let (g, w) = psd_grid(p, dk)?;
+            if grids
+                .first()
+                .is_some_and(|(g0, _): &(FrequencyGrid, Vec<f64>)| g0.n != g.n)
+            {
+                return Err(invalid(
+                    format!("psds[{i}]"),
+                    format!("{} × {}", g.n, g.n),
+                    "every star's PSD on the same grid as psds[0]",
+                ));
+            }
+            grids.push((g, w));
+        }
+        let out = interruptible(py, |cancel| match grids.first() {
+            None => simulate_asterism(&self.spec, &self.sys, &st, science, &cfg, cancel),
+            Some((grid, _)) => {
+                let optics = PixelOptics {
+                    psds: grids.iter().map(|(_, w)| w.as_slice()).collect(),
+                    grid: *grid,
+                    wavelength_m,
+                    correlation_s,
+                };
+                simulate_asterism_pixel(&self.spec, &self.sys, &st, science, &cfg, &optics, cancel)
+            }
         })?;
         let Some(r) = out else { return Ok(None) };
         let d = PyDict::new(py);

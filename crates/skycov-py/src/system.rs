@@ -3,6 +3,8 @@
 //! best-asterism search per field, each as budget columns; getters for the tables the Python
 //! side reads.
 
+use std::sync::Arc;
+
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyReadonlyArray1};
 use pyo3::prelude::*;
@@ -21,8 +23,11 @@ use crate::tuning::PyControllerTable;
 
 /// The asterism kernel's prepared system (see skycov.System for the documented API).
 #[pyclass(name = "PreparedSystem", module = "skycov._core", frozen)]
-struct PyPreparedSystem {
-    inner: core::budget::PreparedSystem,
+pub(crate) struct PyPreparedSystem {
+    pub(crate) inner: core::budget::PreparedSystem,
+    /// The spec it was prepared from (the loop, atmosphere and disturbance PSDs): what
+    /// `_core.EndToEnd` runs the loop with, shared by the copies.
+    pub(crate) spec: Arc<PrepareSpec>,
     /// The pick-off arms' smallest separation (rad): the default of `search_fields`.
     min_separation_rad: f64,
 }
@@ -111,10 +116,10 @@ fn budget_dict<'py>(py: Python<'py>, b: &[core::budget::Budget]) -> Result<Bound
 
 type StarReport = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<bool>);
 
-/// The core's preparation spec from the binding's typed inputs: one place for
-/// `_core.PreparedSystem` and `_core.EndToEnd` (the simulation prepares the budget's own design).
+/// The core's preparation spec from the binding's typed inputs (kept by `_core.PreparedSystem`
+/// for `_core.EndToEnd`: the simulation runs the budget's own design).
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn prepare_spec(
+fn prepare_spec(
     atmosphere: &PyAtmosphere,
     telescope: &PyTelescope,
     modes: Vec<u32>,
@@ -201,6 +206,7 @@ impl PyPreparedSystem {
         let inner = interruptible(py, |cancel| core::budget::PreparedSystem::prepare(&spec, cancel))?;
         Ok(PyPreparedSystem {
             inner,
+            spec: Arc::new(spec),
             min_separation_rad: 0.0,
         })
     }
@@ -245,6 +251,7 @@ impl PyPreparedSystem {
         })?;
         Ok(PyPreparedSystem {
             inner,
+            spec: Arc::clone(&self.spec),
             min_separation_rad: self.min_separation_rad,
         })
     }
@@ -260,6 +267,7 @@ impl PyPreparedSystem {
         }
         Ok(PyPreparedSystem {
             inner: self.inner.clone(),
+            spec: Arc::clone(&self.spec),
             min_separation_rad,
         })
     }

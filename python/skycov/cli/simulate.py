@@ -6,17 +6,21 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import sys
 import time
 
 from .. import __version__
+from .._validate import bad
+from ..simulate import SENSORS
 from ..system.sections import CONTROLLERS
 from .common import bounded, load_system
 
 _EPILOG = """Examples:
   skycov simulate --stars "20,0,15"
   skycov simulate --stars "30,0,16;-20,40,17" --duration 20 --controller integrator --seed 3
-  skycov simulate --stars "0,0,12" --terms noise,turbulence --band H"""
+  skycov simulate --stars "0,0,12" --terms noise,turbulence --band H
+  skycov simulate --stars "0,0,12" --sensor pixel --terms noise   (the loop closed on simulated images)"""
 
 
 def add_parser(sub) -> argparse.ArgumentParser:
@@ -42,6 +46,12 @@ def add_parser(sub) -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=1, help="random seed (default 1)")
     s.add_argument("--terms", default="turbulence,noise,windshake,vibration", metavar="LIST",
                    help="inputs also simulated alone (comma-separated; '' for the total only)")
+    s.add_argument("--sensor", choices=SENSORS, default="gaussian",
+                   help="the loop's sensor: 'gaussian', the budget's noise model (default), or 'pixel', simulated "
+                   "images of the HO residual at each star (needs the Fourier spot and a 1x1 sensor)")
+    s.add_argument("--speckle-correlation", type=float, default=0.0, metavar="S",
+                   help="with --sensor pixel: the residual screen's correlation time, an AR(1) per frame "
+                   "(default 0: a fresh screen every frame, white speckle)")
     s.set_defaults(func=run)
     return s
 
@@ -67,6 +77,8 @@ def run(args) -> int:
     if args.controller is not None:
         system = system.with_(loop=dataclasses.replace(system.loop, controller=args.controller))
     bounded("--duration", args.duration, 0.0, 3600.0, "s")
+    if not (math.isfinite(args.speckle_correlation) and 0.0 <= args.speckle_correlation <= 3600.0):
+        raise bad("--speckle-correlation", args.speckle_correlation, "must be ≥ 0 and ≤ 3600 s (0: white)")
     band = args.band or system.lowfs.sensed_bands[0]
     stars = _stars(args.stars, band)
     try:
@@ -77,7 +89,7 @@ def run(args) -> int:
         raise ValueError(f"invalid --science = {args.science!r}: x,y in arcsec") from None
     terms = [t.strip() for t in args.terms.split(",") if t.strip()]
     print(f"skycov {__version__} — end-to-end tip/tilt loop, {system.loop.controller}, {len(stars)} star(s), "
-          f"seed {args.seed}")
+          f"{args.sensor} sensor, seed {args.seed}")
     t0 = time.perf_counter()
 
     def progress(msg):
@@ -85,7 +97,7 @@ def run(args) -> int:
 
     progress("preparing the system and the budget")
     r = simulate_asterism(system, stars, science=sci, duration_s=args.duration, seed=args.seed, terms=terms,
-                          progress=progress)
+                          progress=progress, sensor=args.sensor, speckle_correlation_s=args.speckle_correlation)
     progress("done")
     print(r)
     return 0

@@ -1,8 +1,8 @@
 //! The low-order sensor of the end-to-end loop: a [`TiltSensor`] takes a star's true residual
 //! tip/tilt over the frame and returns its measurement. [`GaussianSensor`] adds the budget's own
 //! noise model (the analytic slope noise of [`crate::noise`] at the chosen rate, through the
-//! sensor's least-squares tip/tilt, [`crate::budget::Sensor`]); a pixel-level sensor (issue 12
-//! item 1) implements the same trait.
+//! sensor's least-squares tip/tilt, [`crate::budget::Sensor`]); the pixel-level sensor
+//! ([`super::pixel_sensor::PixelTiltSensor`], issue 12 item 1) implements the same trait.
 
 use crate::budget::{LoopDesign, PreparedSystem};
 use crate::error::{Error, Result};

@@ -1,0 +1,209 @@
+//! The pixel-level sensor of the end-to-end loop (issue 12 items 1 and 3): the loop is closed on
+//! simulated images. One [`PixelSensor`] per used star, built from the HO loop's residual PSD
+//! at the star's position (the Fourier spot's PSDs) and the prepared system's own detector
+//! (pixel scale, CoG window or quad cell, read noise, excess noise F → the variance multiplier
+//! F², sky + dark background per pixel at the design's rate), so that it is the sensor the
+//! budget's analytic noise describes. Photons per sub-aperture per frame: the star's flux /
+//! rate / n_valid (the budget's convention).
+//!
+//! The residual screen under the star (global Z-tilt removed: the NGS loop's own tilt comes from
+//! the loop, not from the HO PSD) is, by default, drawn afresh every frame: its speckle — the
+//! centroid's error at infinite flux — is then white, which it is not: the HO residual evolves
+//! with the wind. With `correlation_s` = τ > 0 the screen follows a first-order autoregression
+//! s_k = ρ s_{k−1} + √(1 − ρ²) w_k, ρ = exp(−1/(rate·τ)), w_k a fresh screen: the screens keep
+//! the PSD exactly and decorrelate with one time constant τ at every spatial scale (stated
+//! assumption: frozen flow decorrelates a scale k in ~1/(2π k v), so one τ is a compromise).
+//!
+//! Only a 1×1 sensor: [`PixelSensor`] images one sub-aperture, the whole pupil for N = 1; an
+//! N×N sensor's tip/tilt needs every lenslet's image.
+
+use super::loop_sim::{simulate_with_sensor, SimConfig, SimResult};
+use super::sensor::{GaussianSensor, TiltSensor};
+use crate::budget::{LoopDesign, PrepareSpec, PreparedSystem, Star};
+use crate::cancel::Cancel;
+use crate::error::{Error, Result};
+use crate::fourier::FrequencyGrid;
+use crate::math::rng::{mix64, SplitMix64};
+use crate::noise::Centroider;
+use crate::physical_wfs::{Centroid, DetectorNoise, PixelSensor, SensorSpec};
+
+/// The optics the pixel sensor needs beyond the prepared system: the residual wavefront PSD
+/// (nm²·m² on `grid`) at every star of the asterism, the sensing wavelength and the speckle's
+/// correlation time (0: white).
+#[derive(Clone, Debug)]
+pub struct PixelOptics<'a> {
+    pub psds: Vec<&'a [f64]>,
+    pub grid: FrequencyGrid,
+    pub wavelength_m: f64,
+    pub correlation_s: f64,
+}
+
+/// One used star's sensor and its state.
+#[derive(Clone, Debug)]
+struct StarSensor {
+    sensor: PixelSensor,
+    photons: f64,
+    /// The AR(1) screen of the previous frame (with `correlation_s` > 0).
+    screen: Option<Vec<f64>>,
+    /// The second screen of the last synthesis (two screens per FFT).
+    spare: Option<Vec<f64>>,
+}
+
+/// [`TiltSensor`] on simulated images, one [`PixelSensor`] per used star.
+#[derive(Clone, Debug)]
+pub struct PixelTiltSensor {
+    /// Per asterism star (None: not used by the design).
+    stars: Vec<Option<StarSensor>>,
+    /// AR(1) coefficient of the screens (0: independent screens).
+    rho: f64,
+    pixels: Vec<f64>,
+}
+
+impl PixelTiltSensor {
+    /// The sensors of the design's used stars; `seed` keys their gain calibrations.
+    pub fn new(
+        spec: &PrepareSpec,
+        sys: &PreparedSystem,
+        design: &LoopDesign,
+        stars: &[Star],
+        optics: &PixelOptics<'_>,
+        seed: u64,
+    ) -> Result<Self> {
+        if sys.sensor.n_valid != 1 {
+            return Err(Error::invalid(
+                "lowfs.n_subapertures",
+                format!("{} valid sub-apertures", sys.sensor.n_valid),
+                "the pixel sensor of the end-to-end loop images the whole pupil: a 1×1 sensor",
+            ));
+        }
+        if optics.psds.len() != stars.len() {
+            return Err(Error::invalid(
+                "psds",
+                format!("{} PSDs", optics.psds.len()),
+                format!("one residual PSD per star ({})", stars.len()),
+            ));
+        }
+        let lam = optics.wavelength_m;
+        if !(lam.is_finite() && lam > 0.0) {
+            return Err(Error::invalid("wavelength_m", lam, "finite and > 0 (m)"));
+        }
+        let tau = optics.correlation_s;
+        if !(tau.is_finite() && tau >= 0.0) {
+            return Err(Error::invalid(
+                "correlation_s",
+                tau,
+                "finite and ≥ 0 (s; 0: a fresh residual screen every frame)",
+            ));
+        }
+        let rate = design.rate_hz;
+        let det = &sys.sensor.detector;
+        let (centroid, window_px) = match det.centroider {
+            Centroider::Cog { window_px } => (Centroid::Cog, window_px as usize),
+            Centroider::QuadCell => (Centroid::QuadCell, 2),
+        };
+        let sensor_spec = SensorSpec {
+            telescope: spec.telescope,
+            n_sub: 1,
+            wavelength_m: lam,
+            pixel_scale_rad: det.pixel_scale,
+            window_px,
+            centroid,
+            detector: DetectorNoise {
+                background_e: sys.sensor.background_e_per_s / rate,
+                read_noise_e: det.read_noise_e,
+                // the budget's F is the rms multiplier; the detector takes F² (physical_wfs/detector.rs)
+                excess_var: det.excess_noise * det.excess_noise,
+                threshold: 0.0,
+            },
+            remove_tilt: true,
+            oversample: 0,
+        };
+        let mut out = vec![None; stars.len()];
+        for &i in &design.used {
+            let sensor = PixelSensor::new(
+                sensor_spec,
+                optics.psds[i],
+                optics.grid,
+                mix64(seed ^ mix64(0x7069_7865_6c00 + i as u64)),
+            )?;
+            out[i] = Some(StarSensor {
+                sensor,
+                photons: stars[i].flux_e_per_s / rate / sys.sensor.n_valid as f64,
+                screen: None,
+                spare: None,
+            });
+        }
+        Ok(PixelTiltSensor {
+            stars: out,
+            rho: if tau > 0.0 {
+                (-1.0 / (rate * tau)).exp()
+            } else {
+                0.0
+            },
+            pixels: Vec::new(),
+        })
+    }
+}
+
+impl TiltSensor for PixelTiltSensor {
+    fn measure(&mut self, star: usize, t: [f64; 2], rng: &mut SplitMix64) -> [f64; 2] {
+        let s = self.stars[star]
+            .as_mut()
+            .expect("the loop measures only the design's used stars");
+        if self.rho == 0.0 {
+            return s.sensor.measure(t, s.photons, rng);
+        }
+        let fresh = match s.spare.take() {
+            Some(w) => w,
+            None => {
+                let (a, b) = s.sensor.sim.screens.draw_pair(rng);
+                s.spare = Some(b);
+                a
+            }
+        };
+        // AR(1) on the screen: stationary from the first (fresh) frame on
+        let screen = match s.screen.take() {
+            None => fresh,
+            Some(mut prev) => {
+                let c = (1.0 - self.rho * self.rho).sqrt();
+                prev.iter_mut()
+                    .zip(&fresh)
+                    .for_each(|(p, w)| *p = self.rho * *p + c * w);
+                prev
+            }
+        };
+        let sim = &s.sensor.sim;
+        let img = sim.image(&screen, t);
+        sim.spec
+            .detector
+            .detect(&img, s.photons.max(0.0), rng, &mut self.pixels);
+        s.screen = Some(screen);
+        sim.slope(&self.pixels)
+    }
+}
+
+/// [`super::simulate_asterism`] with the loop closed on simulated images
+/// ([`PixelTiltSensor`]); with the noise term off the measurement is the true tilt, as there.
+pub fn simulate_asterism_pixel(
+    spec: &PrepareSpec,
+    sys: &PreparedSystem,
+    stars: &[Star],
+    science: (f64, f64),
+    cfg: &SimConfig,
+    optics: &PixelOptics<'_>,
+    cancel: Cancel<'_>,
+) -> Result<Option<SimResult>> {
+    let Some(design) = sys.loop_design(stars, science)? else {
+        return Ok(None);
+    };
+    // built (and checked) either way: the noise-off run refuses what the noise-on one would
+    let mut pixel = PixelTiltSensor::new(spec, sys, &design, stars, optics, cfg.seed)?;
+    let mut silent;
+    let sensor: &mut dyn TiltSensor = if cfg.terms.noise {
+        &mut pixel
+    } else {
+        silent = GaussianSensor::new(&vec![[0.0; 4]; stars.len()])?;
+        &mut silent
+    };
+    simulate_with_sensor(spec, sys, &design, stars, science, cfg, sensor, cancel).map(Some)
+}
