@@ -5,6 +5,10 @@ MC ± 2σ vs budget per axis and the relative difference (docs/validation.md, "E
 Carlo of the tip/tilt loop").
 
     python bench/validate_end_to_end.py [--duration 20] [--seed 1] [--controllers integrator,lqg_ar2] [--cases bright]
+        [--sensor pixel [--speckle-correlation S]]
+
+``--sensor pixel`` closes the loop on simulated images (skycov.simulate, sensor="pixel"): the rows
+then show the budget's analytic noise against the physical-optics sensor's.
 """
 
 from __future__ import annotations
@@ -26,6 +30,18 @@ CASES = {
 }
 
 
+def add_sensor_options(p: argparse.ArgumentParser) -> None:
+    """The loop's sensor: the budget's Gaussian noise (default) or simulated images."""
+    p.add_argument("--sensor", default="gaussian", choices=("gaussian", "pixel"))
+    p.add_argument("--speckle-correlation", type=float, default=0.0, metavar="S",
+                   help="with --sensor pixel: the residual screen's AR(1) correlation time (0: white)")
+
+
+def sensor_kwargs(args) -> dict:
+    """The keywords of simulate_asterism for the sensor options."""
+    return {"sensor": args.sensor, "speckle_correlation_s": args.speckle_correlation}
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--duration", type=float, default=20.0)
@@ -33,6 +49,7 @@ def main() -> None:
     p.add_argument("--controllers", default="integrator,lqg_ar2,integrator/none")
     p.add_argument("--terms", default="turbulence,noise,windshake")
     p.add_argument("--cases", default="", help="only the cases whose name contains this text")
+    add_sensor_options(p)
     args = p.parse_args()
     base = skycov.System.harmoni_ltao()
     terms = tuple(t for t in args.terms.split(",") if t)
@@ -46,7 +63,7 @@ def main() -> None:
                 continue
             t0 = time.perf_counter()
             st = [(x, y, {"H": m}) for x, y, m in stars]
-            r = simulate_asterism(s, st, duration_s=args.duration, seed=args.seed, terms=terms)
+            r = simulate_asterism(s, st, duration_s=args.duration, seed=args.seed, terms=terms, **sensor_kwargs(args))
             dt = time.perf_counter() - t0
             for ax in ("x", "y"):
                 ms = getattr(r.total, ax)

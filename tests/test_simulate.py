@@ -106,44 +106,94 @@ def test_bad_inputs_are_refused_by_name(discrete):
 # --- the loop closed on simulated images (sensor="pixel", core end_to_end::pixel_sensor) ---
 
 
-def test_pixel_noise_only_run_is_the_noise_curve_times_the_integrator_closed_form(discrete):
-    # Independent truth: the physical-optics slope-error variance σ²_po of skycov.noise_curves
-    # (core physical_wfs::noise_curve: its own screens, seed and frames, tilt 0) at the flux
-    # the loop's sensor receives (the star's e⁻/s over the pupil / the chosen rate, 1×1), the
-    # background at that rate and the same cropped PSD; through the one-star reconstructor
-    # (R = the common-mode gain G) the tilt estimate's noise is G_aa² σ²_a + G_ab² σ²_b, and the
-    # discrete integrator of gain g with a 2-frame delay passes white noise to the residual by
-    # g(1+g)/((1−g)(2+g)) (Parseval, as above). Noise only: the sensor's screens are drawn afresh
-    # every frame (white speckle). Tolerance 2 SE, the MC's batch-means SE and the curve's
-    # variance SE in quadrature (4 s at 800 Hz and 3000 curve frames: ≈ 3 % each).
+@pytest.fixture(scope="module")
+def pixel_curve(discrete):
+    """The physical-optics noise curve at the flux the loop's sensor receives from the bright star
+    on axis at 800 Hz (the star's e⁻/s over the pupil / rate, 1×1), the background at that rate
+    and the loop's cropped PSD: skycov.noise_curves (core physical_wfs::noise_curve: its own
+    screens, seed and frames, tilt 0). Variances in mas²."""
     from skycov import noise_curves
     from skycov.simulate import PIXEL_PSD_N
 
-    r = simulate_asterism(discrete, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel")
-    g = r.budget.controller["x"].gain
-    npc = g * (1 + g) / ((1 - g) * (2 + g))
-    rate = r.frame_rate_hz
+    rate = 800.0
     flux = float(discrete.star_flux({"H": np.array([12.0])})[0])
     psd, dk = noise_curves.residual_psd(discrete, 0.0, crop_n=PIXEL_PSD_N)
     c = noise_curves.simulate_size(discrete, psd, dk, photons=[flux / rate], frames=3000, seed=11, frame_rate_hz=rate)
+    k = RAD_TO_MAS**2  # the curve is in rad², the runs in mas²
+    return {"var": (c["var_x"][0] * k, c["var_y"][0] * k), "var_se": (c["var_se_x"][0] * k, c["var_se_y"][0] * k),
+            "floor": (c["floor_var"][0] * k, c["floor_var"][1] * k)}
+
+
+def _integrator_response(g: float, n: int = 400) -> np.ndarray:
+    """Impulse response noise → correction of the discrete integrator with a 2-frame delay:
+    c_k = c_{k−1} + g (n_{k−2} − c_{k−2})."""
+    t = np.zeros(n)
+    for k in range(2, n):
+        t[k] = t[k - 1] - g * t[k - 2] + (g if k == 2 else 0.0)
+    return t
+
+
+def test_pixel_noise_only_run_is_the_noise_curve_times_the_integrator_closed_form(discrete, pixel_curve):
+    # Independent truth: the physical-optics slope-error variance σ²_po of the noise curve
+    # (fixture pixel_curve); through the one-star reconstructor (R = the common-mode gain G) the
+    # tilt estimate's noise is G_aa² σ²_a + G_ab² σ²_b, and the discrete integrator of gain g with
+    # a 2-frame delay passes white noise to the residual by g(1+g)/((1−g)(2+g)) (Parseval, as
+    # above). Noise only: the sensor's screens are drawn afresh every frame (white speckle).
+    # Tolerance 2 SE, the MC's batch-means SE and the curve's variance SE in quadrature (4 s at
+    # 800 Hz and 3000 curve frames: ≈ 3 % each).
+    r = simulate_asterism(discrete, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel")
+    g = r.budget.controller["x"].gain
+    npc = g * (1 + g) / ((1 - g) * (2 + g))
+    assert np.sum(_integrator_response(g) ** 2) == pytest.approx(npc, rel=1e-9)  # the recurrence is the loop
     (gxx, gxy), (gyx, gyy) = r.common_gain
-    k = RAD_TO_MAS**2  # the curve is in rad², the run in mas²
-    var = (c["var_x"][0] * k, c["var_y"][0] * k)
-    var_se = (c["var_se_x"][0] * k, c["var_se_y"][0] * k)
+    var, var_se = pixel_curve["var"], pixel_curve["var_se"]
     m = r.terms["noise"]
     for ms, se, ga, gb, a, b in ((m.x, m.se_x, gxx, gxy, 0, 1), (m.y, m.se_y, gyy, gyx, 1, 0)):
         expect = npc * (ga**2 * var[a] + gb**2 * var[b])
         tol = 2 * np.hypot(se, npc * np.hypot(ga**2 * var_se[a], gb**2 * var_se[b]))
         assert abs(ms - expect) < tol, (ms, se, expect, tol)
-    # measured (seed 5): MC 0.01897 ± 0.00073 / 0.01663 ± 0.00047 mas² (x / y) against the curve ×
-    # NPC 0.01855 ± 0.00046 / 0.01733 ± 0.00044 (+0.5 / −1.1 SE), G = 1.0000; the budget's
+    # measured (seed 5): MC 0.01892 ± 0.00072 / 0.01661 ± 0.00047 mas² (x / y) against the curve ×
+    # NPC 0.01855 ± 0.00046 / 0.01733 ± 0.00044 (+0.4 / −1.1 SE), G = 1.0000; the budget's
     # analytic noise term is 0.00337 mas²: the physical-optics noise of the 1×1 on axis is 5.1–5.5×
     # the budget's at this flux (docs/validation.md, "The loop closed on simulated images").
     # Pinned: 800 Hz, g = 0.5 (NPC 0.6).
-    assert rate == 800.0 and g == pytest.approx(0.5, abs=1e-4)
+    assert r.frame_rate_hz == 800.0 and g == pytest.approx(0.5, abs=1e-4)
     print(f"pixel noise-only: MC x {m.x:.4g} ± {m.se_x:.2g}, y {m.y:.4g} ± {m.se_y:.2g}; curve × NPC "
           f"{npc * var[0]:.4g} ± {npc * var_se[0]:.2g}, {npc * var[1]:.4g} ± {npc * var_se[1]:.2g}; G {gxx:.4f} "
           f"{gyy:.4f}; budget {r.budget_x['noise']:.4g} {r.budget_y['noise']:.4g}")
+
+
+def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(discrete, pixel_curve):
+    # Independent bracket for the AR(1) screens (speckle_correlation_s = τ, ρ = e^{−1/(rate τ)}):
+    # the error splits into the noise-free image's speckle (the curve's floor σ²_s, correlated)
+    # and the photon/detector part σ²_po − σ²_s (white, fresh every frame). Through the loop's
+    # impulse response t (the recurrence above) white noise gives Σ t² = NPC; a linear functional
+    # of AR(1) screens has correlation ρ^|i−j| and gives F(ρ) = Σ t_i t_j ρ^|i−j|; the centroid is
+    # not linear in the phase (0.7 rad rms at H), whose higher-order terms decorrelate faster, so
+    # the speckle passes between NPC and F(ρ): the run must lie in
+    # [NPC σ²_po, NPC (σ²_po − σ²_s) + F(ρ) σ²_s] ± 2 SE (τ = 50 ms at 800 Hz: ρ = 0.9753,
+    # F = 1.019 against NPC 0.6), and its mean over the axes above the white case's by > 2 SE.
+    # Measured (seed 5): x 0.0302 ± 0.0039 in [0.0186, 0.0279], y 0.0214 ± 0.0020 in
+    # [0.0173, 0.0261] mas²; the axes' mean 3.6 SE above white.
+    tau = 0.05
+    r = simulate_asterism(discrete, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel",
+                          speckle_correlation_s=tau)
+    g = r.budget.controller["x"].gain
+    t = _integrator_response(g)
+    rho = np.exp(-1.0 / (r.frame_rate_hz * tau))
+    lag = np.abs(np.subtract.outer(np.arange(t.size), np.arange(t.size)))
+    f_rho = float(t @ (rho**lag) @ t)
+    npc = float(np.sum(t**2))
+    m = r.terms["noise"]
+    white = []
+    for ms, se, a in ((m.x, m.se_x, 0), (m.y, m.se_y, 1)):
+        v, s2 = pixel_curve["var"][a], pixel_curve["floor"][a]
+        lo, hi = npc * v, npc * (v - s2) + f_rho * s2
+        print(f"AR(1) speckle axis {a}: MC {ms:.4g} ± {se:.2g}, white {lo:.4g}, linear AR(1) {hi:.4g} (F {f_rho:.3f})")
+        assert lo - 2 * se < ms < hi + 2 * se, (ms, se, lo, hi)
+        white.append(lo)
+    # the correlation is seen: the axes' mean above the white case's
+    assert 0.5 * (m.x + m.y - sum(white)) > 2 * 0.5 * np.hypot(m.se_x, m.se_y)
 
 
 def test_pixel_sensor_refusals_name_the_field():

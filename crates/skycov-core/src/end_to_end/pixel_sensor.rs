@@ -14,6 +14,12 @@
 //! the PSD exactly and decorrelate with one time constant τ at every spatial scale (stated
 //! assumption: frozen flow decorrelates a scale k in ~1/(2π k v), so one τ is a compromise).
 //!
+//! Acquisition: the loop starts from no correction, with the whole open-loop tilt (wind shake
+//! ~170 mas rms) on a 30 mas window — far outside the CoG's range, so the clamped centroid would
+//! never lock (an LQG diverges). The first `acquisition_frames` measurements of each star (the
+//! run's burn-in) are the true tilt: the loop is closed before the run starts, as on the sky
+//! (acquired on a larger window); the images and their noise begin with the accumulation.
+//!
 //! Only a 1×1 sensor: [`PixelSensor`] images one sub-aperture, the whole pupil for N = 1; an
 //! N×N sensor's tip/tilt needs every lenslet's image.
 
@@ -56,11 +62,16 @@ pub struct PixelTiltSensor {
     stars: Vec<Option<StarSensor>>,
     /// AR(1) coefficient of the screens (0: independent screens).
     rho: f64,
+    /// Measurements per star that return the true tilt (the acquisition), and those made.
+    acquisition_frames: usize,
+    made: Vec<usize>,
     pixels: Vec<f64>,
 }
 
 impl PixelTiltSensor {
-    /// The sensors of the design's used stars; `seed` keys their gain calibrations.
+    /// The sensors of the design's used stars; `seed` keys their gain calibrations; the first
+    /// `acquisition_frames` measurements of each star are its true tilt (the module's
+    /// "Acquisition").
     pub fn new(
         spec: &PrepareSpec,
         sys: &PreparedSystem,
@@ -68,6 +79,7 @@ impl PixelTiltSensor {
         stars: &[Star],
         optics: &PixelOptics<'_>,
         seed: u64,
+        acquisition_frames: usize,
     ) -> Result<Self> {
         if sys.sensor.n_valid != 1 {
             return Err(Error::invalid(
@@ -140,6 +152,8 @@ impl PixelTiltSensor {
             } else {
                 0.0
             },
+            acquisition_frames,
+            made: vec![0; stars.len()],
             pixels: Vec::new(),
         })
     }
@@ -150,6 +164,10 @@ impl TiltSensor for PixelTiltSensor {
         let s = self.stars[star]
             .as_mut()
             .expect("the loop measures only the design's used stars");
+        self.made[star] += 1;
+        if self.made[star] <= self.acquisition_frames {
+            return t;
+        }
         if self.rho == 0.0 {
             return s.sensor.measure(t, s.photons, rng);
         }
@@ -196,8 +214,15 @@ pub fn simulate_asterism_pixel(
     let Some(design) = sys.loop_design(stars, science)? else {
         return Ok(None);
     };
-    // built (and checked) either way: the noise-off run refuses what the noise-on one would
-    let mut pixel = PixelTiltSensor::new(spec, sys, &design, stars, optics, cfg.seed)?;
+    // built (and checked) either way: the noise-off run refuses what the noise-on one would;
+    // acquired during the burn-in (the frames check_config counts)
+    let burn = (cfg.burn_in_s * design.rate_hz).round();
+    let burn = if burn.is_finite() && burn >= 0.0 {
+        burn as usize
+    } else {
+        0
+    };
+    let mut pixel = PixelTiltSensor::new(spec, sys, &design, stars, optics, cfg.seed, burn)?;
     let mut silent;
     let sensor: &mut dyn TiltSensor = if cfg.terms.noise {
         &mut pixel
