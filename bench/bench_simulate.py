@@ -29,7 +29,8 @@ def main() -> None:
     args = p.parse_args()
     s = skycov.System.harmoni_ltao()
     s = s.with_(loop=dataclasses.replace(s.loop, controller=args.controller),
-                lowfs=dataclasses.replace(s.lowfs, frame_rates_hz=(500.0,)))
+                lowfs=dataclasses.replace(s.lowfs, frame_rates_hz=(500.0,)),
+                pickoff=dataclasses.replace(s.pickoff, max_ngs=3))  # the three stars (preset: 2 arms)
     t0 = time.perf_counter()
     r = simulate_asterism(s, STARS, duration_s=1.0, terms=(), seed=1, sensor=args.sensor)
     prep = time.perf_counter() - t0
