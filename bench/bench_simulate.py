@@ -34,14 +34,15 @@ def main() -> None:
     t0 = time.perf_counter()
     r = simulate_asterism(s, STARS, duration_s=1.0, terms=(), seed=1, sensor=args.sensor)
     prep = time.perf_counter() - t0
-    times = []
+    times, cpu = [], []
     for k in range(args.repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         r = simulate_asterism(s, STARS, duration_s=args.duration, terms=(), seed=10 + k, sensor=args.sensor)
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)  # all threads: the run's cost on a shared machine
     print(f"preparation + 1 s run: {prep:.1f} s; {args.duration:g} s at {r.frame_rate_hz:g} Hz, "
           f"{len(r.used)} stars, {args.controller}, {args.sensor} sensor: median {statistics.median(times):.2f} s "
-          f"(runs {', '.join(f'{t:.2f}' for t in times)})")
+          f"(runs {', '.join(f'{t:.2f}' for t in times)}; CPU {', '.join(f'{t:.1f}' for t in cpu)} s)")
 
 
 if __name__ == "__main__":
