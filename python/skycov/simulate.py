@@ -170,7 +170,9 @@ def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.
     ``sensor``: "gaussian" (the budget's noise model) or "pixel" (simulated images; needs the
     Fourier spot and a 1×1 sensor in one band), its residual screen drawn afresh every frame
     (white speckle) or, with ``speckle_correlation_s`` = τ > 0, evolved as an AR(1) of time
-    constant τ (core ``end_to_end::pixel_sensor``).
+    constant τ (core ``end_to_end::pixel_sensor``); it is acquired during the burn-in (its
+    measurement is the true tilt there: from no correction the open-loop tilt lies outside the
+    CoG window, so keep ``burn_in_s`` > 0 with it).
     ``progress(message)`` (e.g. ``print``) is told of every run. Raises ValueError when no star
     is usable (the budget has no loop to close)."""
     bad = [t for t in terms if t not in TERMS]
