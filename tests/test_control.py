@@ -159,10 +159,12 @@ def test_lqg_beats_the_best_integrator_on_an_ar2_disturbance():
                                                  (control.EltM4M5(), 0.05, 1.65)])
 def test_time_domain_reproduces_frequency_domain(mirrors, tol, delay):
     """Long stationary runs (2¹⁷ frames): residual variance of an AR2 disturbance matches
-    ∫|RTF|²PSD and the noise-only run matches NPC·σ². Discrete loop: 3 % (statistical error of
-    the variance estimate ~1 %). Hybrid loop: 5 %, which also covers the 3 % by which the seed's
-    continuous NTF formula differs from the sampled loop's noise gain (docs/controllers.md).
-    A fractional delay (1.65 frames) exercises the command switching inside a frame."""
+    ∫|RTF|²PSD and the noise-only run, the continuous correction sampled at 8 instants per
+    frame, matches NPC·σ² (the continuous residual's noise propagation). Discrete loop: 3 %
+    (statistical error of the variance estimate ~1 %). Hybrid loop: 5 % for the disturbance,
+    3 % for the noise (statistics; the 8-point midpoint rule's bias is < 0.1 %, checked below
+    with `noise_variance_at`). A fractional delay (1.65 frames) exercises the command
+    switching inside a frame."""
     rng = np.random.default_rng(11)
     n = 2**17
     loop = control.Loop(control.Integrator(0.4), FS, delay, mirrors=mirrors)
@@ -170,8 +172,11 @@ def test_time_domain_reproduces_frequency_domain(mirrors, tol, delay):
     f, s = ar2_psd(1.9, -0.905, 1.0)
     r, u = loop.simulate(x)
     assert np.var(r[2000:]) == pytest.approx(loop.residual_variance(f, s), rel=tol)
-    r, _ = loop.simulate(np.zeros(n), rng.standard_normal(n))
-    assert np.var(r[2000:]) == pytest.approx(loop.noise_propagation(), rel=tol)
+    r, u8 = loop.simulate(np.zeros(n), rng.standard_normal(n), instants=8)
+    assert len(r) == 8 * n and len(u8) == n
+    assert np.mean(r[16000:] ** 2) == pytest.approx(loop.noise_propagation(), rel=0.03)
+    midpoints = loop.noise_variance_at((np.arange(8) + 0.5) / 8).mean()
+    assert midpoints == pytest.approx(loop.noise_propagation(), rel=1e-3)
     assert len(u) == n
 
 
@@ -289,7 +294,8 @@ def test_double_stage_without_offload_is_an_integrator_on_m4():
 
 def test_double_stage_time_domain_and_frequency_domain_agree():
     """Double stage on the ELT mirrors: AR2 disturbance residual (2¹⁷ frames) within 10 % of
-    ∫|RTF|²PSD and noise within 5 % of the seed-formula NPC. The looser residual bound is
+    ∫|RTF|²PSD and noise (continuous correction at 8 instants per frame) within 3 % of the NPC
+    (statistics ~1 %). The looser residual bound is
     physics, not statistics: the off-load samples M4's position once per frame, which aliases
     M4's ringing (resonance at 500 Hz = the frame rate); the exact sampled loop's rejection near
     its 8 Hz resonance is 5 % above the continuous formula's (docs/controllers.md)."""
@@ -299,8 +305,8 @@ def test_double_stage_time_domain_and_frequency_domain_agree():
     x = ar2_series(1.9, -0.905, 1.0, n, rng)
     f, s = ar2_psd(1.9, -0.905, 1.0)
     assert np.var(loop.simulate(x)[0][2000:]) == pytest.approx(loop.residual_variance(f, s), rel=0.10)
-    r, _ = loop.simulate(np.zeros(n), rng.standard_normal(n))
-    assert np.var(r[2000:]) == pytest.approx(loop.noise_propagation(), rel=0.05)
+    r, _ = loop.simulate(np.zeros(n), rng.standard_normal(n), instants=8)
+    assert np.mean(r[16000:] ** 2) == pytest.approx(loop.noise_propagation(), rel=0.03)
 
 
 def test_double_stage_needs_mirrors_and_eso_like_margins():
@@ -442,8 +448,8 @@ def test_cascaded_open_loop_equals_the_seed_formulas(variant):
 def test_cascaded_time_domain_matches_frequency_domain(cascade):
     """The exact sampled MIMO loop (one controller realisation driving three or two held
     commands, M4's position sampled for the off-load) against the frequency formulas: AR2
-    residual (2¹⁷ frames) within 5 % of ∫|RTF|²PSD, noise within 5 % of the NPC (as for the other
-    hybrid loops: statistics ~1 % plus the seed NTF's 3 % offset, docs/controllers.md)."""
+    residual (2¹⁷ frames) within 5 % of ∫|RTF|²PSD, noise (continuous correction at 8 instants
+    per frame) within 3 % of the NPC (statistics ~1 %)."""
     rng = np.random.default_rng(5)
     n = 2**17
     loop = control.Loop(cascade, FS, 2, mirrors=control.EltM4M5())
@@ -451,8 +457,8 @@ def test_cascaded_time_domain_matches_frequency_domain(cascade):
     x = ar2_series(1.9, -0.905, 1.0, n, rng)
     f, s = ar2_psd(1.9, -0.905, 1.0)
     assert np.var(loop.simulate(x)[0][2000:]) == pytest.approx(loop.residual_variance(f, s), rel=0.05)
-    r, _ = loop.simulate(np.zeros(n), rng.standard_normal(n))
-    assert np.var(r[2000:]) == pytest.approx(loop.noise_propagation(), rel=0.05)
+    r, _ = loop.simulate(np.zeros(n), rng.standard_normal(n), instants=8)
+    assert np.mean(r[16000:] ** 2) == pytest.approx(loop.noise_propagation(), rel=0.03)
 
 
 def test_cascaded_limits_reduce_to_single_path_loops():
@@ -521,3 +527,61 @@ def test_cascaded_bad_input():
         control.Loop(control.CascadedHandover(2, control.Integrator(0.3)), FS, 2)
     with pytest.raises(ValueError, match="delay_frames"):
         control.Loop(control.CascadedHandover(3, control.Integrator(0.3)), FS, 2.5, mirrors=mir)
+
+
+def _brute_force_continuous_npc(g, fs, d, n_fine=64, frames=800):
+    """Noise propagation of the continuous residual by brute force: the response of the hybrid
+    loop (integrator u_k = u_{k−1} + g e_k, u_k held over frame k + d, the ELT split mirrors
+    G = h_low M5 + (1 − h_low) M4 realised by scipy from their transfer functions, the sensor
+    averaging the correction over each frame) to one noise sample, on a grid of T/n_fine,
+    and (1/T) ∫ c(t)² dt by the trapezoid rule. Integer d only."""
+    from scipy.signal import cont2discrete, tf2ss
+
+    t = 1 / fs
+    wl, w5, w4, xi = 2 * np.pi * 10, 2 * np.pi * 10, 2 * np.pi * 500, 0.35
+    # G = wl w5 / ((s + wl)(s + w5)) + (s/(s + wl)) w4² / (s² + 2ξw4 s + w4²)
+    low_m5 = (np.array([wl * w5]), np.polymul([1, wl], [1, w5]))
+    hp_m4 = (np.array([w4 * w4, 0]), np.polymul([1, wl], [1, 2 * xi * w4, w4 * w4]))
+    num = np.polyadd(np.polymul(low_m5[0], hp_m4[1]), np.polymul(hp_m4[0], low_m5[1]))
+    den = np.polymul(low_m5[1], hp_m4[1])
+    a, b, c, dd = tf2ss(num, den)
+    nx = a.shape[0]
+    # augment with ∫c dt (the sensor's frame integral), exact under the hold
+    aa = np.zeros((nx + 1, nx + 1))
+    aa[:nx, :nx] = a
+    aa[nx, :nx] = c[0]
+    ba = np.vstack([b, dd])
+    ad, bd, *_ = cont2discrete((aa, ba, np.eye(nx + 1), np.zeros((nx + 1, 1))), t / n_fine, "zoh")
+    cc = np.append(c[0], 0.0)
+    x = np.zeros(nx + 1)
+    u_hist = [0.0] * (int(d) + 1)  # u_{k-1}, ..., u_{k-d}
+    u = 0.0
+    energy = 0.0
+    for k in range(frames):
+        held = u_hist[int(d) - 1]  # u_{k−d}: d frames after its measurement window ended
+        x[nx] = 0.0
+        vals = [cc @ x]
+        for _ in range(n_fine):
+            x = ad @ x + bd[:, 0] * held
+            vals.append(cc @ x)
+        vals = np.array(vals)
+        energy += np.sum((vals[1:] ** 2 + vals[:-1] ** 2) / 2) * t / n_fine
+        e = (1.0 if k == 0 else 0.0) - x[nx] / t
+        u = u + g * e
+        u_hist = [u] + u_hist[:-1]
+    return energy / t
+
+
+@pytest.mark.parametrize("g, fs", [(0.49, 800.0), (0.92, 100.0)])
+def test_noise_propagation_is_the_continuous_residual_by_brute_force(g, fs):
+    """The hybrid loop's noise propagation is the time average of the continuous correction's
+    variance (sampled-data Parseval: (σ²/T) ∫ g_c² dt, g_c the response to one noise sample).
+    Truth: the impulse response simulated on a T/64 grid with scipy's realisation of the
+    mirrors (trapezoid on a continuous, piecewise-smooth c(t): measured 1.5e-5 at 100 Hz, 1e-7 at T/128;
+    800 frames: the response has decayed below 1e-12 of its peak). Tolerance 1e-4. Pinned: the
+    end-to-end matrix's integrators, 0.5305 and 1.0008, against the seed's
+    2T∫_0^{1/2T}|NTF|² of 0.517 and 0.773 (and the frame-averaged correction's 0.455 and 0.942)."""
+    loop = control.Loop(control.Integrator(g), fs, 2, mirrors=control.EltM4M5())
+    truth = _brute_force_continuous_npc(g, fs, 2)
+    assert loop.noise_propagation() == pytest.approx(truth, rel=1e-4)
+    assert loop.noise_propagation() == pytest.approx({0.49: 0.5305, 0.92: 1.0008}[g], abs=1e-4)

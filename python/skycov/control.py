@@ -256,8 +256,10 @@ class Loop:
         return self._core.ntf(_f(f_hz))
 
     def noise_propagation(self) -> float:
-        """2T ∫_0^{1/2T} |NTF|² dν: propagated noise variance per unit measurement-noise
-        variance. Raises ValueError for an unstable loop."""
+        """Propagated noise variance per unit per-frame measurement-noise variance, in the
+        continuous residual the science camera integrates: T ∫ |N_c|² df over all frequencies
+        (the images above Nyquist included; 2T ∫_0^{1/2T} |NTF|² dν for the discrete loop).
+        Raises ValueError for an unstable loop (docs/controllers.md §Noise propagation)."""
         return self._core.noise_propagation()
 
     def residual_variance(self, f_hz, psd, advance_frames: float = 0.0) -> float:
@@ -302,12 +304,22 @@ class Loop:
         drifts as a random walk under noise: an actuator-stroke concern, not a residual one."""
         return self._core.neutral_modes()
 
-    def simulate(self, disturbance, noise=None) -> tuple[np.ndarray, np.ndarray]:
+    def simulate(self, disturbance, noise=None, instants: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """Run the loop on frame-averaged disturbance samples (and measurement noise, default
-        zero): returns (residual, command) series of the same length, starting at rest."""
+        zero), starting at rest: returns (residual, command). With ``instants=0`` the residual
+        is averaged over each frame (what the sensor sees), one value per frame; with
+        ``instants=m`` it is the residual at the m midpoints of each frame, the disturbance
+        held over the frame minus the mirrors' continuous correction (frame-major, m values
+        per frame): what the science camera integrates (docs/controllers.md).
+        """
         d = np.ascontiguousarray(np.ravel(disturbance), dtype=float)
         n = np.zeros_like(d) if noise is None else np.ascontiguousarray(np.ravel(noise), dtype=float)
-        return self._core.simulate(d, n)
+        return self._core.simulate(d, n, int(instants))
+
+    def noise_variance_at(self, theta) -> np.ndarray:
+        """Var c(θT) per unit per-frame noise variance at fractions θ ∈ [0, 1] of the frame
+        (stationary): its mean over the frame is ``noise_propagation()``."""
+        return self._core.noise_variance_at(np.ascontiguousarray(np.ravel(theta), dtype=float))
 
     def state_space(self):
         """Controller realisation (A, B, C, D) from measured residual to command."""

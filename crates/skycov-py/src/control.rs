@@ -1,7 +1,7 @@
 //! The tip/tilt loop (controller + frame rate + delay + mirrors), its stability margins, and
 //! the control numerics exposed for tests (Yule–Walker AR fit, discrete Riccati equation).
 
-use numpy::{IntoPyArray, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::prelude::*;
 use skycov_core as core;
 
@@ -98,6 +98,16 @@ impl PyLoop {
     fn noise_propagation(&self, py: Python<'_>) -> Result<f64> {
         Ok(py.detach(|| self.inner.noise_propagation())?)
     }
+    /// Var c(θT) per unit noise variance at fractions θ of the frame.
+    fn noise_variance_at<'py>(
+        &self,
+        py: Python<'py>,
+        theta: PyReadonlyArray1<'py, f64>,
+    ) -> Result<Bound<'py, PyArray1<f64>>> {
+        let th = theta.as_slice()?.to_vec();
+        let lp = self.inner.clone();
+        Ok(py.detach(move || lp.noise_variance_at(&th))?.into_pyarray(py))
+    }
     /// (τ*, residual): the pure delay in [−cap, cap] frames best fitting T = 1 − RTF on `psd`.
     #[pyo3(signature = (f_hz, psd, cap=10.0))]
     fn horizon_frames(
@@ -141,15 +151,18 @@ impl PyLoop {
     fn neutral_modes(&self) -> Result<usize> {
         Ok(self.inner.neutral_modes()?)
     }
+    /// `instants` = 0: residual averaged over each frame; m ≥ 1: at m midpoints per frame.
+    #[pyo3(signature = (disturbance, noise, instants=0))]
     fn simulate<'py>(
         &self,
         py: Python<'py>,
         disturbance: PyReadonlyArray1<'py, f64>,
         noise: PyReadonlyArray1<'py, f64>,
+        instants: usize,
     ) -> Result<SeriesPair<'py>> {
         let (d, n) = (disturbance.as_slice()?.to_vec(), noise.as_slice()?.to_vec());
         let lp = self.inner.clone();
-        let (r, u) = abandonable(py, move || lp.simulate(&d, &n))?;
+        let (r, u) = abandonable(py, move || lp.simulate_with_instants(&d, &n, instants))?;
         Ok((r.into_pyarray(py), u.into_pyarray(py)))
     }
     /// Controller realisation (A, B, C, D).

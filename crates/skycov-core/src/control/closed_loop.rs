@@ -1,6 +1,7 @@
 //! The closed loop in the time domain: its discrete state-space matrix (the discrete loop, or the
 //! exact sampled hybrid loop with the mirrors), its poles and stability, and simulation.
 
+use super::intersample::{Form, Window};
 use super::mirrors::Topology;
 use super::sampled::{sampled_closed_loop, MimoBuilder, Sig};
 use super::{Loop, Mirrors};
@@ -16,6 +17,8 @@ pub(super) struct ClosedLoop {
     pub(super) corr: Vec<f64>,
     /// index in S of the main path's latest command u_k (after a step)
     pub(super) u_slot: usize,
+    /// the continuous correction over the frame that follows a step
+    pub(super) window: Window,
 }
 
 impl ClosedLoop {
@@ -78,25 +81,7 @@ impl ClosedLoop {
 
 impl Loop {
     pub(super) fn require_stable(&self) -> Result<()> {
-        if self.is_stable()? {
-            Ok(())
-        } else {
-            let worst = self
-                .closed_loop_poles()?
-                .iter()
-                .map(|p| p.norm())
-                .fold(0.0, f64::max);
-            Err(Error::invalid(
-                "loop",
-                format!(
-                    "{} at {} Hz, delay {} frames",
-                    self.controller.name(),
-                    self.frame_rate_hz,
-                    self.delay_frames
-                ),
-                format!("the closed loop is unstable (largest pole modulus {worst:.6}); no residual exists"),
-            ))
-        }
+        self.stable_closed_loop().map(|_| ())
     }
 
     /// Stable when every closed-loop pole is inside the unit circle, except neutral modes
@@ -118,20 +103,26 @@ impl Loop {
     /// neutral when they are not poles of the residual's observable part (Kalman
     /// decomposition: A restricted to the Krylov space of (Aᵀ, corrᵀ)).
     fn pole_census(&self) -> Result<(bool, usize)> {
-        let sys = self.closed_loop_matrix()?;
-        let poles = sys.poles()?;
-        let edge = |p: &c64| p.norm() >= 1.0 - 1e-12;
-        let near_one = |p: &c64| (*p - 1.0).norm() < 1e-5;
-        if !poles.iter().any(edge) {
-            return Ok((true, 0));
+        census(&self.closed_loop_matrix()?)
+    }
+
+    /// The closed-loop matrix of a stable loop, or the error naming the loop.
+    pub(super) fn stable_closed_loop(&self) -> Result<ClosedLoop> {
+        let cl = self.closed_loop_matrix()?;
+        if census(&cl)?.0 {
+            return Ok(cl);
         }
-        if poles.iter().any(|p| edge(p) && !near_one(p)) {
-            return Ok((false, 0));
-        }
-        let observable = sys.observable_poles()?;
-        let stable = !observable.iter().any(edge);
-        let at_one = |v: &[c64]| v.iter().filter(|p| near_one(p)).count();
-        Ok((stable, at_one(&poles).saturating_sub(at_one(&observable))))
+        let worst = cl.poles()?.iter().map(|p| p.norm()).fold(0.0, f64::max);
+        Err(Error::invalid(
+            "loop",
+            format!(
+                "{} at {} Hz, delay {} frames",
+                self.controller.name(),
+                self.frame_rate_hz,
+                self.delay_frames
+            ),
+            format!("the closed loop is unstable (largest pole modulus {worst:.6}); no residual exists"),
+        ))
     }
 
     /// Closed-loop poles (z-plane) of the sampled loop.
@@ -170,12 +161,15 @@ impl Loop {
                 }
                 let mut corr = vec![0.0; n];
                 corr[last] = 1.0; // correction applied at k is u_{k−d}
+                                  // held over the next frame: corr·S' = corr·(A S + B w)
+                let held: Form = (0..n).map(|j| a[last * n + j]).chain([b[last]]).collect();
                 Ok(ClosedLoop {
                     n,
                     a,
                     b,
                     corr,
                     u_slot: nc,
+                    window: Window::Held(held),
                 })
             }
             Some(mirrors) => self.hybrid_closed_loop(&mirrors),
@@ -248,10 +242,23 @@ impl Loop {
         sampled_closed_loop(&plant, &ctrl, &sensors, t, tau)
     }
 
-    /// Time-domain simulation: `disturbance` are frame-averaged values φ̄_k, `noise` the
-    /// measurement noise η_k (same length). Returns (residual r_k = φ̄_k − correction_k,
-    /// command u_k). The loop starts at rest.
+    /// [`Loop::simulate_with_instants`] with the frame-averaged residual.
     pub fn simulate(&self, disturbance: &[f64], noise: &[f64]) -> Result<(Vec<f64>, Vec<f64>)> {
+        self.simulate_with_instants(disturbance, noise, 0)
+    }
+
+    /// Time-domain simulation: `disturbance` are frame-averaged values φ̄_k, `noise` the
+    /// measurement noise η_k (same length). Returns (residual, command u_k); the loop starts at
+    /// rest. `instants` = 0: the residual averaged over each frame, r_k = φ̄_k − c̄_k (what the
+    /// sensor sees); `instants` = m ≥ 1: the residual at the m midpoints (j + ½)T/m of each frame,
+    /// φ̄_k − c(t), frame-major (m values per frame) — c(t) the mirrors' continuous output, what
+    /// the science camera integrates ([`Loop::noise_propagation`] is its time average).
+    pub fn simulate_with_instants(
+        &self,
+        disturbance: &[f64],
+        noise: &[f64],
+        instants: usize,
+    ) -> Result<(Vec<f64>, Vec<f64>)> {
         crate::psd::check_samples("disturbance", disturbance.len(), "the simulated length")?;
         if disturbance.len() != noise.len() {
             return Err(Error::invalid(
@@ -269,46 +276,65 @@ impl Loop {
                 ));
             }
         }
-        let cl = self.closed_loop_matrix()?;
-        let n = cl.n;
-        let mut s = vec![0.0; n];
-        let mut next = vec![0.0; n];
-        let mut res = Vec::with_capacity(disturbance.len());
+        let mut st = self.stepper_with_instants(instants)?;
+        let mut res = Vec::with_capacity(disturbance.len() * instants.max(1));
         let mut cmd = Vec::with_capacity(disturbance.len());
-        let uslot = cl.u_slot;
         for (&phi, &eta) in disturbance.iter().zip(noise) {
-            let corr: f64 = cl.corr.iter().zip(&s).map(|(c, x)| c * x).sum();
-            res.push(phi - corr);
-            let e = phi + eta;
-            for i in 0..n {
-                let mut v = cl.b[i] * e;
-                let row = &cl.a[i * n..(i + 1) * n];
-                for j in 0..n {
-                    v += row[j] * s[j];
-                }
-                next[i] = v;
+            if instants == 0 {
+                res.push(phi - st.correction());
+            } else {
+                res.extend(st.corrections_at_instants().iter().map(|c| phi - c));
             }
-            std::mem::swap(&mut s, &mut next);
-            cmd.push(s[uslot]);
+            st.step(phi + eta);
+            cmd.push(st.s[st.u_slot]);
         }
         Ok((res, cmd))
     }
 }
 
+/// (stable, neutral modes) of a closed-loop matrix (see `Loop::pole_census`).
+fn census(sys: &ClosedLoop) -> Result<(bool, usize)> {
+    let poles = sys.poles()?;
+    let edge = |p: &c64| p.norm() >= 1.0 - 1e-12;
+    let near_one = |p: &c64| (*p - 1.0).norm() < 1e-5;
+    if !poles.iter().any(edge) {
+        return Ok((true, 0));
+    }
+    if poles.iter().any(|p| edge(p) && !near_one(p)) {
+        return Ok((false, 0));
+    }
+    let observable = sys.observable_poles()?;
+    let stable = !observable.iter().any(edge);
+    let at_one = |v: &[c64]| v.iter().filter(|p| near_one(p)).count();
+    Ok((stable, at_one(&poles).saturating_sub(at_one(&observable))))
+}
+
+/// Most instants per frame of [`Loop::stepper_with_instants`].
+pub const MAX_INSTANTS: usize = 64;
+
 /// The closed loop one frame at a time, for callers that form the measurement themselves (the
-/// end-to-end Monte Carlo, [`crate::end_to_end`]): the same matrices as [`Loop::simulate`].
-/// Per frame: read [`LoopStepper::correction`] (the correction averaged over the frame),
-/// measure the residual, then [`LoopStepper::step`] with the pseudo-open-loop value
-/// measured residual + correction (what `simulate` feeds as φ̄ + η: the loop's matrix holds
-/// the feedback of its own correction).
+/// end-to-end Monte Carlo, [`crate::end_to_end`]); [`Loop::simulate`] runs on it.
+/// Per frame: read [`LoopStepper::correction`] (the correction averaged over the frame) or
+/// [`LoopStepper::corrections_at_instants`] (the continuous correction inside it), measure the
+/// residual, then [`LoopStepper::step`] with the pseudo-open-loop value measured residual +
+/// correction (the loop's matrix holds the feedback of its own correction).
 #[derive(Clone, Debug)]
 pub struct LoopStepper {
     n: usize,
     a: Vec<f64>,
     b: Vec<f64>,
     corr: Vec<f64>,
+    u_slot: usize,
     s: Vec<f64>,
     next: Vec<f64>,
+    /// the correction at the instants of the next frame, as forms over [S; w]
+    forms: Vec<Form>,
+    /// its values over the current frame
+    at: Vec<f64>,
+    /// ∫_frame c² dt / T as a quadratic form over [S; w] (with instants), and its value over
+    /// the current frame
+    energy: Option<Vec<f64>>,
+    mean_square: f64,
 }
 
 impl LoopStepper {
@@ -316,9 +342,32 @@ impl LoopStepper {
     pub fn correction(&self) -> f64 {
         self.corr.iter().zip(&self.s).map(|(c, x)| c * x).sum()
     }
+    /// The continuous correction at the stepper's instants (j + ½)T/m of the current frame
+    /// (empty for a stepper without instants).
+    pub fn corrections_at_instants(&self) -> &[f64] {
+        &self.at
+    }
+    /// (1/T) ∫ c(t)² dt over the current frame, exactly (the mirrors' intersample response;
+    /// 0 for a stepper without instants). The mean square of the continuous correction, which
+    /// a few instants per frame cannot resolve when M4 rings within the frame (at 100 Hz the
+    /// midpoint rule on 4 instants overestimates the noise's by 15 %).
+    pub fn mean_square_correction(&self) -> f64 {
+        self.mean_square
+    }
     /// Advance one frame with the pseudo-open-loop measurement (residual + noise + correction).
     pub fn step(&mut self, pseudo_open_loop: f64) {
         let n = self.n;
+        // the next frame's continuous correction depends on this frame's state and input
+        for (v, f) in self.at.iter_mut().zip(&self.forms) {
+            *v = f[..n].iter().zip(&self.s).map(|(a, x)| a * x).sum::<f64>() + f[n] * pseudo_open_loop;
+        }
+        if let Some(q) = &self.energy {
+            let xi = |i: usize| if i < n { self.s[i] } else { pseudo_open_loop };
+            let m = n + 1;
+            self.mean_square = (0..m)
+                .map(|i| xi(i) * (0..m).map(|j| q[i * m + j] * xi(j)).sum::<f64>())
+                .sum();
+        }
         for i in 0..n {
             let row = &self.a[i * n..(i + 1) * n];
             self.next[i] =
@@ -329,16 +378,37 @@ impl LoopStepper {
 }
 
 impl Loop {
-    /// The loop at rest as a [`LoopStepper`].
+    /// The loop at rest as a [`LoopStepper`] (frame-averaged correction only).
     pub fn stepper(&self) -> Result<LoopStepper> {
+        self.stepper_with_instants(0)
+    }
+
+    /// The loop at rest as a [`LoopStepper`] that also gives the continuous correction at the
+    /// `instants` midpoints of each frame (0 ≤ instants ≤ [`MAX_INSTANTS`]).
+    pub fn stepper_with_instants(&self, instants: usize) -> Result<LoopStepper> {
+        if instants > MAX_INSTANTS {
+            return Err(Error::invalid(
+                "instants",
+                instants,
+                format!("instants per frame in [0, {MAX_INSTANTS}]"),
+            ));
+        }
         let cl = self.closed_loop_matrix()?;
+        let thetas: Vec<f64> = (0..instants)
+            .map(|j| (j as f64 + 0.5) / instants as f64)
+            .collect();
         Ok(LoopStepper {
             n: cl.n,
             s: vec![0.0; cl.n],
             next: vec![0.0; cl.n],
+            forms: cl.window.forms_at(&thetas),
+            at: vec![0.0; instants],
+            energy: (instants > 0).then(|| cl.window.energy()),
+            mean_square: 0.0,
             a: cl.a,
             b: cl.b,
             corr: cl.corr,
+            u_slot: cl.u_slot,
         })
     }
 }

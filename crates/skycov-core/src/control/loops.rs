@@ -151,23 +151,36 @@ impl Loop {
         (h / wfs) / (c64::new(1.0, 0.0) + h)
     }
 
-    /// 2T ∫_0^{1/2T} |NTF|² dν by 32-point Gauss–Legendre on 256 panels (the integrand is
-    /// smooth for stable loops; accuracy ~1e-12 against the closed forms).
+    /// Noise propagation of the continuous residual the science camera integrates: the time
+    /// average over a frame of Var c(t) per unit per-frame noise variance, T ∫_{−∞}^{∞} |N_c|² df
+    /// with N_c = h_dac h_lag G C/(1 + L_d) the continuous-time noise response, the images above
+    /// Nyquist included (sampled-data Parseval; evaluated exactly in the time domain:
+    /// [`super::intersample`], docs/controllers.md §Noise propagation). The discrete loop holds
+    /// its correction over the frame, so there it is 2T ∫_0^{1/2T} |NTF|² dν (the integrator's
+    /// closed forms, tested to 1e-9); with the mirrors it is neither the seed's 2T∫_0^{1/2T}
+    /// of the continuous NTF nor the frame-averaged correction's gain the sensor sees.
     pub fn noise_propagation(&self) -> Result<f64> {
-        self.require_stable()?;
-        let fs = self.frame_rate_hz;
-        let (gx, gw) = crate::special::gauss_legendre(32);
-        let panels = 256;
-        let h = 0.5 * fs / panels as f64;
-        let mut acc = 0.0;
-        for p in 0..panels {
-            let a = p as f64 * h;
-            for (u, w) in gx.iter().zip(&gw) {
-                let f = a + 0.5 * h * (u + 1.0);
-                acc += 0.5 * h * w * self.ntf(f).norm_sqr();
-            }
+        let cl = self.stable_closed_loop()?;
+        cl.white_gain(&cl.window.energy())
+    }
+
+    /// Var c(θT) per unit noise variance at fractions θ ∈ [0, 1] of the frame (stationary,
+    /// T-periodic): the instants a Monte Carlo samples; their mean over the frame is
+    /// [`Loop::noise_propagation`].
+    pub fn noise_variance_at(&self, thetas: &[f64]) -> Result<Vec<f64>> {
+        if let Some(&th) = thetas.iter().find(|t| !(0.0..=1.0).contains(*t)) {
+            return Err(Error::invalid("theta", th, "a fraction of the frame in [0, 1]"));
         }
-        Ok(2.0 / fs * acc)
+        let cl = self.stable_closed_loop()?;
+        cl.window
+            .forms_at(thetas)
+            .iter()
+            .map(|f| {
+                let m = f.len();
+                let q: Vec<f64> = (0..m * m).map(|i| f[i / m] * f[i % m]).collect();
+                cl.white_gain(&q)
+            })
+            .collect()
     }
 
     /// ∫ |RTF|² PSD dν over the PSD's grid (trapezoid).

@@ -17,7 +17,10 @@
 //!   mirrors with the held, delayed command and the frame-integrating sensor (matrix
 //!   exponential of the augmented system), so stability is decided by poles, not by plots.
 //!
-//! Noise propagation: 2T ∫_0^{1/2T} |NTF|² dν [seed §4.3]; residual: ∫ |RTF|² PSD dν.
+//! Noise propagation: that of the continuous residual the science camera integrates, the time
+//! average over a frame of Var c(t), T ∫_{−∞}^{∞} |N_c|² df with the images above Nyquist
+//! ([`intersample`]; for the discrete loop it is the seed's 2T ∫_0^{1/2T} |NTF|² dν [seed §4.3]);
+//! residual: ∫ |RTF|² PSD dν.
 //!
 //! Module map, in the order of the algorithm (docs/controllers.md):
 //!
@@ -28,6 +31,7 @@
 //! * [`loops`] — the loop in frequency: RTF/NTF, noise propagation, residuals, lag, horizon;
 //! * [`margins`] — gain, phase and modulus margins;
 //! * [`closed_loop`] — the closed-loop matrix, poles, stability and time-domain simulation;
+//! * [`intersample`] — the continuous correction inside a frame and its noise propagation;
 //! * [`sampled`] — the exact sampled hybrid loop and the MIMO controller builder;
 //! * [`tuning`] — tuning a controller under margin constraints;
 //! * [`tables`] — prepared controller tables for the sky-coverage engine;
@@ -37,6 +41,7 @@
 pub mod closed_loop;
 pub mod components;
 pub mod controller;
+pub mod intersample;
 pub mod loops;
 pub mod lqg;
 pub mod margins;

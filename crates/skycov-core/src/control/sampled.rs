@@ -2,6 +2,7 @@
 //! builder of that controller from SISO blocks.
 
 use super::closed_loop::ClosedLoop;
+use super::intersample::{MirrorWindow, Window};
 use super::StateSpace;
 use crate::error::Result;
 use crate::math::expm::expm;
@@ -168,12 +169,35 @@ pub(super) fn sampled_closed_loop(
     plant_update(&lay, &map, &old_rows, &new_rows, &mut a, &mut b);
     let mut corr = vec![0.0; n];
     corr[lay.iz] = 1.0 / t;
+    // the frame after a step: [x(0); u_old] and u_new as forms over [S; w]
+    let form = |r: &[f64], d: f64| -> Vec<f64> { r.iter().copied().chain([d]).collect() };
+    let mut la: Vec<Vec<f64>> = (0..lay.np)
+        .map(|i| {
+            let mut f = vec![0.0; n + 1];
+            f[i] = 1.0;
+            f
+        })
+        .collect();
+    la.extend(old_rows.iter().map(|r| form(r, 0.0)));
+    let lnew = new_rows.iter().map(|(r, d)| form(r, *d)).collect();
+    let window = Window::Mirror(MirrorWindow {
+        np: plant.np,
+        ni: plant.ni,
+        a: plant.a.clone(),
+        b: plant.b.clone(),
+        corr: plant.corr.clone(),
+        t,
+        tf,
+        la,
+        lnew,
+    });
     Ok(ClosedLoop {
         n,
         a,
         b,
         corr,
         u_slot: lay.hist(0),
+        window,
     })
 }
 

@@ -38,15 +38,14 @@ fn compress_bins(f: &[f64], w: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
     (fo, wo)
 }
 
-/// Precomputed plant factors on the three grids a tuning needs — the PSD grid compressed to
-/// ≤ 300 bins (residual), a 384-point Gauss–Legendre grid on [0, f_s/2] (noise propagation)
-/// and a 600-point log grid (margins, crossings interpolated in log f) — so that a candidate
-/// costs one small complex solve per point. Used for the search only; the reported numbers come
-/// from the exact methods.
+/// Precomputed plant factors on the two grids a tuning needs — the PSD grid compressed to
+/// ≤ 300 bins (residual) and a 600-point log grid (margins, crossings interpolated in log f) —
+/// so that a candidate costs one small complex solve per point, plus its exact noise
+/// propagation from the closed loop its stability check builds. Used for the search only; the
+/// reported numbers come from the exact methods.
 pub struct Evaluator<'a> {
     problem: &'a TuneProblem<'a>,
     res: (Vec<PlantFactors>, Vec<f64>),
-    npc: (Vec<PlantFactors>, Vec<f64>),
     marg: (Vec<PlantFactors>, Vec<f64>),
 }
 
@@ -67,22 +66,10 @@ impl<'a> Evaluator<'a> {
             .collect();
         let (fres, wres) = compress_bins(fr, &w_all, 300);
         let fs = problem.frame_rate_hz;
-        let (gx, gw) = crate::special::gauss_legendre(16);
-        let panels = 24;
-        let h = 0.5 * fs / panels as f64;
-        let mut fn_ = Vec::with_capacity(panels * 16);
-        let mut wn = Vec::with_capacity(panels * 16);
-        for p in 0..panels {
-            for (u, w) in gx.iter().zip(&gw) {
-                fn_.push(p as f64 * h + 0.5 * h * (u + 1.0));
-                wn.push(0.5 * h * w * 2.0 / fs);
-            }
-        }
         let fm = margin_grid(fs, 600);
         Evaluator {
             problem,
             res: (fres.iter().map(|&f| fac(f)).collect(), wres),
-            npc: (fn_.iter().map(|&f| fac(f)).collect(), wn),
             marg: (fm.iter().map(|&f| fac(f)).collect(), fm),
         }
     }
@@ -92,9 +79,7 @@ impl<'a> Evaluator<'a> {
     pub fn cost(&self, c: &Controller) -> Option<(f64, f64, f64, Margins)> {
         let p = self.problem;
         let lp = Loop::new(c.clone(), p.frame_rate_hz, p.delay_frames, p.mirrors).ok()?;
-        if !lp.is_stable().ok()? {
-            return None;
-        }
+        let cl = lp.stable_closed_loop().ok()?;
         let h_of = |fac: &PlantFactors| lp.open_loop_at(fac);
         let hm: Vec<c64> = self.marg.0.iter().map(h_of).collect();
         let m = lp.margins_from_with(&self.marg.1, &hm, false).ok()?;
@@ -111,16 +96,8 @@ impl<'a> Evaluator<'a> {
             .zip(&self.res.1)
             .map(|(fac, w)| w * (one / (one + h_of(fac))).norm_sqr())
             .sum();
-        let npc: f64 = self
-            .npc
-            .0
-            .iter()
-            .zip(&self.npc.1)
-            .map(|(fac, w)| {
-                let h = h_of(fac);
-                w * (h / fac.wfs / (one + h)).norm_sqr()
-            })
-            .sum();
+        // the exact noise propagation (cheap: the closed loop is built for stability anyway)
+        let npc = cl.white_gain(&cl.window.energy()).ok()?;
         let total = res + p.noise_var * npc;
         total.is_finite().then_some((total, res, npc, m))
     }
@@ -224,7 +201,7 @@ pub fn tune(template: &Controller, problem: &TuneProblem) -> Result<Tuned> {
             ..
         } => tune_cascaded(&cost_of, problem, *variant, *gamma, instrument)?,
     };
-    // Final numbers from the exact methods (20 000-point margins, 8192-point NPC).
+    // Final numbers from the exact methods (20 000-point margins, the exact NPC, the full PSD grid).
     best.and_then(|c| problem.evaluate(&c))
         .ok_or_else(|| infeasible(template, problem))
 }

@@ -3,16 +3,24 @@
 //! and each axis's controller-table node) with everything else measured, not modelled:
 //!
 //! 1. turbulence: the science and used stars' Noll tip/tilt on the layer screens
-//!    ([`Turbulence`]), averaged over the frame (`sub_steps` instants, the sensor integrates);
+//!    ([`Turbulence`]) at `sub_steps` instants per frame (the midpoints (j + ½)T/m);
 //! 2. wind shake and vibrations: random-phase realisations of the per-axis PSDs of the spec
-//!    (`psd::timeseries`, frame-averaged), common to every direction (they move the telescope);
-//! 3. per axis the correction c_k of the loop (its frame average, mirrors included:
-//!    [`crate::control::closed_loop::LoopStepper`]); each used star's measured residual
-//!    m_i = sensor(φ_i − c_k); the reconstruction in pseudo-open loop ŷ = R (m + c_k 1) — the
-//!    real-time computer adds back the correction it applied (assumed known exactly), so the
-//!    MMSE acts on the open-loop statistics it was built for [Ellerbroek & Vogel 2003;
-//!    seed §4.3] — and the controller of the node driven by ŷ;
-//! 4. the science residual φ_sci + shake − c_k per axis, accumulated after a burn-in.
+//!    (`psd::timeseries`) at the same instants, common to every direction (they move the
+//!    telescope);
+//! 3. per axis the loop's correction, mirrors included
+//!    ([`crate::control::closed_loop::LoopStepper`]): its frame average c̄_k for the sensor and
+//!    its continuous value c(t) at the instants (the exact intersample response of the mirrors'
+//!    state-space); each used star's measured residual m_i = sensor(φ̄_i − c̄_k), φ̄ the frame
+//!    average of the instants (the sensor integrates); the reconstruction in pseudo-open loop
+//!    ŷ = R (m + c̄_k 1) — the real-time computer adds back the correction it applied (assumed
+//!    known exactly), so the MMSE acts on the open-loop statistics it was built for
+//!    [Ellerbroek & Vogel 2003; seed §4.3] — and the controller of the node driven by ŷ;
+//! 4. the science residual φ_sci(t) + shake(t) − c(t) per axis, its mean square over the frame
+//!    (1/T)∫(φ − c)² = ⟨φ²⟩ − 2⟨φc⟩ + (1/T)∫c², the disturbance and the cross term from the
+//!    instants, (1/T)∫c² exactly from the mirrors' state (M4 rings within a 100 Hz frame: 4
+//!    instants alone would overstate the noise by 15 %), accumulated after a burn-in: the time
+//!    average of the continuous residual the science camera integrates, the quantity of the
+//!    budget (docs/controllers.md §Noise propagation).
 //!
 //! Terms are isolated by switching the inputs off with the same design and random streams
 //! (turbulence, noise, wind shake, vibrations); the mean square per axis carries its standard
@@ -29,6 +37,9 @@ use crate::math::rng::{mix64, SplitMix64};
 
 /// Most frames of one run (burn-in included): 10⁷ (5.6 h at 500 Hz).
 pub const MAX_FRAMES: usize = 10_000_000;
+/// Most instants of one run (frames × sub_steps): the wind-shake series is drawn at twice
+/// that rate (2²⁵: a 1 GiB FFT buffer).
+pub const MAX_INSTANTS: usize = 1 << 25;
 
 /// Which inputs of the loop are on.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -56,7 +67,7 @@ pub struct SimConfig {
     pub burn_in_s: f64,
     pub seed: u64,
     pub terms: Terms,
-    /// Instants per frame averaged by the sensor, in [1, 16].
+    /// Instants per frame, in [4, 16]: averaged by the sensor, sampled for the science.
     pub sub_steps: usize,
     /// Pupil sampling of the screens (pixels across D), in [8, 64].
     pub pupil_px: usize,
@@ -142,11 +153,11 @@ fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize)> {
             "finite and ≥ 0 (seconds)",
         ));
     }
-    if !(1..=16).contains(&cfg.sub_steps) {
+    if !(4..=16).contains(&cfg.sub_steps) {
         return Err(Error::invalid(
             "sub_steps",
             cfg.sub_steps,
-            "instants per frame in [1, 16]",
+            "instants per frame in [4, 16] (the sensor's average and the science residual's samples)",
         ));
     }
     if !(2..=1000).contains(&cfg.n_batches) {
@@ -162,6 +173,16 @@ fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize)> {
         ));
     }
     let (frames, burn) = (frames as usize, burn as usize);
+    if (frames + burn) * cfg.sub_steps > MAX_INSTANTS {
+        return Err(Error::invalid(
+            "duration_s",
+            cfg.duration_s,
+            format!(
+                "at {rate_hz} Hz with {} instants per frame at most {MAX_INSTANTS} instants (burn-in included)",
+                cfg.sub_steps
+            ),
+        ));
+    }
     if frames < 10 * cfg.n_batches {
         return Err(Error::invalid(
             "duration_s",
@@ -175,7 +196,8 @@ fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize)> {
     Ok((frames, burn))
 }
 
-/// Wind shake (component 1) and vibrations (2) of axis `a` as a frame-averaged series (rad).
+/// Wind shake (component 1) and vibrations (2) of axis `a` sampled at `rate` (twice the
+/// instants' rate: the odd samples are the instants, the sub-interval midpoints), in rad.
 fn shake_series(
     spec: &PrepareSpec,
     a: usize,
@@ -186,7 +208,7 @@ fn shake_series(
 ) -> Result<Vec<f64>> {
     let npow = n.next_power_of_two().max(2);
     let key = mix64(seed ^ mix64(0x5eed_0000 + (a * 4 + comp) as u64));
-    let s = crate::psd::timeseries(&spec.f_hz, &spec.axes[a].components[comp], rate, npow, key, true)?;
+    let s = crate::psd::timeseries(&spec.f_hz, &spec.axes[a].components[comp], rate, npow, key, false)?;
     Ok(s[..n].iter().map(|v| v / RAD_TO_MAS).collect())
 }
 
@@ -228,7 +250,7 @@ pub fn simulate_with_sensor(
             .node_controller(design.budget.nodes[a])
             .ok_or_else(|| Error::invalid("controller node", design.budget.nodes[a], "a feasible node"))?;
         let lp = Loop::new(c.clone(), rate, spec.control.delay_frames, spec.control.mirrors)?;
-        steppers.push(lp.stepper()?);
+        steppers.push(lp.stepper_with_instants(cfg.sub_steps)?);
     }
     // directions: science first, then the used stars
     let mut dirs = vec![science];
@@ -249,13 +271,18 @@ pub fn simulate_with_sensor(
         None
     };
     poll(cancel)?;
-    let zeros = vec![0.0; total];
+    let ns = cfg.sub_steps;
+    let zeros = vec![0.0; total * ns];
     let mut shake = [zeros.clone(), zeros.clone()];
     for (a, s) in shake.iter_mut().enumerate() {
         for (comp, on) in [(1, cfg.terms.windshake), (2, cfg.terms.vibration)] {
             if on {
-                let ts = shake_series(spec, a, comp, rate, total, cfg.seed)?;
-                s.iter_mut().zip(&ts).for_each(|(x, v)| *x += v);
+                // at the midpoints (k + (j + ½)/m)T, where the turbulence and c(t) are sampled
+                // (a start-of-interval sample would lag by T/2m: 0.1 mas of the 173 mas shake)
+                let ts = shake_series(spec, a, comp, 2.0 * rate * ns as f64, 2 * total * ns, cfg.seed)?;
+                s.iter_mut()
+                    .zip(ts.iter().skip(1).step_by(2))
+                    .for_each(|(x, v)| *x += v);
             }
         }
     }
@@ -265,6 +292,8 @@ pub fn simulate_with_sensor(
     let mut batch = vec![[0.0f64; 2]; nb];
     let (mut ol, mut rec) = ([0.0; 2], [0.0; 2]);
     let mut phi = vec![[0.0f64; 2]; dirs.len()];
+    // the science direction's turbulent tilt at each instant
+    let mut sci_at = vec![[0.0f64; 2]; ns];
     let mut pol = vec![0.0f64; 2 * ku];
     let mut err = vec![0.0f64; 2 * ku];
     let mut est = [0.0; 2];
@@ -272,27 +301,46 @@ pub fn simulate_with_sensor(
         if k % 1000 == 0 {
             poll(cancel)?;
         }
-        // 1.-2. the frame-averaged disturbance of every direction
+        // 1.-2. the frame-averaged disturbance of every direction (the science's per instant)
         for p in phi.iter_mut() {
             *p = [0.0; 2];
         }
+        let w = 1.0 / ns as f64;
         if let Some(t) = &turb {
-            let w = 1.0 / cfg.sub_steps as f64;
-            for s in 0..cfg.sub_steps {
+            for (s, sa) in sci_at.iter_mut().enumerate() {
                 let time = (k as f64 + (s as f64 + 0.5) * w) / rate;
-                for (p, &d) in phi.iter_mut().zip(&dirs) {
+                for (j, (p, &d)) in phi.iter_mut().zip(&dirs).enumerate() {
                     let a = t.tilt(d, time);
+                    if j == 0 {
+                        *sa = [a[0] * k_tilt, a[1] * k_tilt];
+                    }
                     p[0] += a[0] * k_tilt * w;
                     p[1] += a[1] * k_tilt * w;
                 }
             }
         }
+        let frame = k * ns..(k + 1) * ns;
+        let shake_k = [0, 1].map(|a| shake[a][frame.clone()].iter().sum::<f64>() * w);
         // 3. correction, measurements, pseudo-open-loop reconstruction, controllers
         let c = [steppers[0].correction(), steppers[1].correction()];
+        // the science residual over this frame (before the step moves to the next one)
+        let mut ms = [0.0; 2];
+        let mut ms_ol = [0.0; 2];
+        // (1/T)∫(φ − c)² = ⟨φ²⟩ − 2⟨φ c⟩ + (1/T)∫c²: the disturbance (slow) at the instants, the
+        // mirrors' ringing in ∫c² exactly (LoopStepper::mean_square_correction)
+        for (ax, st) in steppers.iter().enumerate() {
+            for (s, cs) in st.corrections_at_instants().iter().enumerate() {
+                let sci = sci_at[s][ax] + shake[ax][k * ns + s];
+                ms[ax] += (sci * sci - 2.0 * sci * cs) * w;
+                ms_ol[ax] += sci * sci * w;
+            }
+            ms[ax] = (ms[ax] + st.mean_square_correction()) * RAD_TO_MAS * RAD_TO_MAS;
+            ms_ol[ax] *= RAD_TO_MAS * RAD_TO_MAS;
+        }
         let mut rec_true = [0.0; 2];
         for (a, &i) in design.used.iter().enumerate() {
             let p = phi[a + 1];
-            let truth = [p[0] + shake[0][k], p[1] + shake[1][k]];
+            let truth = [p[0] + shake_k[0], p[1] + shake_k[1]];
             let m = sensor.measure(i, [truth[0] - c[0], truth[1] - c[1]], &mut rng);
             pol[2 * a] = m[0] + c[0];
             pol[2 * a + 1] = m[1] + c[1];
@@ -310,10 +358,8 @@ pub fn simulate_with_sensor(
         if k >= burn {
             let b = ((k - burn) / per_batch).min(nb - 1);
             for ax in 0..2 {
-                let sci = phi[0][ax] + shake[ax][k];
-                let res = (sci - c[ax]) * RAD_TO_MAS;
-                batch[b][ax] += res * res;
-                ol[ax] += (sci * RAD_TO_MAS).powi(2);
+                batch[b][ax] += ms[ax];
+                ol[ax] += ms_ol[ax];
                 rec[ax] += ((phi[0][ax] - rec_true[ax]) * RAD_TO_MAS).powi(2);
                 let e: f64 = (0..2 * ku).map(|j| r[ax * 2 * ku + j] * err[j]).sum();
                 est[ax] += (e * RAD_TO_MAS).powi(2);

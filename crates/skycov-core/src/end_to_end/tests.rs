@@ -286,3 +286,50 @@ fn the_design_is_the_budgets_and_its_noise_run_matches_the_noise_term() {
         assert!((ms - b).abs() < 3.0 * se, "axis {a}: {ms} ± {se} vs {b}");
     }
 }
+
+#[test]
+fn a_noise_only_run_on_the_elt_mirrors_is_the_continuous_noise_term() {
+    // The fixture's design on the M4/M5 hybrid loop, noise only: the science residual's mean
+    // square per frame, (1/T)∫c² from the mirrors' state within the frame, estimates the time
+    // average of the continuous residual, which the budget's noise term now is (the node's NPC
+    // from Loop::noise_propagation, checked against an image sum and a brute-force intersample
+    // simulation in control/). The run (30 s, seed 9) must agree within 2 batch-means SE.
+    use crate::budget::fixture;
+    use crate::end_to_end::{simulate_asterism, SimConfig, Terms};
+    let mut spec = fixture::spec(crate::tomography::Reconstructor::Mmse, true);
+    spec.control.mirrors = Some(Mirrors::elt(10.0));
+    let sys = PreparedSystem::prepare(&spec, &crate::cancel::never).unwrap();
+    let stars = [
+        fixture::star(20.0, 0.0, 2e4, 0.3),
+        fixture::star(-10.0, 25.0, 1e4, 0.3),
+    ];
+    let d = sys
+        .loop_design(&stars, (0.0, 0.0))
+        .unwrap()
+        .expect("a usable star");
+    let cfg = SimConfig {
+        duration_s: 30.0,
+        terms: Terms {
+            turbulence: false,
+            noise: true,
+            windshake: false,
+            vibration: false,
+        },
+        seed: 9,
+        ..SimConfig::default()
+    };
+    let r = simulate_asterism(&spec, &sys, &stars, (0.0, 0.0), &cfg, &crate::cancel::never)
+        .unwrap()
+        .unwrap();
+    for a in 0..2 {
+        let c = sys.tables[a].node_controller(d.budget.nodes[a]).unwrap().clone();
+        let lp = Loop::new(c, d.rate_hz, spec.control.delay_frames, spec.control.mirrors).unwrap();
+        let npc = lp.noise_propagation().unwrap();
+        let (ms, se, b) = (r.mean_square[a], r.std_error[a], d.budget.noise[a]);
+        eprintln!(
+            "axis {a}: noise run {ms:.4e} ± {se:.1e}, budget {b:.4e} (NPC {npc:.4}, {} Hz)",
+            d.rate_hz
+        );
+        assert!((ms - b).abs() < 2.0 * se, "axis {a}: {ms} ± {se} vs {b}");
+    }
+}

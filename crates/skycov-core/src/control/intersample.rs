@@ -1,0 +1,559 @@
+//! The correction inside a frame: the continuous mirror output between two samples of the
+//! closed loop, and the noise propagation of the continuous residual it gives.
+//!
+//! The science camera integrates the continuous residual r(t) = φ(t) − c(t). A sampled white
+//! noise η_k (variance σ²) entering the loop gives c(t) = Σ_k η_k g(t − kT), g the loop's
+//! continuous response to one noise sample (the loop is T-periodic), so the frame average of
+//! Var c(t) is (σ²/T) ∫ g² dt = σ² T ∫_{−∞}^{∞} |N_c(f)|² df (Parseval), N_c = h_dac h_lag G ×
+//! C/(1 + L_d) the continuous-time noise response with the images above Nyquist included
+//! [Åström & Wittenmark, Computer-Controlled Systems, 3rd ed., §7.5 (intersample behaviour)
+//! and §10.4 (sampled-data variance); docs/controllers.md §Noise propagation]. It is evaluated
+//! here in the time domain, where the images are folded exactly: over the frame that follows a
+//! step, c(t) is a linear form of the step's (S_k, w_k) [the mirror's state at the frame start
+//! and the held commands], so ∫_frame c² dt = [S; w]ᵀ Q [S; w] with Q from the matrix
+//! exponential of the Van Loan block [[−Mᵀ, HᵀH], [0, M]] [Van Loan 1978, Thm 1], and
+//! E[[S; w]ᵀ Q [S; w]] = Q_ww + Bᵀ Y B with Y = Σ_i (Aᵀ)^i Q_SS A^i (S_k depends on past w only).
+
+use super::closed_loop::ClosedLoop;
+use crate::error::{Error, Result};
+use crate::math::expm::expm;
+
+/// A linear form over [S (n); w]: coefficients on S, then on w.
+pub(super) type Form = Vec<f64>;
+
+/// The continuous correction over the frame that follows a step, as forms over the step's
+/// [S; w].
+#[derive(Clone, Debug)]
+pub(super) enum Window {
+    /// Discrete loop: the correction is held over the frame, c = form·[S; w].
+    Held(Form),
+    /// Hybrid loop: the mirror's continuous output.
+    Mirror(MirrorWindow),
+}
+
+/// The plant over the frame's two sub-intervals [0, τ_f) (command u_old held) and [τ_f, T)
+/// (u_new held): x' = A x + B u, c = corr·x; `la` maps [S; w] to [x(0); u_old] and `lnew` to
+/// u_new (np + ni and ni forms).
+#[derive(Clone, Debug)]
+pub(super) struct MirrorWindow {
+    pub(super) np: usize,
+    pub(super) ni: usize,
+    pub(super) a: Vec<f64>,
+    pub(super) b: Vec<f64>,
+    pub(super) corr: Vec<f64>,
+    pub(super) t: f64,
+    pub(super) tf: f64,
+    pub(super) la: Vec<Form>,
+    pub(super) lnew: Vec<Form>,
+}
+
+impl MirrorWindow {
+    fn na(&self) -> usize {
+        self.np + self.ni
+    }
+    /// Augmented generator M = [[A, B], [0, 0]] (held input), na × na.
+    fn generator(&self) -> Vec<f64> {
+        let (np, ni, na) = (self.np, self.ni, self.na());
+        let mut m = vec![0.0; na * na];
+        for i in 0..np {
+            m[i * na..i * na + np].copy_from_slice(&self.a[i * np..(i + 1) * np]);
+            m[i * na + np..i * na + na].copy_from_slice(&self.b[i * ni..(i + 1) * ni]);
+        }
+        m
+    }
+    /// e^{M h}.
+    fn exp(&self, h: f64) -> Vec<f64> {
+        let mut m = self.generator();
+        m.iter_mut().for_each(|v| *v *= h);
+        expm(&m, self.na())
+    }
+    /// [x(τ_f); u_new] as forms over [S; w].
+    fn lb(&self) -> Vec<Form> {
+        let (np, na) = (self.np, self.na());
+        let e = self.exp(self.tf);
+        let mut out: Vec<Form> = (0..np)
+            .map(|i| combine(&e[i * na..(i + 1) * na], &self.la))
+            .collect();
+        out.extend(self.lnew.iter().cloned());
+        out
+    }
+    /// c at θT (θ ∈ [0, 1]) as a form over [S; w].
+    fn form_at(&self, theta: f64, lb: &[Form]) -> Form {
+        let (np, na) = (self.np, self.na());
+        let s = theta * self.t;
+        let (base, h) = if s < self.tf {
+            (&self.la[..], s)
+        } else {
+            (lb, s - self.tf)
+        };
+        let e = self.exp(h);
+        // corr · e^{Mh}[0..np, ·]
+        let row: Vec<f64> = (0..na)
+            .map(|j| (0..np).map(|i| self.corr[i] * e[i * na + j]).sum())
+            .collect();
+        combine(&row, base)
+    }
+    /// ∫_0^h ξᵀ e^{Mᵀs} HᵀH e^{Ms} ξ ds as a matrix over ξ = [x; u] (na × na), H = [corr, 0]:
+    /// F22ᵀ F12 of exp([[−Mᵀ, HᵀH], [0, M]] h) [Van Loan 1978].
+    fn gramian(&self, h: f64) -> Vec<f64> {
+        let (np, na) = (self.np, self.na());
+        let m = self.generator();
+        let k = 2 * na;
+        let mut v = vec![0.0; k * k];
+        for i in 0..na {
+            for j in 0..na {
+                v[i * k + j] = -m[j * na + i] * h;
+                v[(na + i) * k + na + j] = m[i * na + j] * h;
+            }
+        }
+        for i in 0..np {
+            for j in 0..np {
+                v[i * k + na + j] = self.corr[i] * self.corr[j] * h;
+            }
+        }
+        let e = expm(&v, k);
+        let mut w = vec![0.0; na * na];
+        for i in 0..na {
+            for j in 0..na {
+                w[i * na + j] = (0..na)
+                    .map(|r| e[(na + r) * k + na + i] * e[r * k + na + j])
+                    .sum();
+            }
+        }
+        w
+    }
+}
+
+/// Σ_i coef_i · forms_i.
+fn combine(coef: &[f64], forms: &[Form]) -> Form {
+    let len = forms.first().map_or(0, |f| f.len());
+    let mut out = vec![0.0; len];
+    for (c, f) in coef.iter().zip(forms) {
+        if *c != 0.0 {
+            out.iter_mut().zip(f).for_each(|(o, v)| *o += c * v);
+        }
+    }
+    out
+}
+
+/// Quadratic form Σ_{ab} W_ab L_a L_bᵀ over [S; w] (W k × k, L k forms).
+fn pull_back(w: &[f64], l: &[Form], q: &mut [f64]) {
+    let k = l.len();
+    let m = l[0].len();
+    for a in 0..k {
+        for b in 0..k {
+            let wab = w[a * k + b];
+            if wab == 0.0 {
+                continue;
+            }
+            for i in 0..m {
+                let la = wab * l[a][i];
+                if la != 0.0 {
+                    for j in 0..m {
+                        q[i * m + j] += la * l[b][j];
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Window {
+    /// The correction at θ_j T of the frame (θ_j ∈ [0, 1]) as forms over the step's [S; w].
+    pub(super) fn forms_at(&self, thetas: &[f64]) -> Vec<Form> {
+        match self {
+            Window::Held(f) => thetas.iter().map(|_| f.clone()).collect(),
+            Window::Mirror(m) => {
+                let lb = m.lb();
+                thetas.iter().map(|&th| m.form_at(th, &lb)).collect()
+            }
+        }
+    }
+
+    /// ∫_frame c(t)² dt as a quadratic form over [S; w] ((n + 1)², row-major).
+    pub(super) fn energy(&self) -> Vec<f64> {
+        match self {
+            Window::Held(f) => {
+                // held over the frame: its time average is c²
+                let m = f.len();
+                let mut q = vec![0.0; m * m];
+                pull_back(&[1.0], std::slice::from_ref(f), &mut q);
+                q
+            }
+            Window::Mirror(mw) => {
+                let m = mw.la[0].len();
+                let mut q = vec![0.0; m * m];
+                if mw.tf > 0.0 {
+                    pull_back(&mw.gramian(mw.tf), &mw.la, &mut q);
+                }
+                pull_back(&mw.gramian(mw.t - mw.tf), &mw.lb(), &mut q);
+                // time average over the frame
+                q.iter_mut().for_each(|v| *v /= mw.t);
+                q
+            }
+        }
+    }
+}
+
+impl ClosedLoop {
+    /// Stationary E[[S_k; w_k]ᵀ Q [S_k; w_k]] under a unit white input w: Q_ww + Bᵀ Y B with
+    /// Y = Σ_i (Aᵀ)^i Q_SS A^i (S_k depends on past w only). A loop with neutral modes the form
+    /// cannot see (cascaded handover 1: a pole at z = 1 in a Jordan block, which makes A^i grow)
+    /// is reduced to the observable part first: with P an orthonormal basis of the smallest
+    /// Aᵀ-invariant subspace holding the range of Q_SS (block Krylov), Q_SS A^i B =
+    /// Q_SS P (PᵀAP)^i PᵀB because the unobservable subspace is A-invariant.
+    pub(super) fn white_gain(&self, q: &[f64]) -> Result<f64> {
+        let n = self.n;
+        let m = n + 1;
+        let qss: Vec<f64> = (0..n * n).map(|i| q[(i / n) * m + i % n]).collect();
+        let qww = q[n * m + n];
+        if let Some(v) = doubling(&self.a, &self.b, &qss, n) {
+            return Ok(qww + v);
+        }
+        // the neutral directions are in Q_SS's kernel only to rounding amplified by the
+        // mirrors' scales (ω₄² ~ 10⁷): try looser dependence thresholds until the sum converges
+        for tol in [1e-9, 1e-7, 1e-5] {
+            if let Some(v) = self.projected_gain(&qss, tol) {
+                return Ok(qww + v);
+            }
+        }
+        Err(Error::invalid(
+            "loop",
+            "closed-loop noise gain",
+            "the stationary sum did not converge (a pole on the unit circle the residual sees)",
+        ))
+    }
+
+    /// Bᵀ Y B on the observable part (dependence threshold `tol`, see [`observable_basis`]).
+    fn projected_gain(&self, qss: &[f64], tol: f64) -> Option<f64> {
+        let n = self.n;
+        let p = observable_basis(&self.a, qss, n, tol);
+        let r = p.len();
+        let proj = |mat: &[f64]| -> Vec<f64> {
+            // Pᵀ mat P
+            (0..r * r)
+                .map(|ij| {
+                    let (i, j) = (ij / r, ij % r);
+                    (0..n)
+                        .map(|k| p[i][k] * (0..n).map(|l| mat[k * n + l] * p[j][l]).sum::<f64>())
+                        .sum()
+                })
+                .collect()
+        };
+        let (ao, qo) = (proj(&self.a), proj(qss));
+        let bo: Vec<f64> = p
+            .iter()
+            .map(|v| v.iter().zip(&self.b).map(|(x, y)| x * y).sum())
+            .collect();
+        doubling(&ao, &bo, &qo, r)
+    }
+}
+
+/// Bᵀ (Σ_i (Aᵀ)^i Q A^i) B by doubling (Y ← Y + A_kᵀ Y A_k, A_k ← A_k²); None if the increments
+/// have not fallen below 1e-13 of the sum after 64 doublings.
+fn doubling(a: &[f64], b: &[f64], q: &[f64], n: usize) -> Option<f64> {
+    let mut y = q.to_vec();
+    let mut ak = a.to_vec();
+    let mut tmp = vec![0.0; n * n];
+    let mut inc = vec![0.0; n * n];
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for _ in 0..64 {
+        mul(&y, &ak, &mut tmp, n, false);
+        mul(&ak, &tmp, &mut inc, n, true);
+        let (ni, ny) = (norm(&inc), norm(&y));
+        y.iter_mut().zip(&inc).for_each(|(a, b)| *a += b);
+        if !ni.is_finite() {
+            return None;
+        }
+        if ni <= 1e-13 * ny {
+            let by: f64 = (0..n)
+                .map(|i| b[i] * (0..n).map(|j| y[i * n + j] * b[j]).sum::<f64>())
+                .sum();
+            return Some(by);
+        }
+        let a2 = ak.clone();
+        mul(&a2, &a2, &mut ak, n, false);
+    }
+    None
+}
+
+/// Orthonormal basis of the smallest Aᵀ-invariant subspace containing the columns of the
+/// symmetric `q`: Gram–Schmidt (twice) on the block Krylov sequence; a direction is dependent
+/// below `tol` of its norm.
+fn observable_basis(a: &[f64], q: &[f64], n: usize, tol: f64) -> Vec<Vec<f64>> {
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let mut queue: Vec<Vec<f64>> = (0..n).map(|j| (0..n).map(|i| q[i * n + j]).collect()).collect();
+    while let Some(mut v) = queue.pop() {
+        if basis.len() == n {
+            break;
+        }
+        let n0 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if n0 == 0.0 {
+            continue;
+        }
+        for _ in 0..2 {
+            for bv in &basis {
+                let d: f64 = bv.iter().zip(&v).map(|(x, y)| x * y).sum();
+                v.iter_mut().zip(bv).for_each(|(x, y)| *x -= d * y);
+            }
+        }
+        let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if nv < tol * n0 {
+            continue;
+        }
+        v.iter_mut().for_each(|x| *x /= nv);
+        // next Krylov direction Aᵀ v
+        queue.push(
+            (0..n)
+                .map(|j| (0..n).map(|i| a[i * n + j] * v[i]).sum())
+                .collect(),
+        );
+        basis.push(v);
+    }
+    basis
+}
+
+/// out = op(a) b, op = transpose when `ta`; n × n row-major.
+fn mul(a: &[f64], b: &[f64], out: &mut [f64], n: usize, ta: bool) {
+    for i in 0..n {
+        for j in 0..n {
+            out[i * n + j] = (0..n)
+                .map(|k| if ta { a[k * n + i] } else { a[i * n + k] } * b[k * n + j])
+                .sum();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::control::{Controller, Loop, Mirrors};
+    use faer::c64;
+    use std::f64::consts::PI;
+
+    fn elt_integrator(g: f64, fs: f64, d: f64) -> Loop {
+        Loop::new(
+            Controller::Integrator { gain: g, leak: 0.0 },
+            fs,
+            d,
+            Some(Mirrors::elt(10.0)),
+        )
+        .unwrap()
+    }
+
+    /// Independent frequency-domain truth, written here from the sampled-data formulas
+    /// (Åström & Wittenmark §7.5): NPC_c = 2T ∫_0^{1/2T} |C/(1 + C P_d)|² Σ_m |h_zoh G|²(f_m) df,
+    /// P_d(z) = Σ_m (h_zoh² e^{−s(d−1)T} G)(f_m), f_m = f + m f_s, |m| ≤ mmax, for the integrator
+    /// on the ELT split mirrors G = h_low M5 + (1 − h_low) M4 [seed eqs. 1–3].
+    fn image_sum_npc(g: f64, fs: f64, d: f64, mmax: i64) -> f64 {
+        let t = 1.0 / fs;
+        let (wl, w5, w4, xi) = (2.0 * PI * 10.0, 2.0 * PI * 10.0, 2.0 * PI * 500.0, 0.35);
+        let one = c64::new(1.0, 0.0);
+        let plant = |f: f64| -> (c64, c64) {
+            let s = c64::new(0.0, 2.0 * PI * f);
+            let zoh = (one - (-s * t).exp()) / (s * t);
+            let low = one / (one + s / wl);
+            let m5 = c64::new(w5, 0.0) / (s + w5);
+            let m4 = c64::new(w4 * w4, 0.0) / (s * s + s * (2.0 * xi * w4) + w4 * w4);
+            let gm = low * m5 + (one - low) * m4;
+            (zoh * zoh * (-s * ((d - 1.0) * t)).exp() * gm, zoh * gm)
+        };
+        let (gx, gw) = crate::special::gauss_legendre(32);
+        let panels = 64;
+        let h = 0.5 * fs / panels as f64;
+        let mut acc = 0.0;
+        for p in 0..panels {
+            for (u, w) in gx.iter().zip(&gw) {
+                let f = p as f64 * h + 0.5 * h * (u + 1.0);
+                let z = c64::new(0.0, 2.0 * PI * f * t).exp();
+                let c = c64::new(g, 0.0) / (one - z.inv());
+                let (mut pd, mut a) = (c64::new(0.0, 0.0), 0.0);
+                for m in -mmax..=mmax {
+                    let (q, r) = plant(f + m as f64 * fs);
+                    pd += q;
+                    a += r.norm_sqr();
+                }
+                acc += 0.5 * h * w * (c / (one + c * pd)).norm_sqr() * a;
+            }
+        }
+        2.0 * t * acc
+    }
+
+    #[test]
+    fn noise_propagation_is_the_continuous_residuals_image_sum() {
+        // The time-domain Gramian (Van Loan) against the image sum written above. Truncation:
+        // |h_zoh(f_m)| ≤ 1/(π(|m| − ½)) and |G(f_m)| ≲ (ω_4/2πf_m)², so the P_d terms fall as
+        // m⁻⁴ (tail ∝ M⁻³) and those of Σ|h_zoh G|² as m⁻⁶: 200 → 400 images moves the sum by
+        // 6e-8 at 100 Hz (M4 sits at the 5th image), so the tail at 400 is ~1e-8; quadrature
+        // (64 panels × 32 GL points) ~1e-12. Tolerance 5e-8 (measured 1.1e-8 at 100 Hz). Cases:
+        // 800 Hz g = 0.49 and 100 Hz g = 0.92 (the end-to-end matrix's integrators) and a
+        // fractional delay (1.65 frames).
+        for (g, fs, d) in [(0.49, 800.0, 2.0), (0.92, 100.0, 2.0), (0.4, 500.0, 1.65)] {
+            let lp = elt_integrator(g, fs, d);
+            let npc = lp.noise_propagation().unwrap();
+            let truth = image_sum_npc(g, fs, d, 400);
+            let coarse = image_sum_npc(g, fs, d, 200);
+            assert!(
+                (truth - coarse).abs() < 1e-7 * truth,
+                "truncation {truth} vs {coarse}"
+            );
+            assert!(
+                (npc / truth - 1.0).abs() < 5e-8,
+                "g={g} fs={fs} d={d}: {npc} vs {truth}"
+            );
+        }
+    }
+
+    #[test]
+    fn the_three_noise_conventions_on_the_elt_mirrors() {
+        // The end-to-end matrix's integrators (docs/controllers.md §Noise propagation): the
+        // seed's 2T∫_0^{1/2T}|NTF|² (Gauss–Legendre here on Loop::ntf), the frame-averaged
+        // correction's gain (what the sensor and the old Monte Carlo saw: the form corr·S' of
+        // the next frame; docs/validation.md's simulated 0.455 ± 0.5 % and 0.942) and the
+        // continuous residual's (checked against independent truth above and in
+        // tests/test_control.py). Pinned to 1e-4 (values of this test's quadrature and the
+        // sampled loop, not of the code under change). The mean of Var c(θ) over the frame
+        // (64-point GL in θ) is the continuous one (Gramian vs pointwise forms: 1e-8; measured
+        // 2.4e-9 at 100 Hz, where the frame holds five periods of M4's ringing).
+        for (g, fs, want) in [
+            (0.49, 800.0, [0.5174, 0.4600, 0.5305]),
+            (0.92, 100.0, [0.7725, 0.9405, 1.0008]),
+        ] {
+            let lp = elt_integrator(g, fs, 2.0);
+            let (gx, gw) = crate::special::gauss_legendre(32);
+            let panels = 256;
+            let h = 0.5 * fs / panels as f64;
+            let mut seed = 0.0;
+            for p in 0..panels {
+                for (u, w) in gx.iter().zip(&gw) {
+                    seed += 0.5 * h * w * lp.ntf(p as f64 * h + 0.5 * h * (u + 1.0)).norm_sqr();
+                }
+            }
+            seed *= 2.0 / fs;
+            let cl = lp.stable_closed_loop().unwrap();
+            let n = cl.n;
+            let frame: Vec<f64> = (0..n)
+                .map(|j| (0..n).map(|i| cl.corr[i] * cl.a[i * n + j]).sum())
+                .chain([cl.corr.iter().zip(&cl.b).map(|(c, b)| c * b).sum()])
+                .collect();
+            let q: Vec<f64> = (0..(n + 1) * (n + 1))
+                .map(|i| frame[i / (n + 1)] * frame[i % (n + 1)])
+                .collect();
+            let averaged = cl.white_gain(&q).unwrap();
+            let cont = lp.noise_propagation().unwrap();
+            eprintln!("{fs} Hz g={g}: seed {seed:.6} frame-averaged {averaged:.6} continuous {cont:.6}");
+            let (tx, tw) = crate::special::gauss_legendre(64);
+            let th: Vec<f64> = tx.iter().map(|x| 0.5 * (x + 1.0)).collect();
+            let v = lp.noise_variance_at(&th).unwrap();
+            let mean: f64 = v.iter().zip(&tw).map(|(a, w)| 0.5 * w * a).sum();
+            assert!((mean / cont - 1.0).abs() < 1e-8, "{mean} vs {cont}");
+            for (got, w) in [seed, averaged, cont].iter().zip(want) {
+                assert!((got - w).abs() < 1e-4, "{fs} Hz: {got} vs {w}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_discrete_loop_keeps_its_noise_propagation() {
+        // held correction: the continuous residual's gain is the frame's, the integrator's
+        // closed form g(1+g)/((1−g)(2+g)) (d = 2) to 1e-9, at every instant of the frame
+        for g in [0.1, 0.49, 0.8] {
+            let lp = Loop::new(Controller::Integrator { gain: g, leak: 0.0 }, 800.0, 2.0, None).unwrap();
+            let want = g * (1.0 + g) / ((1.0 - g) * (2.0 + g));
+            assert!((lp.noise_propagation().unwrap() / want - 1.0).abs() < 1e-9);
+            for v in lp.noise_variance_at(&[0.0, 0.3, 1.0]).unwrap() {
+                assert!((v / want - 1.0).abs() < 1e-9);
+            }
+        }
+        let lp = elt_integrator(0.4, 500.0, 2.0);
+        let e = lp.noise_variance_at(&[1.5]).unwrap_err().to_string();
+        assert!(e.contains("theta") && e.contains("1.5"), "{e}");
+    }
+
+    /// The continuous residual's rejection of a disturbance at f, from the same sampled-data
+    /// formulas as `image_sum_npc`: a tone e^{i2πft} measured through h_wfs(f) gives the
+    /// correction Σ_m A_m e^{i2πf_m t}, A_m = h_wfs(f) K(z) (h_zoh e^{−s(d−1)T} G)(f_m),
+    /// K = C/(1 + C P_d); its time-averaged residual is |1 − A_0|² + Σ_{m≠0} |A_m|² (the images
+    /// are the intersample ripple).
+    fn image_sum_rejection(g: f64, fs: f64, d: f64, f: f64, mmax: i64) -> f64 {
+        let t = 1.0 / fs;
+        let (wl, w5, w4, xi) = (2.0 * PI * 10.0, 2.0 * PI * 10.0, 2.0 * PI * 500.0, 0.35);
+        let one = c64::new(1.0, 0.0);
+        let zoh = |f: f64| {
+            let s = c64::new(0.0, 2.0 * PI * f);
+            (one - (-s * t).exp()) / (s * t)
+        };
+        let hold = |f: f64| -> c64 {
+            let s = c64::new(0.0, 2.0 * PI * f);
+            let low = one / (one + s / wl);
+            let m5 = c64::new(w5, 0.0) / (s + w5);
+            let m4 = c64::new(w4 * w4, 0.0) / (s * s + s * (2.0 * xi * w4) + w4 * w4);
+            zoh(f) * (-s * ((d - 1.0) * t)).exp() * (low * m5 + (one - low) * m4)
+        };
+        let z = c64::new(0.0, 2.0 * PI * f * t).exp();
+        let c = c64::new(g, 0.0) / (one - z.inv());
+        let pd: c64 = (-mmax..=mmax)
+            .map(|m| zoh(f + m as f64 * fs) * hold(f + m as f64 * fs))
+            .sum();
+        let k = zoh(f) * c / (one + c * pd);
+        let mut r = (one - k * hold(f)).norm_sqr();
+        for m in (-mmax..=mmax).filter(|&m| m != 0) {
+            r += (k * hold(f + m as f64 * fs)).norm_sqr();
+        }
+        r
+    }
+
+    #[test]
+    fn the_budgets_rejection_against_the_continuous_residuals() {
+        // A tone φ(t) = cos 2πf₀t through the exact sampled loop (frame averages to the
+        // sensor), the residual φ(t) − c(t) sampled at 64 instants per frame over whole periods
+        // after the transient (midpoint rule on M4's ringing: < 0.1 % of the total): its mean
+        // square equals half the image-sum rejection above (|m| ≤ 200) within 0.5 % (measured
+        // ≤ 4e-6). The
+        // budget's |RTF|² = |1/(1 + h_ol)|² [seed eq. 1, the ZOH and the mirrors included] is
+        // that rejection's m = 0 term with h_ol for L_d: at 800 Hz it is within 1.5 % up to
+        // 50 Hz (measured +0.3 … +1.3 %), but at 100 Hz (g = 0.92) it misses the intersample
+        // ripple of M4 after each command step: the continuous residual is +7.6 % above it at
+        // 1 Hz, +3.1 % at 5 Hz, +29 % at 20 Hz (1 Hz pinned at 7.6 ± 0.2 %; the image sum
+        // agrees with the time domain to 4e-6; docs/controllers.md §Noise propagation, left
+        // open).
+        for (g, fs) in [(0.49, 800.0), (0.92, 100.0)] {
+            let lp = elt_integrator(g, fs, 2.0);
+            for f0 in [1.0, 5.0, 20.0, 50.0] {
+                if f0 >= 0.4 * fs {
+                    continue;
+                }
+                let t = 1.0 / fs;
+                let w = 2.0 * PI * f0;
+                let m = 64;
+                let mut st = lp.stepper_with_instants(m).unwrap();
+                let burn = (2.0 * fs) as usize; // 2 s: the transient has decayed
+                let frames = (8.0 / f0 * fs).round() as usize; // 8 periods
+                let mut acc = 0.0;
+                for k in 0..burn + frames {
+                    let t0 = k as f64 * t;
+                    if k >= burn {
+                        for (j, c) in st.corrections_at_instants().iter().enumerate() {
+                            let tj = t0 + (j as f64 + 0.5) * t / m as f64;
+                            acc += ((w * tj).cos() - c).powi(2);
+                        }
+                    }
+                    let avg = ((w * (t0 + t)).sin() - (w * t0).sin()) / (w * t);
+                    st.step(avg);
+                }
+                let ms = acc / (frames * m) as f64;
+                let exact = 0.5 * image_sum_rejection(g, fs, 2.0, f0, 200);
+                let budget = 0.5 * lp.rtf(f0).norm_sqr();
+                eprintln!(
+                    "g={g} fs={fs} f0={f0}: time domain {ms:.6e}, image sum {exact:.6e}, |RTF|²/2 {budget:.6e} ({:+.2} %)",
+                    100.0 * (ms / budget - 1.0)
+                );
+                assert!((ms / exact - 1.0).abs() < 5e-3, "g={g} f0={f0}: {ms} vs {exact}");
+                if fs == 800.0 {
+                    assert!((ms / budget - 1.0).abs() < 0.015, "f0={f0}: {ms} vs {budget}");
+                } else if f0 == 1.0 {
+                    assert!((ms / budget - 1.076).abs() < 2e-3, "{ms} vs {budget}");
+                }
+            }
+        }
+    }
+}
