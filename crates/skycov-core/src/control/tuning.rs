@@ -368,5 +368,14 @@ fn tune_cascaded(
             }
         }
     }
-    Ok(best_start(&cost, scan).map(|p0| make(&nelder_mead(&cost, &p0, 0.3, 100 * (k + 2)))))
+    Ok(best_start(&cost, scan).map(|p0| {
+        let p = nelder_mead(&cost, &p0, 0.3, 100 * (k + 2));
+        // the search's interpolated margins can pass an optimum on a margin that the exact
+        // check refuses: the scan's feasible start then
+        if problem.evaluate(&make(&p)).is_some() {
+            make(&p)
+        } else {
+            make(&p0)
+        }
+    }))
 }

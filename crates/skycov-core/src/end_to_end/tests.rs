@@ -294,6 +294,7 @@ fn a_noise_only_run_on_the_elt_mirrors_is_the_continuous_noise_term() {
     // average of the continuous residual, which the budget's noise term now is (the node's NPC
     // from Loop::noise_propagation, checked against an image sum and a brute-force intersample
     // simulation in control/). The run (30 s, seed 9) must agree within 2 batch-means SE.
+    // Measured (100 Hz, NPC 0.617): 10.23 ± 0.33 vs 10.26 and 10.65 ± 0.27 vs 10.73 mas².
     use crate::budget::fixture;
     use crate::end_to_end::{simulate_asterism, SimConfig, Terms};
     let mut spec = fixture::spec(crate::tomography::Reconstructor::Mmse, true);
