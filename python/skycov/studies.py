@@ -55,6 +55,15 @@ def _kernel_arrays(system: System, positions, pde):
     return star_arrays(system, p[:, 0], p[:, 1], flux, zero)
 
 
+def _window(arrays, i):
+    """Star ``i``'s measured window response of the kernel arrays (the 7th array of the physical
+    noise model), None for the analytic one: the study's noise is the kernel's."""
+    if len(arrays) < 7:
+        return None
+    row = tuple(float(v) for v in arrays[6][i])
+    return None if any(math.isnan(v) for v in row) else row
+
+
 def _tilt_noise(system: System, arrays):
     """Noise of each star's tip/tilt estimate, σ²_η (D/2)² (D_uᵀD_u)⁻¹ (m², the kernel's
     model), for kernel star arrays at the system's first frame rate, each star with its own
@@ -72,7 +81,7 @@ def _tilt_noise(system: System, arrays):
         var, _ = _core.slope_noise(w.centroider, int(w.window_px), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
                                    w.excess_noise, prep.aliasing_var, arrays[2][i:i + 1] / (rate * prep.n_valid),
                                    prep.background_e_per_s / rate, float(arrays[3][i]), float(arrays[4][i]),
-                                   float(arrays[5][i]))
+                                   float(arrays[5][i]), window_response=_window(arrays, i))
         blk = var[0] * shape
         noise[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blk
         blocks.append(blk)

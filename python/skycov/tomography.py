@@ -51,9 +51,17 @@ def slope_noise_rad2(system, photons, distance_arcsec, n_subapertures: int | Non
     prep = system.prepared()
     bg = prep.background_e_per_s / w.frame_rates_hz[0]
     pixel = w.pixel_scale_mas / RAD_TO_MAS if n == w.n_subapertures else lam / (2 * sub)
+    from .system import physics  # the system package imports this module's users
+
+    # the kernel's noise model: the measured window response for the system's own sensor
+    window = None
+    if n == w.n_subapertures and physics.noise_model(system) == "physical":
+        row = tuple(float(v) for v in physics.window_response_at(system, [distance_arcsec],
+                                                                  _zero_colour_mags(system))[0])
+        window = None if any(math.isnan(v) for v in row) else row
     var, snr = _core.slope_noise(w.centroider, int(w.window_px), pixel, w.read_noise_e,
                                  w.excess_noise, prep.aliasing_var, np.atleast_1d(np.asarray(photons, dtype=float)),
-                                 bg, float(strehl[0]), core, float(halo[0]))
+                                 bg, float(strehl[0]), core, float(halo[0]), window_response=window)
     return var, snr
 
 
