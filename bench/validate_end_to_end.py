@@ -5,6 +5,7 @@ MC ± 2σ vs budget per axis and the relative difference (docs/validation.md, "E
 Carlo of the tip/tilt loop").
 
     python bench/validate_end_to_end.py [--duration 20] [--seed 1] [--controllers integrator,lqg_ar2] [--cases bright]
+        [--pickoff none]  (the three-star cases need the preset's two pick-off arms lifted)
 """
 
 from __future__ import annotations
@@ -33,8 +34,11 @@ def main() -> None:
     p.add_argument("--controllers", default="integrator,lqg_ar2,integrator/none")
     p.add_argument("--terms", default="turbulence,noise,windshake")
     p.add_argument("--cases", default="", help="only the cases whose name contains this text")
+    p.add_argument("--pickoff", choices=("preset", "none"), default="preset",
+                   help="'none' lifts the preset's pick-off limits (two arms): the three-star cases")
     args = p.parse_args()
-    base = skycov.System.harmoni_ltao()
+    base = (skycov.System.harmoni_ltao(pickoff=skycov.Pickoff.none()) if args.pickoff == "none"
+            else skycov.System.harmoni_ltao())
     terms = tuple(t for t in args.terms.split(",") if t)
     print("| controller | case | rate Hz | axis | MC ± 2σ (mas²) | budget (mas²) | diff | terms MC / budget (mas²) |")
     print("|---|---|---|---|---|---|---|---|")

@@ -101,3 +101,23 @@ def test_bad_inputs_are_refused_by_name(discrete):
     with pytest.raises(ValueError, match="invalid stars"):
         simulate_asterism(discrete, [(0.0, 0.0, {"H": 30.0})], duration_s=1.0, terms=())
     assert TERMS == ("turbulence", "noise", "windshake", "vibration")
+
+
+def test_wind_shake_through_the_loop_matches_the_budget_with_the_common_mode_prior():
+    # Issue #12 item 4: the telescope's wind shake is common to every star and the science; the
+    # MMSE prior holds it (budget/common_mode.rs), so the reconstructor passes it with G ≈ 1 and
+    # the budget books what still leaks, ∫|1 − G H|² S. Case: the preset (LQG-AR2, M4/M5), two
+    # bright stars 30″ / 45″ off axis, x axis (its shake is far below the loop's bandwidth). With
+    # a prior without the shake the MC measured 0.161 ± 0.020 mas² against a budget of 0.0439
+    # (docs/validation.md, 20 s, seed 1: G_xx = 0.998, G_xy = −2e-3 left the shake unseen).
+    # Wind shake only, 10 s, seed 3: the MC within 3 SE of the budget's term (measured 0.0417 ±
+    # 0.0038 vs 0.0442, −0.7 SE; the earlier design's 0.161 would be 30 SE off), and G within 2e-3 of I
+    # (measured G_xx = 1.00097, G_yx = −1.06e-3: two stars, the MMSE's anisoplanatic weights).
+    s = skycov.System.harmoni_ltao()
+    stars = [(30.0, 0.0, {"H": 12.0}), (-20.0, 40.0, {"H": 13.0})]
+    r = simulate_asterism(s, stars, duration_s=10.0, seed=3, terms=("windshake",), total=False)
+    m = r.terms["windshake"]
+    budget = r.budget_x["windshake"]
+    assert abs(m.x - budget) < 3 * m.se_x, (m.x, m.se_x, budget)
+    g = np.asarray(r.common_gain)
+    assert np.abs(g - np.eye(2)).max() < 2e-3, g

@@ -103,7 +103,8 @@ impl PreparedSystem {
                 &mut sc.ws,
                 &mut sc.r,
             )?;
-            if let Some(b) = budget.map(|b| self.add_telescope_jitter(b)) {
+            // the common-mode terms through the reconstructor left in sc.r (pass 2)
+            if let Some(b) = budget.map(|b| self.book_common_mode(b, &sc.r)) {
                 let s = b.total_xy();
                 if s < best_total {
                     best_total = s;
@@ -115,12 +116,14 @@ impl PreparedSystem {
     }
 
     /// Smallest possible σ²_x + σ²_y at rate index `ri`: the controller tables' smallest
-    /// residuals and the telescope jitter added after the loop (a budget adds tomography and
-    /// noise to them; the loop-filtered jitter is ≥ 0).
+    /// residuals, the most the common-mode booking can take off them (≤ 0), and the telescope
+    /// jitter added after the loop (a budget adds tomography and noise to them; the
+    /// loop-filtered jitter is ≥ 0).
     #[inline]
     fn rate_lower_bound(&self, ri: usize) -> f64 {
         let r = self.telescope_jitter.residual;
-        self.tables[0].min_residual(ri) + self.tables[1].min_residual(ri) + (r[0] + r[1])
+        let shift = self.common.bound_shift.get(ri).copied().unwrap_or(0.0);
+        self.tables[0].min_residual(ri) + self.tables[1].min_residual(ri) + shift + (r[0] + r[1])
     }
 
     /// Rate indices in order of their lower bound, so that a good budget is found early and

@@ -30,11 +30,13 @@
 //! [`star`] (stars, their noise and usability), [`covariances`] (the asterism's covariances),
 //! [`rate`] (the steps at one frame rate), [`reconstruct`] (MMSE, GLAO, virtual DM),
 //! [`horizon`] (the loop-horizon covariances), [`terms`] (the budget, its total and jitter),
+//! [`common_mode`] (the telescope's shake and vibrations in the prior and through the loop),
 //! [`evaluate`] (the rate choice), [`batch`] (many asterisms in parallel); [`system`] holds the
 //! prepared system ([`PreparedSystem`]) and its check, [`prepare`] builds it in one call from a
 //! typed [`PrepareSpec`].
 
 pub mod batch;
+pub mod common_mode;
 pub mod covariances;
 pub mod evaluate;
 pub mod horizon;

@@ -6,11 +6,14 @@
 //!    vibrations), its residual split over the three components — with loop horizons, the
 //!    atmosphere booked at each node's horizon ([`ControllerTable::with_turbulence_horizon`],
 //!    docs/system.md §Loop horizon);
+//!    and through every node the common-mode integrals of the wind shake and vibrations
+//!    ([`super::common_mode`]);
 //! 3. the natural-star covariance table of the modes (tip, tilt first) up to the largest
 //!    star–star separation of the field [seed §4.1];
 //! 4. with loop horizons, the frozen-flow science–star table over the tables' horizons, from
 //!    each profile layer's wind ([`layer_wind_mps`], the one home of the wind vector).
 
+use super::common_mode::{leak_integrals, CommonModes};
 use super::sensor::Sensor;
 use super::PreparedSystem;
 use crate::atmosphere::{Atmosphere, Telescope};
@@ -85,6 +88,10 @@ pub struct PrepareSpec {
 
 /// Component of the disturbance that is frozen-flow turbulence (booked at the loop horizon).
 const TURBULENCE: usize = 0;
+/// Components common to every direction (the telescope moves): in the MMSE prior and booked
+/// through the loop with the reconstructor's common-mode gain.
+const WIND_SHAKE: usize = 1;
+const VIBRATIONS: usize = 2;
 
 impl PreparedSystem {
     /// Build and check the prepared system of `spec` (seconds: the covariance, controller and
@@ -113,7 +120,8 @@ impl PreparedSystem {
         } else {
             None
         };
-        let sys = PreparedSystem {
+        let common = common_modes(spec, &sensor, &tables, cancel)?;
+        let mut sys = PreparedSystem {
             diameter_m: spec.telescope.diameter_m,
             covariance,
             sensor,
@@ -124,10 +132,40 @@ impl PreparedSystem {
             horizon,
             predict: spec.predict,
             telescope_jitter: Default::default(),
+            common,
         };
+        sys.update_bound_shift();
         sys.check()?;
         Ok(sys)
     }
+}
+
+/// Step 2b: the wind shake and vibrations as common-mode disturbances ([`super::common_mode`]):
+/// their leak integrals through every node of both tables, the tip/tilt signature of the sensor.
+fn common_modes(
+    spec: &PrepareSpec,
+    sensor: &Sensor,
+    tables: &[ControllerTable; 2],
+    cancel: Cancel<'_>,
+) -> Result<CommonModes> {
+    let lp = &spec.control;
+    let leak = [0, 1].map(|a| {
+        let (own, other) = (&spec.axes[a].components, &spec.axes[1 - a].components);
+        let pairs = [
+            (&own[WIND_SHAKE][..], &other[WIND_SHAKE][..]),
+            (&own[VIBRATIONS][..], &other[VIBRATIONS][..]),
+        ];
+        leak_integrals(
+            &tables[a],
+            &spec.f_hz,
+            &pairs,
+            lp.delay_frames,
+            lp.mirrors,
+            cancel,
+        )
+    });
+    let [x, y] = leak;
+    Ok(CommonModes::new(&sensor.model, spec.modes.len(), [x?, y?]))
 }
 
 /// Step 3: the natural-star table of the modes (sources at infinity).

@@ -1,5 +1,8 @@
 //! The reconstructor step of the budget: MMSE from the problem, or the GLAO average / virtual
-//! DM from each used star's own tip/tilt estimate, and its error terms.
+//! DM from each used star's own tip/tilt estimate, and its error terms. The MMSE's prior holds
+//! the disturbances common to every star ([`super::common_mode`]); the GLAO average and the
+//! virtual DM pass a common tilt with gain 1 already (an average of unbiased tilts; a fit that
+//! the ground layer's tilt alone makes exact).
 
 use super::sensor::MeasurementModel;
 use super::star::Star;
@@ -24,7 +27,8 @@ impl PreparedSystem {
     ) -> Result<ErrorTerms> {
         match self.reconstructor {
             Reconstructor::Mmse => {
-                let t = p.mmse_terms(ws)?;
+                // the prior holds the telescope's common-mode shake (budget::common_mode)
+                let t = p.mmse_terms_with_common_mode(ws, &self.common.prior(self.mas2_per_m2()))?;
                 r.clear();
                 r.extend_from_slice(&ws.r[..2 * p.nm]);
                 Ok(t)

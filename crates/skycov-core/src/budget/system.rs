@@ -1,6 +1,7 @@
 //! The prepared system of the asterism kernel: covariance table, sensor, controller tables,
 //! reconstructor, open-loop variance and (optionally) the loop-horizon table, with its check.
 
+use super::common_mode::{leak_integrals, CommonModes};
 use super::evaluate::MAX_RATES;
 use super::sensor::{MeasurementModel, Sensor, TiltExtraction};
 use super::terms::Budget;
@@ -39,6 +40,10 @@ pub struct PreparedSystem {
     /// The unmodelled telescope jitter of the residual floor (none by default;
     /// [`PreparedSystem::with_telescope_jitter`]).
     pub telescope_jitter: TelescopeJitter,
+    /// The disturbances common to every star and the science (wind shake, vibrations, the
+    /// loop-filtered telescope jitter): in the MMSE prior, and their leak through the loop per
+    /// node ([`super::common_mode`]).
+    pub common: CommonModes,
 }
 
 /// The unmodelled telescope jitter per axis (mas²) [TIPTOP `jitter_FWHM`: a Gaussian kernel
@@ -191,8 +196,21 @@ impl PreparedSystem {
             }
         }
         let mut filtered = [Vec::new(), Vec::new()];
+        // the jitter's common-mode share (none without a PSD): prior and leak integrals
+        for a in 0..2 {
+            self.common.var_mas2[a][2] = 0.0;
+            for l in self.common.leak[a].iter_mut() {
+                l[2] = Default::default();
+            }
+        }
         if let Some(j) = psd {
             for (a, t) in self.tables.iter().enumerate() {
+                let pair = [(j.psd[a], j.psd[1 - a])];
+                let leak = leak_integrals(t, j.f_hz, &pair, j.delay_frames, j.mirrors, cancel)?;
+                self.common.var_mas2[a][2] = crate::psd::integrate(j.f_hz, j.psd[a]);
+                for (l, n) in self.common.leak[a].iter_mut().zip(leak) {
+                    l[2] = n[0];
+                }
                 let split = t.clone().with_components_interruptible(
                     j.f_hz,
                     &[j.psd[a].to_vec()],
@@ -210,18 +228,8 @@ impl PreparedSystem {
             filtered,
             open_loop,
         };
+        self.update_bound_shift();
         Ok(self)
-    }
-
-    /// `b` with its telescope-jitter term at its chosen nodes (a valid budget).
-    #[inline]
-    pub(super) fn add_telescope_jitter(&self, mut b: Budget) -> Budget {
-        let j = &self.telescope_jitter;
-        for a in 0..2 {
-            let f = j.filtered[a].get(b.nodes[a]).copied().unwrap_or(0.0);
-            b.telescope_jitter[a] = j.residual[a] + f;
-        }
-        b
     }
 
     pub fn frame_rates_hz(&self) -> &[f64] {
@@ -251,6 +259,7 @@ impl PreparedSystem {
 #[cfg(test)]
 mod tests {
     use super::super::fixture::{self, star, DELAY_FRAMES, RATES_HZ};
+    use super::super::tests::{design_gain, leak_quadrature};
     use super::super::{Budget, Scratch};
     use super::*;
     use crate::cancel::never;
@@ -311,9 +320,9 @@ mod tests {
 
     #[test]
     fn filtered_jitter_is_the_chosen_controllers_rejection_of_its_psd() {
-        // Independent truth: the chosen node's controller as a `Loop` at the chosen rate,
-        // ∫|RTF|²·PSD of the jitter PSD evaluated directly (relative 1e-12: the same
-        // trapezoid). Two PSDs of ≈ 1 mas² each: a peak at 0.2 Hz, deep inside the loop's band,
+        // Independent truth: the chosen node's controller as a `Loop` at the chosen rate, the
+        // jitter PSD's residual ∫|1 − G_aa H|²·PSD + G_ab² ∫|H|²·PSD (H = 1 − RTF) by the test's
+        // own trapezoid (relative 1e-9: four tabulated integrals against the direct integrand). Two PSDs of ≈ 1 mas² each: a peak at 0.2 Hz, deep inside the loop's band,
         // is rejected below 1e-3 of its variance (measured 3.2e-6 at 500 Hz); a flat PSD over
         // 150–250 Hz, above the bandwidth, is not rejected: ≥ 0.5 of it, overshoot allowed up
         // to 4× (measured 1.83×: amplified, and the rate choice moves to 250 Hz for it).
@@ -347,12 +356,18 @@ mod tests {
                 .with_telescope_jitter([0.0; 2], [1.0; 2], Some(j), &never)
                 .unwrap();
             let b = bright(&sys);
+            // the jitter moves the telescope: common to the star and the science, it goes
+            // through the reconstructor's common-mode gain G (≈ 1 − 1e-4 for this star)
+            let g = design_gain(&sys, &[star(3.0, -2.0, 1e7, 0.5)]);
             for a in 0..2 {
                 let ctl = sys.tables[a].node_controller(b.nodes[a]).unwrap().clone();
                 let lp = Loop::new(ctl, RATES_HZ[b.rate], DELAY_FRAMES, None).unwrap();
-                let want = lp.residual_variance(&f, psd).unwrap();
+                let want = leak_quadrature(&lp, &f, psd, psd, g[a][a], g[a][1 - a]);
                 let got = b.telescope_jitter[a];
-                assert!((got - want).abs() <= 1e-12 * want, "axis {a}: {got} vs {want}");
+                assert!(
+                    (got - want).abs() <= 1e-9 * want,
+                    "axis {a}: {got} vs {want} (G {g:?})"
+                );
                 let input = crate::psd::integrate(&f, psd);
                 assert!(
                     got >= lo * input && got <= hi * input,

@@ -16,20 +16,56 @@ fn node_loop(sys: &PreparedSystem, b: &Budget, a: usize) -> Loop {
     Loop::new(ctl, RATES_HZ[b.rate], DELAY_FRAMES, None).unwrap()
 }
 
-/// Each residual term of the budget is the chosen controller's ∫|RTF|²·PSD on that
-/// component, evaluated directly by `Loop` (relative 1e-12: the same trapezoid, summed in
-/// the same order, so only rounding differs).
-fn assert_terms_are_the_node_residuals(sys: &PreparedSystem, b: &Budget) {
+/// The common-mode gains G[a][b] = Σ_s R[a, (s, b)] of the budget's pass-2 reconstructor for
+/// `stars` (the fixture's sensor is modal: rows [tip, tilt] per star), written out here.
+pub(super) fn design_gain(sys: &PreparedSystem, stars: &[super::Star]) -> [[f64; 2]; 2] {
+    let d = sys.loop_design(stars, (0.0, 0.0)).unwrap().unwrap();
+    let nm = d.reconstructor.len() / 2;
+    let mut g = [[0.0; 2]; 2];
+    for (a, ga) in g.iter_mut().enumerate() {
+        for (b, gab) in ga.iter_mut().enumerate() {
+            *gab = (0..nm / 2).map(|s| d.reconstructor[a * nm + 2 * s + b]).sum();
+        }
+    }
+    g
+}
+
+/// A common disturbance's residual on axis a through the loop `lp`, by the trapezoid written
+/// here: ∫|1 − g H|² S_a + c² ∫|H|² S_b, H = 1 − RTF (the correction of the reconstructed
+/// signal, g of the axis's own disturbance and c of the other axis's).
+pub(super) fn leak_quadrature(lp: &Loop, f: &[f64], own: &[f64], other: &[f64], g: f64, c: f64) -> f64 {
+    let w: Vec<f64> = (0..f.len())
+        .map(|i| {
+            let h = 1.0 - lp.rtf(f[i]);
+            (1.0 - g * h).norm_sqr() * own[i] + c * c * h.norm_sqr() * other[i]
+        })
+        .collect();
+    (1..f.len())
+        .map(|i| 0.5 * (f[i] - f[i - 1]) * (w[i] + w[i - 1]))
+        .sum()
+}
+
+/// Each residual term of the budget from the chosen controller, evaluated directly by `Loop`:
+/// the turbulence's ∫|RTF|²·PSD (relative 1e-12: the same trapezoid, summed in the same order,
+/// so only rounding differs); the wind shake's and vibrations' (common to all directions)
+/// through the reconstructor's common-mode gains G of `stars`, [`leak_quadrature`] (relative
+/// 1e-9: the kernel's four tabulated integrals against the direct integrand).
+fn assert_terms_are_the_node_residuals(sys: &PreparedSystem, b: &Budget, stars: &[super::Star]) {
     let (f, comps) = fixture::spectra();
+    let g = design_gain(sys, stars);
     for a in 0..2 {
         let lp = node_loop(sys, b, a);
-        let got = [b.temporal[a], b.windshake[a], b.vibration[a]];
-        for (c, psd) in comps.iter().enumerate() {
-            let want = lp.residual_variance(&f, psd).unwrap();
+        let want = lp.residual_variance(&f, &comps[0]).unwrap();
+        assert!(
+            (b.temporal[a] - want).abs() <= 1e-12 * want,
+            "axis {a} turbulence: {} vs {want}",
+            b.temporal[a]
+        );
+        for (c, got) in [(1, b.windshake[a]), (2, b.vibration[a])] {
+            let want = leak_quadrature(&lp, &f, &comps[c], &comps[c], g[a][a], g[a][1 - a]);
             assert!(
-                (got[c] - want).abs() <= 1e-12 * want,
-                "axis {a} component {c}: {} vs {want}",
-                got[c]
+                (got - want).abs() <= 1e-9 * want,
+                "axis {a} component {c}: {got} vs {want} (G = {g:?})"
             );
         }
     }
@@ -57,7 +93,7 @@ fn bright_on_axis_star_has_no_tomography_and_only_the_controller_residual() {
         let residual = b.temporal[a] + b.windshake[a] + b.vibration[a];
         assert!((b.total()[a] - residual).abs() < 2e-3, "{b:?}");
     }
-    assert_terms_are_the_node_residuals(&sys, &b);
+    assert_terms_are_the_node_residuals(&sys, &b, &[star(0.0, 0.0, 1e11, 1.0)]);
 }
 
 #[test]
@@ -85,7 +121,7 @@ fn total_is_the_sum_of_the_terms_and_jitter_the_rms_of_the_axes() {
     let jitter = ((sum[0] + sum[1]) / 2.0).sqrt();
     assert!((b.jitter_mas() - jitter).abs() <= 1e-15 * jitter);
     assert!((b.total_xy() - (sum[0] + sum[1])).abs() <= 1e-15 * jitter * jitter);
-    assert_terms_are_the_node_residuals(&sys, &b);
+    assert_terms_are_the_node_residuals(&sys, &b, &stars);
 }
 
 /// Quad-cell slope noise (rad²) for N photo-electrons, Strehl 1, no background, F = 1

@@ -22,7 +22,7 @@ pub mod study;
 pub mod tilt;
 
 pub use cholesky::{cholesky, cholesky_solve};
-pub use problem::{ErrorTerms, Problem, Workspace};
+pub use problem::{CommonMode, ErrorTerms, Problem, Workspace};
 pub use study::{slope_space_error, SlopeStudy};
 pub use tilt::{least_squares_tilt, tilt_reconstructor, StarTilt};
 

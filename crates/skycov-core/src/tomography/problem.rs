@@ -30,6 +30,39 @@ pub struct ErrorTerms {
     pub noise: [f64; 2],
 }
 
+/// A tilt common to every star and to the science direction (the telescope's wind shake,
+/// vibrations): its variance per axis (m² of Zernike coefficient) and its signature in one
+/// star's measurement per axis (`rows` values: the measurement of a unit tilt on that axis; the
+/// same for every star).
+#[derive(Clone, Copy, Debug)]
+pub struct CommonMode<'a> {
+    pub var: [f64; 2],
+    pub signature: [&'a [f64]; 2],
+}
+
+impl CommonMode<'_> {
+    fn check(&self, nm: usize) -> Result<()> {
+        for b in 0..2 {
+            let (v, rows) = (self.var[b], self.signature[b].len());
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(Error::invalid(
+                    format!("common_mode.var[{b}]"),
+                    v,
+                    "a variance, finite and ≥ 0 (m²)",
+                ));
+            }
+            if rows == 0 || nm % rows != 0 {
+                return Err(Error::invalid(
+                    format!("common_mode.signature[{b}]"),
+                    format!("{rows} values"),
+                    format!("one star's measurement rows (a divisor of nm = {nm})"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Reusable buffers.
 #[derive(Default, Clone, Debug)]
 pub struct Workspace {
@@ -40,6 +73,8 @@ pub struct Workspace {
     pub r: Vec<f64>,
     rt: Vec<f64>,
     tmp: Vec<f64>,
+    /// a common mode's signature over the stars
+    u: Vec<f64>,
 }
 
 fn resize(v: &mut Vec<f64>, n: usize) {
@@ -123,6 +158,32 @@ impl Problem<'_> {
 
     /// MMSE reconstructor into `ws.r` (2 × nm).
     pub fn mmse(&self, ws: &mut Workspace) -> Result<()> {
+        self.mmse_with(ws, None)
+    }
+
+    /// MMSE reconstructor into `ws.r` whose prior also holds a tilt common to every star and
+    /// to the science (`common`: the telescope's wind shake and vibrations):
+    /// H Σ_xx Hᵀ + σ²_b u_b u_bᵀ and Σ_yx Hᵀ + σ²_b e_b u_bᵀ per axis b (u_b: the signature
+    /// tiled over the stars). `ws` keeps the projection of this problem *without* the common
+    /// mode, so [`Problem::terms_with_projection`] and [`Problem::terms_against`] give the
+    /// atmosphere's error terms of the reconstructor (the common mode is booked through the
+    /// loop: budget::common_mode).
+    pub fn mmse_with_common_mode(&self, ws: &mut Workspace, common: &CommonMode<'_>) -> Result<()> {
+        common.check(self.nm)?;
+        self.mmse_with(ws, Some(common))
+    }
+
+    /// [`Problem::mmse_with_common_mode`] and its (atmosphere's) error terms.
+    pub fn mmse_terms_with_common_mode(
+        &self,
+        ws: &mut Workspace,
+        common: &CommonMode<'_>,
+    ) -> Result<ErrorTerms> {
+        self.mmse_with_common_mode(ws, common)?;
+        Ok(self.terms_projected(&ws.r, ws))
+    }
+
+    fn mmse_with(&self, ws: &mut Workspace, common: Option<&CommonMode<'_>>) -> Result<()> {
         self.check()?;
         self.project(ws);
         let nm = self.nm;
@@ -132,18 +193,40 @@ impl Problem<'_> {
         for k in 0..nm * nm {
             c[k] = ws.css[k] + self.noise[k];
         }
+        // Rᵀ = C⁻¹ Σ_sy (nm × 2), Σ_sy = Σ_ysᵀ
+        resize(&mut ws.rt, 2 * nm);
+        for i in 0..nm {
+            ws.rt[i * 2] = ws.cys[i];
+            ws.rt[i * 2 + 1] = ws.cys[nm + i];
+        }
+        if let Some(cm) = common {
+            // the common tilt's rank-one terms per axis (added after the projection: ws keeps
+            // the atmosphere's)
+            resize(&mut ws.u, nm);
+            let u = &mut ws.u[..nm];
+            for (b, (&var, sig)) in cm.var.iter().zip(&cm.signature).enumerate() {
+                if var == 0.0 {
+                    continue;
+                }
+                // u_b: the signature tiled over the stars
+                for star in u.chunks_exact_mut(sig.len()) {
+                    star.copy_from_slice(sig);
+                }
+                for (i, row) in c.chunks_exact_mut(nm).enumerate() {
+                    let ui = var * u[i];
+                    ws.rt[i * 2 + b] += ui;
+                    for (cij, &uj) in row.iter_mut().zip(u.iter()) {
+                        *cij += ui * uj;
+                    }
+                }
+            }
+        }
         if !cholesky(c, nm) {
             return Err(Error::invalid(
                 "measurement covariance",
                 "H Σ Hᵀ + Σ_η",
                 "is not positive definite: coincident stars with zero noise, or NaN inputs",
             ));
-        }
-        // Rᵀ = C⁻¹ Σ_sy (nm × 2), Σ_sy = Σ_ysᵀ
-        resize(&mut ws.rt, 2 * nm);
-        for i in 0..nm {
-            ws.rt[i * 2] = ws.cys[i];
-            ws.rt[i * 2 + 1] = ws.cys[nm + i];
         }
         cholesky_solve(&ws.tmp[..nm * nm], nm, &mut ws.rt[..2 * nm], 2);
         for i in 0..nm {
@@ -262,5 +345,106 @@ mod tests {
         let t = p.mmse_terms(&mut ws).unwrap();
         assert!((t.aniso[0] + t.noise[0] - 2.0).abs() < 1e-10);
         assert!((t.aniso[1] + t.noise[1] - 1.5).abs() < 1e-10);
+    }
+
+    /// Two stars, tip and tilt decoupled: per axis A = Σ_xx + Σ_η (2 × 2), s = Σ_yx, and the
+    /// common mode σ² 11ᵀ. By Sherman–Morrison the common-mode gain G = R·1 is
+    /// (p + σ²q)/(1 + σ²q) with q = 1ᵀA⁻¹1, p = sᵀA⁻¹1 (A⁻¹ written out below).
+    fn two_star_problem() -> ([f64; 16], [f64; 8], [f64; 4], [f64; 16]) {
+        // per star [tip, tilt]; axis 0: variance 2, covariance 1.2; axis 1: 1.5, 0.7
+        let mut cxx = [0.0; 16];
+        let (v, c) = ([2.0, 1.5], [1.2, 0.7]);
+        for a in 0..2 {
+            for i in 0..2 {
+                for j in 0..2 {
+                    cxx[(2 * i + a) * 4 + 2 * j + a] = if i == j { v[a] } else { c[a] };
+                }
+            }
+        }
+        let cyx = [1.6, 0.0, 1.1, 0.0, 0.0, 1.3, 0.0, 0.9];
+        let cyy = [2.0, 0.0, 0.0, 1.5];
+        let mut noise = [0.0; 16];
+        for (k, n) in [0.3, 0.5, 0.8, 0.2].iter().enumerate() {
+            noise[k * 4 + k] = *n;
+        }
+        (cxx, cyx, cyy, noise)
+    }
+
+    #[test]
+    fn the_common_mode_prior_passes_a_common_tilt_as_sherman_morrison_says() {
+        // Independent truth: the closed form G = (p + σ²q)/(1 + σ²q) per axis (relative 1e-12:
+        // a 4 × 4 Cholesky against a 2 × 2 inverse written out), so 1 − G = (1 − p)/(1 + σ²q)
+        // → 0 as σ² ≫ the atmosphere and the noise (σ² = 10⁶: |1 − G| < 1e-6); the error terms
+        // returned are the atmosphere's of that R, Σ_yy − 2 R·s + R Σ_xx Rᵀ and R Σ_η Rᵀ, written
+        // out here (1e-12); σ² = 0 is the plain MMSE bit for bit.
+        let (cxx, cyx, cyy, noise) = two_star_problem();
+        let p = Problem {
+            nx: 4,
+            nm: 4,
+            cxx: &cxx,
+            cyx: &cyx,
+            cyy: &cyy,
+            h: None,
+            noise: &noise,
+        };
+        let sig = [[1.0, 0.0], [0.0, 1.0]];
+        let mut ws = Workspace::default();
+        let plain = p.mmse_terms(&mut ws).unwrap();
+        let r_plain = ws.r[..8].to_vec();
+        let cm = CommonMode {
+            var: [0.0; 2],
+            signature: [&sig[0], &sig[1]],
+        };
+        assert_eq!(p.mmse_terms_with_common_mode(&mut ws, &cm).unwrap(), plain);
+        assert_eq!(&ws.r[..8], &r_plain[..]);
+        for var in [0.5, 30.0, 1e6] {
+            let cm = CommonMode {
+                var: [var, 2.0 * var],
+                signature: [&sig[0], &sig[1]],
+            };
+            let t = p.mmse_terms_with_common_mode(&mut ws, &cm).unwrap();
+            let r = ws.r[..8].to_vec();
+            for a in 0..2 {
+                let at = |i: usize, j: usize| {
+                    cxx[(2 * i + a) * 4 + 2 * j + a] + noise[(2 * i + a) * 4 + 2 * j + a]
+                };
+                let det = at(0, 0) * at(1, 1) - at(0, 1) * at(1, 0);
+                let inv = [at(1, 1) / det, -at(0, 1) / det, -at(1, 0) / det, at(0, 0) / det];
+                let s = [cyx[a * 4 + a], cyx[a * 4 + 2 + a]];
+                let q = inv.iter().sum::<f64>();
+                let pp = s[0] * (inv[0] + inv[1]) + s[1] * (inv[2] + inv[3]);
+                let v = cm.var[a];
+                let want = (pp + v * q) / (1.0 + v * q);
+                let g = r[a * 4 + a] + r[a * 4 + 2 + a];
+                assert!(
+                    (g - want).abs() <= 1e-12 * want,
+                    "axis {a} σ² {v}: G {g} vs {want}"
+                );
+                if v >= 1e6 {
+                    assert!((1.0 - g).abs() < 1e-6, "axis {a}: 1 − G = {}", 1.0 - g);
+                }
+                // the atmosphere's terms of this R, written out
+                let ra = &r[a * 4..a * 4 + 4];
+                let mut cross = 0.0;
+                let mut quad = 0.0;
+                let mut nz = 0.0;
+                for i in 0..4 {
+                    cross += ra[i] * cyx[a * 4 + i];
+                    for j in 0..4 {
+                        quad += ra[i] * cxx[i * 4 + j] * ra[j];
+                        nz += ra[i] * noise[i * 4 + j] * ra[j];
+                    }
+                }
+                let aniso = cyy[a * 2 + a] - 2.0 * cross + quad;
+                assert!((t.aniso[a] - aniso).abs() <= 1e-12 * cyy[a * 2 + a], "axis {a}");
+                assert!((t.noise[a] - nz).abs() <= 1e-12 * nz, "axis {a}");
+            }
+        }
+        let bad = CommonMode {
+            var: [-1.0, 0.0],
+            signature: [&sig[0], &sig[1]],
+        };
+        let e = p.mmse_with_common_mode(&mut ws, &bad).unwrap_err().to_string();
+        assert!(e.contains("invalid common_mode.var[0] = -1"), "{e}");
     }
 }
