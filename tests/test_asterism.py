@@ -2,6 +2,7 @@
 file, and bad stars. Independent truths: numpy linear algebra on covariances from the exact
 (quadrature) path, closed forms of the noise model, and the seed's §4.2 statement."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -333,10 +334,14 @@ def test_kernel_with_more_zernike_modes_matches_the_study_path(n_sub, n_modes, w
     with coma: slope space) gives, for two bright stars, the tomography term of the independent
     study path (exact covariances, numpy assembly in skycov.tomography) within 1 %. The 4×4
     sensor gets a 16-pixel window: the preset's 6 pixels (30 mas) cut its 31–46 mas lenslet core,
-    and the truncated-window noise model (docs/conventions.md) is then not negligible at H = 5."""
+    and the truncated-window noise model (docs/conventions.md) is then not negligible at H = 5.
+    Without wind shake: the study path's MMSE has no common-mode prior (budget/common_mode.rs),
+    which trades anisoplanatism for passing the shake (with it, the 1×1 sensor's x term is
+    65.2 mas² against the atmosphere-only optimum 60.8)."""
     lowfs = skycov.LowOrderWFS(n_subapertures=n_sub, **({} if window_px is None else {"window_px": window_px}))
-    s = skycov.System.harmoni_ltao(lowfs=lowfs,
-                                   reconstruction=skycov.Reconstruction(n_modes=n_modes))
+    base = skycov.System.harmoni_ltao()
+    s = skycov.System.harmoni_ltao(lowfs=lowfs, reconstruction=skycov.Reconstruction(n_modes=n_modes),
+                                   loop=dataclasses.replace(base.loop, windshake=False))
     stars = [(30.0, 0.0), (-20.0, 35.0)]
     r = skycov.evaluate_asterism(s, [(x, y, {"H": 5.0}) for x, y in stars])
     ref = tomography.open_loop_error(s, stars, n_subapertures=n_sub, n_modes=n_modes, slope_noise=1e-24)
