@@ -31,11 +31,13 @@
 //! [`rate`] (the steps at one frame rate), [`reconstruct`] (MMSE, GLAO, virtual DM),
 //! [`horizon`] (the loop-horizon covariances), [`loop_filtered`] (the exact loop-filtered
 //! tomography), [`terms`] (the budget, its total and jitter),
+//! [`common_mode`] (the telescope's shake and vibrations in the prior and through the loop),
 //! [`evaluate`] (the rate choice), [`batch`] (many asterisms in parallel); [`system`] holds the
 //! prepared system ([`PreparedSystem`]) and its check, [`prepare`] builds it in one call from a
 //! typed [`PrepareSpec`].
 
 pub mod batch;
+pub mod common_mode;
 pub mod covariances;
 pub mod evaluate;
 pub mod horizon;
