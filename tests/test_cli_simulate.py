@@ -31,7 +31,12 @@ def test_simulate_prints_the_run_beside_the_budget(capsys):
     row = next(line for line in out.splitlines() if line.startswith("noise"))
     mc_x, budget_x = float(row.split()[1]), float(row.split()[4])
     assert budget_x == float(f"{b.terms_x['noise']:.3g}")
-    assert 0.8 < mc_x / budget_x < 0.95, row
+    # the MC's noise term within 3 of its standard errors of the budget's: both are the time
+    # average of the continuous residual on the M4/M5 loop (docs/controllers.md "Noise
+    # propagation"; before 2026-12-21 the budget stopped at Nyquist and the MC averaged over the
+    # frame, 0.8–0.95 apart); measured 0.00301 ± 0.00021 against 0.00298
+    se_x = float(row.split()[3])
+    assert abs(mc_x - budget_x) < 3 * se_x, row
 
 
 def test_bad_stars_and_terms_are_one_line_errors(capsys):

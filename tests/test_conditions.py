@@ -76,7 +76,10 @@ def test_coverage_falls_with_zenith_angle_and_from_q1_to_q4(small_sweep):
 def test_pinned_numbers_of_the_small_sweep(small_sweep):
     # Pinned from this run (1500 fields, seed 3; the lean preset with the residual floor of issue #13 —
     # 1.074 mas of telescope jitter per axis, so no field reaches 1 mas — and the corrected centroid
-    # noise of issue #12): Q1 at
+    # noise of issue #12; re-pinned 2026-12-21 after the budget's common-mode wind-shake prior and the
+    # continuous-residual noise of the M4/M5 loop (issue #12 item 4: Q1 at 2 mas 0.6727 → 0.6587, the
+    # MMSE no longer shrinks a noisy star's tilt, and the noise propagation includes the images above
+    # Nyquist, +2.5 % at 800 Hz)): Q1 at
     # zenith at the pole and Q4 at 60°, to ±0.004 (6 fields of 1500: the spread a
     # reordering of floating-point sums may move a field across a threshold, never more)
     res, _ = small_sweep
@@ -86,8 +89,8 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     assert q4 == pytest.approx(PINNED_Q4, abs=0.004)
 
 
-PINNED_Q1 = [0.0, 0.672667, 0.778667]
-PINNED_Q4 = [0.0, 0.038000, 0.056667]
+PINNED_Q1 = [0.0, 0.658667, 0.778667]
+PINNED_Q4 = [0.0, 0.037333, 0.056667]
 
 
 def test_cell_interval_is_wilson_as_scipy_computes_it(small_sweep):

@@ -103,15 +103,17 @@ def test_more_photons_or_less_read_noise_never_lose_coverage(photon_steps):
 
 def test_pinned_numbers_of_the_photon_steps(photon_steps):
     # Pinned from this run (1500 fields at the pole, seed 2, the lean preset with the residual floor
-    # of issue #13 and the corrected centroid noise of issue #12): the
+    # of issue #13 and the corrected centroid noise of issue #12; re-pinned 2026-12-21 after the
+    # common-mode wind-shake prior and the continuous-residual M4/M5 noise of issue #12 item 4,
+    # baseline 0.5213 → 0.506): the
     # baseline coverage and the throughput Δ at 2 mas, ±0.004 (6 fields)
     res = photon_steps
     assert res.row("baseline", "baseline")["coverage_2mas"] == pytest.approx(PINNED_BASE_2MAS, abs=0.004)
     assert res.row("throughput", "×0.8")["delta_2mas"] == pytest.approx(PINNED_DOWN_2MAS, abs=0.004)
 
 
-PINNED_BASE_2MAS = 0.521333
-PINNED_DOWN_2MAS = -0.037333
+PINNED_BASE_2MAS = 0.506000
+PINNED_DOWN_2MAS = -0.036667
 
 
 def test_default_steps_cover_the_issue_list(system):

@@ -103,7 +103,7 @@ def tabulate(system) -> list[dict]:
     tilt-removed long exposure of one sub-aperture of the N×N low-order sensor (the whole
     annular pupil for N = 1, not a D × D square); the FWHM is the mean of the x and y cuts. A
     value the PSF cannot give (Strehl outside [0, 1], FWHM not finite and > 0) is an error,
-    never replaced. With ``[lowfs] noise_model = "physical"`` (the default) each row also holds
+    never replaced. With ``[lowfs] noise_model = "physical"`` each row also holds
     the measured window response (:func:`window_response`, the fields of
     :data:`skycov.system.physics.WINDOW_RESPONSE_FIELDS`); where the sensor's gain calibration
     finds no response to a tilt (the I band beyond ~40″ for HARMONI's 30 mas window) the fields

@@ -112,12 +112,14 @@ WINDOW_RESPONSE_FIELDS = ("in_window", "gain", "moment", "pixel_moment", "floor"
 
 def noise_model(system) -> str:
     """The budget's centroid-noise model, ``[lowfs] noise_model`` resolved: "physical" (the
-    default for the Fourier spot: the window response measured on its physical-optics images)
-    or "analytic" (the Gaussian core + halo; the default, and the only choice, for spots without
-    a residual PSD: "ltao", "table")."""
+    window response measured on the Fourier spot's physical-optics images) or "analytic" (the
+    Gaussian core + halo; the only choice for spots without a residual PSD: "ltao", "table").
+    None resolves to "analytic" for now: the physical model is validated (docs/validation.md) and
+    lowers the default coverage at 2 mas from 51 % to 31 % (docs/coverage.md); it becomes the
+    default once the test suite's references are re-derived for it (issue #13)."""
     m = system.lowfs.noise_model
     if m is None:
-        return "physical" if system.spot.model == "fourier" else "analytic"
+        return "analytic"
     if m == "physical" and system.spot.model != "fourier":
         raise bad("lowfs.noise_model", m, f"'analytic' for spot.model = {system.spot.model!r}: the physical "
                   "response is measured on the images of the Fourier spot's residual PSD (spot.model = 'fourier')")

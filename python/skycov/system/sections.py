@@ -69,7 +69,7 @@ class LowOrderWFS:
     magnitudes; ``noise_model`` the budget's centroid noise: "physical" (the window's
     response measured on the physical-optics images of the Fourier spot, tabulated at
     preparation; needs ``spot.model = "fourier"``) or "analytic" (the Gaussian core + halo spot of
-    noise.rs); None (the default): "physical" for the Fourier spot, "analytic" otherwise.
+    noise.rs); None (the default): "analytic" for now (skycov.system.physics.noise_model).
     """
 
     band: str = "H"
