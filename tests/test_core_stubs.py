@@ -1,18 +1,15 @@
 """The seam to the compiled core: its stub file matches the built module (mypy.stubtest), the
 controller classes are typed (no unknown kind can exist; a bad parameter is named), sizes from
 Python integers are refused by name before anything is allocated, and long calls are chunked
-without changing a number and stop on Ctrl-C."""
+without changing a number (their Ctrl-C: tests/test_interrupt.py)."""
 
 import itertools
 import math
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
-import textwrap
-import time
 from pathlib import Path
 
 import numpy as np
@@ -197,40 +194,3 @@ def test_batch_evaluation_chunking_changes_no_number(harmoni):
             if c != "asterism_id":
                 a, b = whole[c][k].as_py(), one[c][0].as_py()
                 assert a == b or (a != a and b != b), (c, k, a, b)
-
-
-def test_ctrl_c_stops_the_field_search_within_a_second(harmoni, tmp_path):
-    script = textwrap.dedent("""
-        import sys, time
-        import numpy as np
-        import skycov
-        from skycov import _core
-        prep = skycov.System.harmoni_ltao().prepared()
-        n_fields, per = 400_000, 6
-        rng = np.random.default_rng(0)
-        n = n_fields * per
-        x, y = rng.uniform(-1.2e-4, 1.2e-4, (2, n))
-        stars = (x, y, np.full(n, 2e4), np.full(n, 0.3), np.full(n, 1e-7), np.full(n, 2.5e-6))
-        offsets = np.arange(0, n + 1, per, dtype=np.int64)
-        print("ready", flush=True)
-        t0 = time.monotonic()
-        try:
-            prep.core.search_fields(stars, offsets, (0.0, 0.0), 1e-5, 6, 3)
-        except KeyboardInterrupt:
-            print(f"interrupted {time.monotonic() - t0:.3f}", flush=True)
-            sys.exit(0)
-        print(f"finished {time.monotonic() - t0:.3f}", flush=True)
-    """)
-    p = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True, cwd=tmp_path)
-    try:
-        assert p.stdout.readline().strip() == "ready"
-        time.sleep(0.5)
-        t_sig = time.monotonic()
-        p.send_signal(signal.SIGINT)
-        line = p.stdout.readline().split()
-        waited = time.monotonic() - t_sig
-        assert p.wait(timeout=30) == 0
-    finally:
-        p.kill()
-    assert line[0] == "interrupted", line
-    assert waited < 1.5, waited

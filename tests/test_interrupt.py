@@ -24,11 +24,18 @@ print("finished", flush=True)
 """
 
 
+# A Python started with SIGINT ignored (any child of a shell's background job: `cmd &`)
+# inherits SIG_IGN and installs no KeyboardInterrupt handler; a user's terminal Ctrl-C always
+# has one, so each child restores it first and the test checks the binding, not its parent.
+DEFAULT_SIGINT = "import signal; signal.signal(signal.SIGINT, signal.default_int_handler)\n"
+
+
 def interrupt_after(code: str, seconds: float):
-    """Run ``code`` in a child Python, send SIGINT ``seconds`` after it prints "ready"; returns
-    (return code, stdout, stderr, seconds from the signal to the exit), or None when the child
-    had already finished (nothing to interrupt)."""
-    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    """Run ``code`` in a child Python (with Python's own SIGINT handler), send SIGINT ``seconds``
+    after it prints "ready"; returns (return code, stdout, stderr, seconds from the signal to the
+    exit), or None when the child had already finished (nothing to interrupt)."""
+    p = subprocess.Popen([sys.executable, "-c", DEFAULT_SIGINT + code],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert p.stdout.readline().strip() == "ready"
         time.sleep(seconds)
@@ -78,3 +85,37 @@ def test_sigint_stops_a_long_call_without_hook_within_two_seconds(name):
     rc, out, err, elapsed = got
     assert rc == 42, (out, err)
     assert elapsed < 2.0, f"{elapsed:.2f} s from SIGINT to exit"
+
+
+SEARCH = """
+import sys
+import numpy as np
+import skycov
+prep = skycov.System.harmoni_ltao().prepared()
+n_fields, per = 400_000, 6
+rng = np.random.default_rng(0)
+n = n_fields * per
+x, y = rng.uniform(-1.2e-4, 1.2e-4, (2, n))
+stars = (x, y, np.full(n, 2e4), np.full(n, 0.3), np.full(n, 1e-7), np.full(n, 2.5e-6))
+offsets = np.arange(0, n + 1, per, dtype=np.int64)
+print("ready", flush=True)
+try:
+    prep.core.search_fields(stars, offsets, (0.0, 0.0), 1e-5, 6, 3)
+except KeyboardInterrupt:
+    print("interrupted", flush=True)
+    sys.exit(42)
+print("finished", flush=True)
+"""
+
+
+@pytest.mark.skipif(sys.platform == "win32", reason="SIGINT to a child process is POSIX")
+def test_ctrl_c_stops_the_field_search_within_a_second():
+    """Ctrl-C 0.5 s into a 400 000-field search (tens of seconds of work): the binding's chunks
+    aim at 0.2 s and it checks for signals between them, so KeyboardInterrupt reaches Python
+    within 1.5 s (a chunk plus the interpreter's start of the exception)."""
+    got = interrupt_after(SEARCH, 0.5)
+    assert got is not None, "the search ended before the signal: nothing tested"
+    rc, out, err, elapsed = got
+    assert rc == 42, (out, err)
+    assert out.strip().endswith("interrupted")
+    assert elapsed < 1.5, f"{elapsed:.2f} s from SIGINT to exit"
