@@ -114,12 +114,11 @@ def noise_model(system) -> str:
     """The budget's centroid-noise model, ``[lowfs] noise_model`` resolved: "physical" (the
     window response measured on the Fourier spot's physical-optics images) or "analytic" (the
     Gaussian core + halo; the only choice for spots without a residual PSD: "ltao", "table").
-    None resolves to "analytic" for now: the physical model is validated (docs/validation.md) and
-    lowers the default coverage at 2 mas from 51 % to 31 % (docs/coverage.md); it becomes the
-    default once the test suite's references are re-derived for it (issue #13)."""
+    None resolves to "physical" for the Fourier spot (validated against the photon-drawing
+    simulation, docs/validation.md) and to "analytic" for the others."""
     m = system.lowfs.noise_model
     if m is None:
-        return "analytic"
+        return "physical" if system.spot.model == "fourier" else "analytic"
     if m == "physical" and system.spot.model != "fourier":
         raise bad("lowfs.noise_model", m, f"'analytic' for spot.model = {system.spot.model!r}: the physical "
                   "response is measured on the images of the Fourier spot's residual PSD (spot.model = 'fourier')")

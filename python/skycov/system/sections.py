@@ -69,7 +69,8 @@ class LowOrderWFS:
     magnitudes; ``noise_model`` the budget's centroid noise: "physical" (the window's
     response measured on the physical-optics images of the Fourier spot, tabulated at
     preparation; needs ``spot.model = "fourier"``) or "analytic" (the Gaussian core + halo spot of
-    noise.rs); None (the default): "analytic" for now (skycov.system.physics.noise_model).
+    noise.rs); None (the default): "physical" for the Fourier spot, "analytic" for the others
+    (skycov.system.physics.noise_model).
     """
 
     band: str = "H"
