@@ -282,3 +282,38 @@ def test_detail_table_honours_the_pickoff_limits():
     assert d.num_rows == 9
     chosen = d.filter(d["chosen"]).to_pylist()
     assert len(chosen) == 1 and abs(chosen[0]["jitter_mas"] - f["jitter_mas"][0].as_py()) < 1e-12
+
+
+def test_detail_table_uses_the_window_response_of_a_physical_system(harmoni):
+    """The detail table evaluates each asterism with every kernel star array: on the physical
+    default (the window response, the seventh array) its var_noise equals evaluate_asterisms on
+    the same stars (relative 1e-12: both the kernel's batch with the seven arrays), and differs
+    from the six-array (analytic) evaluation by more than 5 % on every row (the window holds 64 % of
+    a star's light on axis, 7 % at 30″: tests/test_noise_response.py). The table once concatenated
+    six arrays only and silently booked the analytic noise."""
+    import pyarrow as pa
+
+    from skycov import starfield
+    from skycov.asterism import kernel_stars, stars_from
+    from skycov.coverage import evaluate
+    from skycov.system import physics
+
+    assert physics.noise_model(harmoni) == "physical"
+    cols = {"field_id": np.zeros(3, np.uint64), "star_id": np.arange(3, dtype=np.uint32),
+            "x_arcsec": np.array([10.0, -20.0, 5.0]), "y_arcsec": np.array([0.0, 15.0, -30.0])}
+    for b in starfield.BANDS_OUT:
+        cols[f"mag_{b}"] = np.array([13.0, 14.0, 15.0], np.float32)
+    t = pa.table(cols).cast(pa.schema([(f.name, f.type) for f in starfield.random_fields(1).schema]))
+    d = evaluate.detail_table(harmoni, t, [0], max_ngs=3)
+    assert d.num_rows == 7  # 3 singles, 3 pairs, 1 triple: no merging, no separation limit
+    asts = d["star_ids"].to_pylist()
+    batch = skycov.evaluate_asterisms(harmoni, t, asts)
+    np.testing.assert_allclose(d["var_noise"].to_numpy(), batch["var_noise"].to_numpy(), rtol=1e-12, atol=0)
+    x, y, mags = stars_from(t)
+    arrays = kernel_stars(harmoni, x, y, mags)
+    assert len(arrays) == 7
+    offsets = np.concatenate([[0], np.cumsum([len(a) for a in asts])]).astype(np.int64)
+    idx = np.array([i for a in asts for i in a], dtype=np.int64)
+    b6 = harmoni.prepared().core.evaluate_batch(arrays[:6], offsets, idx, np.zeros(1), np.zeros(1))
+    analytic = 0.5 * (b6["noise_x"] + b6["noise_y"])
+    assert np.all(np.abs(d["var_noise"].to_numpy() / analytic - 1.0) > 0.05)

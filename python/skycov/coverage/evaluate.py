@@ -197,7 +197,9 @@ def detail_table(system, stars: pa.Table, field_ids, *, keepout_arcsec: float = 
         empty["frame_rate_hz"] = pa.array([], pa.float64())
         empty["chosen"] = pa.array([], pa.bool_())
         return with_science(system, pa.table(empty), science)
-    arrays = tuple(np.ascontiguousarray(np.concatenate([m[k] for m in merged_all])) for k in range(6))
+    # every kernel array (7 with the physical noise model: a 6-array tuple silently means analytic)
+    arrays = tuple(np.ascontiguousarray(np.concatenate([m[k] for m in merged_all]))
+                   for k in range(len(merged_all[0])))
     b = prep.core.evaluate_batch(arrays, np.array(offsets, dtype=np.int64), np.array(indices, dtype=np.int64),
                                  np.array([science[0] / RAD_TO_ARCSEC]), np.array([science[1] / RAD_TO_ARCSEC]))
     vx = sum(b[f"{k}_x"] for _, k in TERMS)
