@@ -13,6 +13,27 @@ import skycov
 from skycov import _core, tomography
 from skycov.units import RAD_TO_ARCSEC, RAD_TO_MAS
 
+#: The analytic (Gaussian core + halo) centroid noise, for the tests of the tomography against a
+#: noise-free reference: the preset's default, the physical-optics response
+#: (physics.noise_model), has a photon-independent floor (the speckle's, docs/system.md "Centroid
+#: noise from the physical-optics images") that leaves even an H = 5–6 star noisy enough for the
+#: MMSE to trade anisoplanatism for noise (measured: 0.42 against the noise-free 0.14 mas² for two
+#: H = 6 stars), so those references would have to model it; the tomography they check is the
+#: same under either noise model.
+ANALYTIC = "analytic"
+
+
+def _analytic(system):
+    return system.with_(lowfs=dataclasses.replace(system.lowfs, noise_model=ANALYTIC))
+
+
+@pytest.fixture(scope="module")
+def harmoni_analytic(harmoni):
+    """The session's kernel-test preset with the analytic centroid noise (see ANALYTIC)."""
+    s = _analytic(harmoni)
+    s.prepared()
+    return s
+
 
 def _mmse_numpy(cxx, cyx, cyy, noise):
     css = cxx + noise
@@ -139,14 +160,15 @@ def _tomography_at_horizon(system, stars, r_result, predict):
     return out
 
 
-def test_off_axis_tomography_matches_numpy_on_exact_covariances(harmoni):
+def test_off_axis_tomography_matches_numpy_on_exact_covariances(harmoni_analytic):
     """Two bright stars 30'' and 45'' off axis: the kernel's tomography term (table covariances,
     closed-loop noise weighting, assessed at each axis's loop horizon) equals numpy's noise-free
     MMSE error on the exact covariances at that horizon within 1 % (the stars' residual noise,
-    ~1e-3 of the term, and the tables' 2e-5)."""
+    ~1e-3 of the term, and the tables' 2e-5). Analytic noise: the reference is noise-free
+    (ANALYTIC above)."""
     stars = [(30.0, 0.0), (-20.0, 40.0)]
-    r = skycov.evaluate_asterism(harmoni, [(x, y, {"H": 6.0}) for x, y in stars])
-    ref = _tomography_at_horizon(harmoni, stars, r, predict=False)
+    r = skycov.evaluate_asterism(harmoni_analytic, [(x, y, {"H": 6.0}) for x, y in stars])
+    ref = _tomography_at_horizon(harmoni_analytic, stars, r, predict=False)
     assert r.terms_x["tomography"] == pytest.approx(ref[0], rel=1e-2)
     assert r.terms_y["tomography"] == pytest.approx(ref[1], rel=1e-2)
 
@@ -157,11 +179,13 @@ def test_kernel_books_the_tomography_at_the_loop_horizon(controller):
     (Loop.horizon_frames on the atmosphere PSD, 1e-9), its atmosphere term the advanced residual
     there (1e-9), and its tomography numpy's at that horizon (1 %), without and with temporal
     prediction; prediction does not raise tomography + noise (MMSE optimality, 1e-3 for the
-    node choice) and the horizon of an integrator is its lag 1/g (2 %)."""
+    node choice) and the horizon of an integrator is its lag 1/g (2 %). Analytic noise: numpy's
+    reference is noise-free (ANALYTIC above)."""
     stars = [(30.0, 0.0), (-20.0, 40.0)]
     res = {}
     for predict in (False, True):
         s = skycov.System.harmoni_ltao(loop=skycov.LoopConfig(controller=controller),
+                                       lowfs=skycov.LowOrderWFS(noise_model=ANALYTIC),
                                        reconstruction=skycov.Reconstruction(prediction=predict))
         prep = s.prepared()
         r = skycov.evaluate_asterism(s, [(x, y, {"H": 9.0}) for x, y in stars])
@@ -240,9 +264,13 @@ def test_bad_stars_are_clear_errors(harmoni, stars, match):
         skycov.evaluate_asterism(harmoni, stars)
 
 
-def test_fig8_convention_on_axis_fewest_subapertures_win(harmoni):
+def test_fig8_convention_on_axis_fewest_subapertures_win(harmoni_analytic):
     """Seed Fig. 8 (on axis): with the photons of one star shared over the sub-apertures, the
-    fewest sub-apertures give the smallest open-loop error (tip/tilt estimated)."""
+    fewest sub-apertures give the smallest open-loop error (tip/tilt estimated). Analytic noise
+    for every N: the physical response is measured for the system's own sensor only (1×1;
+    tomography.slope_noise_rad2 falls back to the analytic model for other N), so the default
+    would compare two noise models, not two sensors."""
+    harmoni = harmoni_analytic
     errs = []
     for n in (1, 2, 4, 10):
         nv = len(skycov.valid_subapertures(harmoni.telescope, n))
@@ -337,8 +365,10 @@ def test_kernel_with_more_zernike_modes_matches_the_study_path(n_sub, n_modes, w
     and the truncated-window noise model (docs/conventions.md) is then not negligible at H = 5.
     Without wind shake: the study path's MMSE has no common-mode prior (budget/common_mode.rs),
     which trades anisoplanatism for passing the shake (with it, the 1×1 sensor's x term is
-    65.2 mas² against the atmosphere-only optimum 60.8)."""
-    lowfs = skycov.LowOrderWFS(n_subapertures=n_sub, **({} if window_px is None else {"window_px": window_px}))
+    65.2 mas² against the atmosphere-only optimum 60.8). Analytic noise: the study path's
+    reference is noise-free (ANALYTIC above; with the physical floor the 4×4 term is 1.7× it)."""
+    lowfs = skycov.LowOrderWFS(n_subapertures=n_sub, noise_model=ANALYTIC,
+                               **({} if window_px is None else {"window_px": window_px}))
     base = skycov.System.harmoni_ltao()
     s = skycov.System.harmoni_ltao(lowfs=lowfs, reconstruction=skycov.Reconstruction(n_modes=n_modes),
                                    loop=dataclasses.replace(base.loop, windshake=False))
