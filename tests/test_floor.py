@@ -40,8 +40,14 @@ def test_tiptop_jitter_fwhm_is_a_gaussian_fwhm_per_axis():
 
 @pytest.fixture(scope="module")
 def preset():
-    """The HARMONI preset with its default floor, prepared once."""
+    """The HARMONI preset with its default floor, prepared once, with the analytic centroid noise:
+    what these tests check — the floor added after the loop bit for bit, the white jitter through
+    the chosen loop — holds under either noise model, and the bright-star levels below are those
+    of the analytic budget (the physical default's speckle floor raises the floor-less bright-star
+    jitter to ≈ 0.16 mas, still ≪ the 1.07 mas floor); test_floor_none_is_the_budget_before_the_floor
+    runs the physical default."""
     s = skycov.System.harmoni_ltao()
+    s = s.with_(lowfs=dataclasses.replace(s.lowfs, noise_model="analytic"))
     s.prepared()
     return s
 

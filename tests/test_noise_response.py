@@ -40,10 +40,12 @@ def test_noise_model_key_is_validated():
 
 def test_star_arrays_carry_the_response(harmoni):
     """"physical": a seventh (n × 5) array, at a node the node's row, midway between two nodes
-    their mean (linear in distance, as the Strehl); "analytic" (the default for now,
-    physics.noise_model) gives the six arrays of the Gaussian spot."""
+    their mean (linear in distance, as the Strehl); "analytic" (explicit: the preset's None
+    resolves to "physical" for the Fourier spot, physics.noise_model) gives the six arrays of
+    the Gaussian spot."""
     assert physics.noise_model(harmoni) == "physical"
-    assert physics.noise_model(skycov.System.harmoni_ltao()) == "analytic"
+    assert physics.noise_model(skycov.System.harmoni_ltao()) == "physical"
+    assert physics.noise_model(_harmoni(noise_model="analytic")) == "analytic"
     rows = sorted((r for r in harmoni.spot_table() if r["band"] == "H"), key=lambda r: r["distance_arcsec"])
     a = physics.star_arrays(harmoni, [30.0, 32.5], [0.0, 0.0], [1e5, 1e5], {"H": np.array([15.0, 15.0])})
     assert len(a) == 7 and a[6].shape == (2, 5)

@@ -147,6 +147,12 @@ def test_a_fast_rate_threshold_excludes_a_star_the_slow_rates_accept(preset):
     # branch). The search over the field equals the best of its three asterisms evaluated one
     # by one (relative 1e-12, as above). The brute force over rates and stars is the core's
     # test search::tests::a_per_rate_threshold_picks_the_rate_and_stars_of_the_brute_force.
+    # With the analytic centroid noise: the threshold logic checked here is the same under either
+    # model (the SNR compared is the analytic one under both, docs/system.md), but which branch
+    # the kernel takes is not — with the physical default's speckle floor on B the strict system
+    # takes B alone at 800 Hz for every M of H 15 … 17.5 (measured 2026-12-22), so the test would
+    # no longer see the slower rate's branch.
+    preset = preset.with_(lowfs=dataclasses.replace(preset.lowfs, noise_model="analytic"))
     strict = _with_thresholds(preset, {"800": 20.0})
     outcomes = set()
     for m in (16.0, 16.5):
