@@ -31,20 +31,28 @@ def test_noise_only_run_propagates_noise_by_the_integrator_closed_form(discrete)
     # noise of per-frame variance σ²_n to the residual as g(1+g)/((1−g)(2+g)) σ²_n (Parseval on
     # h_ol = g z⁻²/(1 − z⁻¹); docs/controllers.md). σ²_n is measured in the same run (the
     # reconstructed tilt's noise R(m − m_true) per frame), g is the budget's chosen gain.
-    # Tolerance 3 batch-means SE (20 s at the chosen rate: SE ≈ 1 % of the variance).
-    # Measured (seed 5): within 1 SE on both axes.
+    # The gain is the budget's per axis (the physical noise is the window response measured per
+    # axis, and the disturbances differ per axis, so the optimal gains differ), hence the closed
+    # form per axis. Tolerance 3 batch-means SE (20 s at the chosen rate: SE ≈ 1.7 % of the variance).
+    # Measured (seed 5): x 0.01350 ± 0.00024 vs NPC σ²_n 0.01372 (−0.9 SE), y 0.01800 ± 0.00030 vs
+    # 0.01826 (−0.9 SE); the budget's terms 0.01368 / 0.01843 mas².
     r = simulate_asterism(discrete, BRIGHT, duration_s=20.0, seed=5, terms=("noise",), total=False)
-    g = r.budget.controller["x"].gain
-    npc = g * (1 + g) / ((1 - g) * (2 + g))
     m = r.terms["noise"]
+    gains = {}
     for ax, ms, se, s2 in (("x", m.x, m.se_x, r.estimate_noise[0]), ("y", m.y, m.se_y, r.estimate_noise[1])):
+        g = gains[ax] = r.budget.controller[ax].gain
+        npc = g * (1 + g) / ((1 - g) * (2 + g))
         assert se < 0.03 * ms
         assert abs(ms - npc * s2) < 3 * se, (ax, ms, se, npc * s2)
         # the budget's noise term is the same closed form on its own σ²_n: within 2 σ of the run
         b = r.budget_x["noise"] if ax == "x" else r.budget_y["noise"]
         assert abs(ms - b) < 2 * se + 0.02 * b, (ax, ms, se, b)
-    # pinned: 800 Hz, g = 0.5, NPC 0.6
-    assert r.frame_rate_hz == 800.0 and g == pytest.approx(0.5, abs=1e-4)
+    # Regression pins of the budget's design: 800 Hz; g_y = 0.5 (NPC 0.6), g_x = 0.431 (NPC 0.446):
+    # x has far less wind shake than y, so with the physical noise (σ²_n ≈ 0.031 mas² per frame on
+    # both axes, 5.5× the analytic model's 0.0056) its optimum drops below the 0.5 both axes have
+    # with noise_model = "analytic".
+    assert r.frame_rate_hz == 800.0
+    assert gains["y"] == pytest.approx(0.5, abs=1e-4) and gains["x"] == pytest.approx(0.431, abs=1e-3)
 
 
 def test_bright_on_axis_integrator_matches_the_budget(discrete):
@@ -141,26 +149,29 @@ def test_pixel_noise_only_run_is_the_noise_curve_times_the_integrator_closed_for
     # above). Noise only: the sensor's screens are drawn afresh every frame (white speckle).
     # Tolerance 2 SE, the MC's batch-means SE and the curve's variance SE in quadrature (4 s at
     # 800 Hz and 3000 curve frames: ≈ 3 % each).
+    # The integrator's gain is the budget's per axis (they differ with the physical noise model).
     r = simulate_asterism(discrete, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel")
-    g = r.budget.controller["x"].gain
-    npc = g * (1 + g) / ((1 - g) * (2 + g))
-    assert np.sum(_integrator_response(g) ** 2) == pytest.approx(npc, rel=1e-9)  # the recurrence is the loop
     (gxx, gxy), (gyx, gyy) = r.common_gain
     var, var_se = pixel_curve["var"], pixel_curve["var_se"]
     m = r.terms["noise"]
-    for ms, se, ga, gb, a, b in ((m.x, m.se_x, gxx, gxy, 0, 1), (m.y, m.se_y, gyy, gyx, 1, 0)):
+    npcs = []
+    for ax, ms, se, ga, gb, a, b in (("x", m.x, m.se_x, gxx, gxy, 0, 1), ("y", m.y, m.se_y, gyy, gyx, 1, 0)):
+        g = r.budget.controller[ax].gain
+        npc = g * (1 + g) / ((1 - g) * (2 + g))
+        assert np.sum(_integrator_response(g) ** 2) == pytest.approx(npc, rel=1e-9)  # the recurrence is the loop
         expect = npc * (ga**2 * var[a] + gb**2 * var[b])
         tol = 2 * np.hypot(se, npc * np.hypot(ga**2 * var_se[a], gb**2 * var_se[b]))
-        assert abs(ms - expect) < tol, (ms, se, expect, tol)
-    # measured (seed 5): MC 0.01892 ± 0.00072 / 0.01661 ± 0.00047 mas² (x / y) against the curve ×
-    # NPC 0.01855 ± 0.00046 / 0.01733 ± 0.00044 (+0.4 / −1.1 SE), G = 1.0000; the budget's
-    # analytic noise term is 0.00337 mas²: the physical-optics noise of the 1×1 on axis is 5.1–5.5×
-    # the budget's at this flux (docs/validation.md, "The loop closed on simulated images").
-    # Pinned: 800 Hz, g = 0.5 (NPC 0.6).
-    assert r.frame_rate_hz == 800.0 and g == pytest.approx(0.5, abs=1e-4)
+        assert abs(ms - expect) < tol, (ax, ms, se, expect, tol)
+        npcs.append(npc)
+    # measured (seed 5): MC 0.01372 ± 0.00062 / 0.01691 ± 0.00041 mas² (x / y) against the curve ×
+    # NPC 0.01378 ± 0.00034 / 0.01733 ± 0.00044 (−0.1 / −0.7 SE), G = 1.0000, gains 0.431 / 0.5;
+    # the budget's (physical, the default) noise terms 0.01368 / 0.01843 mas² are within 1 % / 9 %
+    # of the images' (with noise_model = "analytic" the budget's 0.00337 was 5.1–5.5× below them,
+    # docs/validation.md, "The loop closed on simulated images"). Pinned: 800 Hz.
+    assert r.frame_rate_hz == 800.0
     print(f"pixel noise-only: MC x {m.x:.4g} ± {m.se_x:.2g}, y {m.y:.4g} ± {m.se_y:.2g}; curve × NPC "
-          f"{npc * var[0]:.4g} ± {npc * var_se[0]:.2g}, {npc * var[1]:.4g} ± {npc * var_se[1]:.2g}; G {gxx:.4f} "
-          f"{gyy:.4f}; budget {r.budget_x['noise']:.4g} {r.budget_y['noise']:.4g}")
+          f"{npcs[0] * var[0]:.4g} ± {npcs[0] * var_se[0]:.2g}, {npcs[1] * var[1]:.4g} ± {npcs[1] * var_se[1]:.2g}; "
+          f"G {gxx:.4f} {gyy:.4f}; budget {r.budget_x['noise']:.4g} {r.budget_y['noise']:.4g}")
 
 
 def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(discrete, pixel_curve):
@@ -172,21 +183,21 @@ def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(discrete, pixel_cur
     # not linear in the phase (0.7 rad rms at H), whose higher-order terms decorrelate faster, so
     # the speckle passes between NPC and F(ρ): the run must lie in
     # [NPC σ²_po, NPC (σ²_po − σ²_s) + F(ρ) σ²_s] ± 2 SE (τ = 50 ms at 800 Hz: ρ = 0.9753,
-    # F = 1.019 against NPC 0.6), and its mean over the axes above the white case's by > 2 SE.
-    # Measured (seed 5): x 0.0302 ± 0.0039 in [0.0186, 0.0279], y 0.0214 ± 0.0020 in
-    # [0.0173, 0.0261] mas²; the axes' mean 3.6 SE above white.
+    # with the budget's gain per axis: y g = 0.5, F = 1.019 against NPC 0.6; x g = 0.431, F = 1.003
+    # against NPC 0.446), and its mean over the axes above the white case's by > 2 SE.
+    # Measured (seed 5): x 0.0246 ± 0.0035 in [0.0138, 0.0262], y 0.0230 ± 0.0019 in
+    # [0.0173, 0.0261] mas²; the axes' mean 4.1 SE above white.
     tau = 0.05
     r = simulate_asterism(discrete, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel",
                           speckle_correlation_s=tau)
-    g = r.budget.controller["x"].gain
-    t = _integrator_response(g)
     rho = np.exp(-1.0 / (r.frame_rate_hz * tau))
-    lag = np.abs(np.subtract.outer(np.arange(t.size), np.arange(t.size)))
-    f_rho = float(t @ (rho**lag) @ t)
-    npc = float(np.sum(t**2))
     m = r.terms["noise"]
     white = []
     for ms, se, a in ((m.x, m.se_x, 0), (m.y, m.se_y, 1)):
+        t = _integrator_response(r.budget.controller["xy"[a]].gain)  # the budget's gain per axis
+        lag = np.abs(np.subtract.outer(np.arange(t.size), np.arange(t.size)))
+        f_rho = float(t @ (rho**lag) @ t)
+        npc = float(np.sum(t**2))
         v, s2 = pixel_curve["var"][a], pixel_curve["floor"][a]
         lo, hi = npc * v, npc * (v - s2) + f_rho * s2
         print(f"AR(1) speckle axis {a}: MC {ms:.4g} ± {se:.2g}, white {lo:.4g}, linear AR(1) {hi:.4g} (F {f_rho:.3f})")
@@ -217,9 +228,17 @@ def test_wind_shake_through_the_loop_matches_the_budget_with_the_common_mode_pri
     # bright stars 30″ / 45″ off axis, x axis (its shake is far below the loop's bandwidth). With
     # a prior without the shake the MC measured 0.161 ± 0.020 mas² against a budget of 0.0439
     # (docs/validation.md, 20 s, seed 1: G_xx = 0.998, G_xy = −2e-3 left the shake unseen).
-    # Wind shake only, 10 s, seed 3: the MC within 3 SE of the budget's term (measured 0.0417 ±
-    # 0.0038 vs 0.0442, −0.7 SE; the earlier design's 0.161 would be 30 SE off), and G within 2e-3 of I
-    # (measured G_xx = 1.00097, G_yx = −1.06e-3: two stars, the MMSE's anisoplanatic weights).
+    # Wind shake only, 10 s, seed 3: the MC within 3 SE of the budget's term. Measured with the
+    # physical noise (the default): 0.231 ± 0.031 vs 0.286 mas² (−1.8 SE); the leak is 6× the
+    # analytic noise model's (0.0427 ± 0.0039 vs 0.0451, same run) because the 5× larger centroid
+    # noise lowers the LQG's bandwidth, so more shake passes 1 − H.
+    # G against I at the MC's resolution: the part of the shake the reconstructor's G leaves unseen
+    # reaches axis a as Σ_b (δ_ab − G_ab)² σ²_b (σ²_b the open-loop shake of axis b, measured in the
+    # run; the shake is far below the bandwidth, so it passes the loop as is); it must stay below
+    # the MC's SE on that axis, so that the MC test above checks the budget's booking, not a G it
+    # cannot see. Measured: G_xx = 0.99499 (the larger noise pulls the MMSE's weight on the weak
+    # x shake, σ²_x = 58 mas², from 1.001 with the analytic noise), G_yx = −6.3e-4, G_yy =
+    # 0.99997 (σ²_y = 6.7e4 mas²); unseen 0.0015 / 1.0e-4 mas² against SEs 0.031 / 0.34.
     s = skycov.System.harmoni_ltao()
     stars = [(30.0, 0.0, {"H": 12.0}), (-20.0, 40.0, {"H": 13.0})]
     r = simulate_asterism(s, stars, duration_s=10.0, seed=3, terms=("windshake",), total=False)
@@ -227,4 +246,6 @@ def test_wind_shake_through_the_loop_matches_the_budget_with_the_common_mode_pri
     budget = r.budget_x["windshake"]
     assert abs(m.x - budget) < 3 * m.se_x, (m.x, m.se_x, budget)
     g = np.asarray(r.common_gain)
-    assert np.abs(g - np.eye(2)).max() < 2e-3, g
+    ol = np.asarray(r.open_loop)  # the windshake-only run's open-loop science tilt (mas², x, y)
+    unseen = ((np.eye(2) - g) ** 2) @ ol
+    assert unseen[0] < m.se_x and unseen[1] < m.se_y, (g, ol, unseen, m.se_x, m.se_y)
