@@ -92,18 +92,26 @@ def test_trends(rows):
 
 
 def test_pinned_rows(rows):
-    # Pinned from this run (HARMONI preset with the residual floor of issue #13 and the corrected
-    # centroid noise of issue #12, median profile, zenith): the bright on-axis star and a
-    # 17th-magnitude star at 20'', ±1 % (relative: model numerics only). The bright star sits on the
-    # floor: its telescope-jitter term is TIPTOP's 2.53 mas FWHM per axis, (2.53/(2√(2 ln 2)))² mas²
+    # Regression pins from this run (HARMONI preset with the residual floor of issue #13, the
+    # centroid noise of the physical-optics window response (the default noise model since
+    # 3545ab6), median profile, zenith): the bright on-axis star and a 17th-magnitude star at
+    # 20'', ±1 % (relative: model numerics only). The bright star sits on the floor: its
+    # telescope-jitter term is TIPTOP's 2.53 mas FWHM per axis, (2.53/(2√(2 ln 2)))² mas².
+    # Re-pinned 2026-12-22 for the physical noise: bright 1.0792 → 1.0880 mas, 17 @ 20'' 1.4916 →
+    # 1.8606 mas. Check of the move: with noise_model = "analytic" the same rows give 1.0795 and
+    # 1.5065 (the old pins, the latter +1.0 % from the common-mode prior of 6c958ab that moved it
+    # without a re-pin); the physical run's terms at 17 @ 20'' (300 Hz both ways) are noise 1.469
+    # mas² (analytic 0.556: the physical images' window response gives 2.6× the Gaussian model's),
+    # wind shake 0.564 (0.315: the noisier loop has less bandwidth), tomography 0.258 (0.241),
+    # and their sum with the 1.154 mas² floor is 1.8606² mas².
     r = _row(rows, 1, 12.0, 0.0)
     assert r["var_telescope_jitter"] == pytest.approx((2.53 / (2 * math.sqrt(2 * math.log(2)))) ** 2, rel=1e-9)
     assert _row(rows, 1, 12.0, 0.0)["jitter_mas"] == pytest.approx(PINNED_BRIGHT, rel=0.01)
     assert _row(rows, 1, 17.0, 20.0)["jitter_mas"] == pytest.approx(PINNED_17_20, rel=0.01)
 
 
-PINNED_BRIGHT = 1.079240
-PINNED_17_20 = 1.491621
+PINNED_BRIGHT = 1.087956
+PINNED_17_20 = 1.860638
 
 
 def test_bad_inputs(system):
