@@ -74,14 +74,18 @@ def test_coverage_falls_with_zenith_angle_and_from_q1_to_q4(small_sweep):
 
 
 def test_pinned_numbers_of_the_small_sweep(small_sweep):
-    # Pinned from this run (1500 fields, seed 3; the lean preset with the residual floor of issue #13 —
-    # 1.074 mas of telescope jitter per axis, so no field reaches 1 mas — and the corrected centroid
-    # noise of issue #12; re-pinned 2026-12-21 after the budget's common-mode wind-shake prior and the
-    # continuous-residual noise of the M4/M5 loop (issue #12 item 4: Q1 at 2 mas 0.6727 → 0.6587, the
-    # MMSE no longer shrinks a noisy star's tilt, and the noise propagation includes the images above
-    # Nyquist, +2.5 % at 800 Hz)): Q1 at
-    # zenith at the pole and Q4 at 60°, to ±0.004 (6 fields of 1500: the spread a
-    # reordering of floating-point sums may move a field across a threshold, never more)
+    # Regression pins (coverage fractions of this small seeded run: 1500 fields, seed 3; the lean
+    # preset with the residual floor of issue #13 — 1.074 mas of telescope jitter per axis, so no
+    # field reaches 1 mas): Q1 at zenith at the pole and Q4 at 60°, to ±0.004 (6 fields of 1500:
+    # the spread a reordering of floating-point sums may move a field across a threshold, never
+    # more). Re-pinned 2026-12-22 for the physical-optics centroid noise (the default noise model
+    # since 3545ab6): Q1 at 2 / 5 mas 0.6587 → 0.4220 / 0.7787 → 0.7087, Q4 at 60° 0.0373 → 0.0167
+    # / 0.0567 → 0.0400. Check of the move: the same sweep with noise_model = "analytic" gives the
+    # old pins exactly (0.658667, 0.778667; 0.037333, 0.056667); the physical noise is 2.6–5.5× the
+    # analytic one (tests/test_jitter_table.py, tests/test_simulate.py), so every cell falls, and
+    # Q1's −24 points at 2 mas is the size of the preset's headline move at 2 mas (51 → 31 %,
+    # docs/coverage.md). (Previous re-pin, 2026-12-21: the common-mode wind-shake prior and the
+    # continuous-residual noise of the M4/M5 loop, Q1 at 2 mas 0.6727 → 0.6587.)
     res, _ = small_sweep
     q1 = [res.coverage(t, profile="eso-q1", zenith_deg=0.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
     q4 = [res.coverage(t, profile="eso-q4", zenith_deg=60.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
@@ -89,8 +93,8 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     assert q4 == pytest.approx(PINNED_Q4, abs=0.004)
 
 
-PINNED_Q1 = [0.0, 0.658667, 0.778667]
-PINNED_Q4 = [0.0, 0.037333, 0.056667]
+PINNED_Q1 = [0.0, 0.422, 0.708667]
+PINNED_Q4 = [0.0, 0.016667, 0.04]
 
 
 def test_cell_interval_is_wilson_as_scipy_computes_it(small_sweep):
