@@ -19,8 +19,11 @@
 //!   closer than `min_separation` (two arms cannot patrol closer): such asterisms are not
 //!   evaluated.
 //! - A field with no usable star is kept invalid with the open-loop variance.
+//! - Report: with `reconstruction.tomography = "exact_chosen"` the ranking books the horizon
+//!   (the fast kernel) and the chosen asterism's budget is re-evaluated with the exact
+//!   loop-filtered tomography ([`crate::budget::loop_filtered`]), its frame rate chosen again.
 
-use crate::budget::{Budget, PreparedSystem, Scratch, Star};
+use crate::budget::{Budget, PreparedSystem, Scratch, Star, TomographyBooking};
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 
@@ -122,6 +125,7 @@ impl PreparedSystem {
         }
         let mut best_total = f64::INFINITY;
         let mut idx = [0usize; 4];
+        let mut best_idx = idx;
         for k in 1..=cfg.max_ngs.min(n) {
             // lexicographic k-subsets of 0..n
             for (j, v) in idx.iter_mut().enumerate().take(k) {
@@ -134,12 +138,7 @@ impl PreparedSystem {
                     }
                     continue;
                 }
-                sc.ast.clear();
-                sc.ast.extend(idx[..k].iter().map(|&j| sc.cand[j].0));
-                sc.ast_cols.clear();
-                for &j in &idx[..k] {
-                    sc.ast_cols.extend_from_slice(&sc.cols[j * len..(j + 1) * len]);
-                }
+                self.gather(&idx[..k], len, sc);
                 let cols = self.horizon.as_ref().map(|_| &sc.ast_cols[..]);
                 if let Some(b) =
                     self.evaluate_bounded_with(&sc.ast, science, &mut sc.kernel, best_total, cols)?
@@ -153,6 +152,7 @@ impl PreparedSystem {
                         for (slot, &j) in best.stars.iter_mut().zip(&idx[..k]) {
                             *slot = sc.cand[j].1;
                         }
+                        best_idx = idx;
                     }
                 }
                 if !next_subset(&mut idx[..k], n) {
@@ -160,7 +160,26 @@ impl PreparedSystem {
                 }
             }
         }
+        if self.tomography == TomographyBooking::ExactChosen && best.n_ngs > 0 {
+            // the chosen asterism's report booked exactly (its rate choice again, every rate)
+            self.gather(&best_idx[..best.n_ngs], len, sc);
+            let cols = self.horizon.as_ref().map(|_| &sc.ast_cols[..]);
+            if let Some(b) = self.evaluate_exact_with(&sc.ast, science, &mut sc.kernel, cols)? {
+                best.budget = b;
+            }
+        }
         Ok(best)
+    }
+
+    /// The asterism of candidates `idx` and its horizon columns into `sc.ast`, `sc.ast_cols`.
+    #[inline]
+    fn gather(&self, idx: &[usize], len: usize, sc: &mut SearchScratch) {
+        sc.ast.clear();
+        sc.ast.extend(idx.iter().map(|&j| sc.cand[j].0));
+        sc.ast_cols.clear();
+        for &j in idx {
+            sc.ast_cols.extend_from_slice(&sc.cols[j * len..(j + 1) * len]);
+        }
     }
 
     /// The frame-rate indices a star's usability is tried at, slowest first: a rate whose
@@ -376,6 +395,66 @@ mod tests {
             // more than one star wins here (the search is not trivially the brightest star)
             assert!(got.n_ngs > 1, "{got:?}");
         }
+    }
+
+    #[test]
+    fn exact_chosen_ranks_with_the_horizon_and_reports_the_exact_budget_of_its_choice() {
+        // "exact_chosen": the chosen asterism is the brute-force minimum of the same system's
+        // horizon bookkeeping (its single evaluations book the horizon), and the reported
+        // budget is that asterism's budget under "exact" (a system prepared with it: the same
+        // tables, since both build the impulse responses and the table's wider lags), to 1e-9
+        // relative: the same computation, the stars given in the search's order (brightest
+        // first; in another order a star pair's column is read at the opposite offset, which
+        // the table interpolates to ~1e-6 of the budget, not to rounding). The exact booking
+        // moves the report here by more than 1e-6 of it (the test sees the re-evaluation), and
+        // the plain "horizon" system chooses the same stars.
+        use crate::budget::TomographyBooking;
+        let cfg = SearchConfig {
+            keepout: fixture::arcsec(0.1),
+            max_stars: 8,
+            max_ngs: 3,
+            min_separation: 0.0,
+        };
+        let prep = |t: TomographyBooking| {
+            let mut spec = fixture::spec(Reconstructor::Mmse, true);
+            spec.tomography = t;
+            PreparedSystem::prepare(&spec, &crate::cancel::never).unwrap()
+        };
+        let chosen_sys = prep(TomographyBooking::ExactChosen);
+        let exact_sys = prep(TomographyBooking::Exact);
+        let stars = field();
+        let got = chosen_sys
+            .search_field(&stars, (0.0, 0.0), &cfg, &mut SearchScratch::default())
+            .unwrap();
+        let (horizon_best, pick) = brute_force(&chosen_sys, &stars, 3, 0.0);
+        let mut chosen: Vec<u32> = got.stars[..got.n_ngs].to_vec();
+        chosen.sort();
+        assert_eq!(chosen, pick);
+        let ast: Vec<Star> = got.stars[..got.n_ngs]
+            .iter()
+            .map(|&i| stars[i as usize])
+            .collect();
+        let want = exact_sys
+            .evaluate(&ast, (0.0, 0.0), &mut Scratch::default(), None)
+            .unwrap();
+        assert!(want.valid && got.budget.valid);
+        assert_eq!((got.budget.rate, got.budget.nodes), (want.rate, want.nodes));
+        let (t, w) = (got.budget.total_xy(), want.total_xy());
+        assert!((t - w).abs() <= 1e-9 * w, "{t} vs {w}");
+        for a in 0..2 {
+            let (g, e) = (got.budget.tomography[a], want.tomography[a]);
+            assert!((g - e).abs() <= 1e-9 * w, "axis {a}: {g} vs {e}");
+        }
+        assert!(
+            (t - horizon_best).abs() > 1e-6 * w,
+            "{t} vs the horizon's {horizon_best}"
+        );
+        let plain = fixture::system(Reconstructor::Mmse, true)
+            .search_field(&stars, (0.0, 0.0), &cfg, &mut SearchScratch::default())
+            .unwrap();
+        let mut plain_stars: Vec<u32> = plain.stars[..plain.n_ngs].to_vec();
+        plain_stars.sort();
+        assert_eq!(plain_stars, pick);
     }
 
     #[test]

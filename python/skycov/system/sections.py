@@ -298,8 +298,9 @@ class LoopConfig:
         return None if self.mirrors == "none" else control.EltM4M5(low_pass_hz=self.low_pass_hz)
 
 
-#: reconstruction.tomography: the exact loop-filtered residual, or the loop-horizon bookkeeping
-TOMOGRAPHY_BOOKINGS = ("exact", "horizon")
+#: reconstruction.tomography: the exact loop-filtered residual, the loop-horizon bookkeeping, or
+#: the horizon for the asterism search's ranking and the exact residual for its chosen asterism
+TOMOGRAPHY_BOOKINGS = ("exact", "horizon", "exact_chosen")
 
 
 @dataclass
@@ -325,7 +326,11 @@ class Reconstruction:
     dropping their cross term (exact for integrators, up to tens of % high for slow LQG loops;
     within 0.1 % on HARMONI's chosen nodes); "exact" is the exact frozen-flow closed-loop
     residual through each controller node's impulse response, C_ββ − 2ρ·X_T + ρᵀY_Tρ (tip and
-    tilt only: n_modes = 3; a slower kernel). docs/system.md §Loop horizon.
+    tilt only: n_modes = 3; a slower kernel). "exact_chosen": the asterism search (coverage)
+    ranks a field's asterisms with "horizon" and reports its chosen asterism's budget booked
+    with "exact" (its frame rate chosen again); single asterisms (``evaluate_asterism``, the
+    batch kernel) book the horizon (tip and tilt only). docs/system.md §Loop horizon,
+    docs/validation.md "Loop horizon".
     """
 
     kind: str = "mmse"
@@ -345,7 +350,7 @@ class Reconstruction:
         self.prediction = boolean(f"{prefix}.prediction", self.prediction)
         if self.tomography not in TOMOGRAPHY_BOOKINGS:
             raise bad(f"{prefix}.tomography", self.tomography, ", ".join(TOMOGRAPHY_BOOKINGS))
-        if self.tomography == "exact" and self.n_modes != 3:
+        if self.tomography in ("exact", "exact_chosen") and self.n_modes != 3:
             raise bad(f"{prefix}.tomography", self.tomography,
                       f"\"horizon\" with n_modes = {self.n_modes}: the exact form covers tip and tilt only")
         if self.prediction and self.kind != "mmse":

@@ -54,7 +54,15 @@ impl PreparedSystem {
                     };
                     // as PreparedSystem::evaluate without reports, the rate order sorted once
                     Ok(self
-                        .evaluate_in_order(buf, sci, sc, f64::INFINITY, None, &order[..nr])?
+                        .evaluate_in_order(
+                            buf,
+                            sci,
+                            sc,
+                            f64::INFINITY,
+                            None,
+                            &order[..nr],
+                            self.books_exact(),
+                        )?
                         .unwrap_or_else(|| self.open_loop_budget()))
                 },
             )

@@ -19,6 +19,8 @@ pub(super) struct AsterismCovariances {
     pub(super) hcols: Vec<f64>,
     /// With the exact bookkeeping: the columns of the star pairs i < j ([`super::loop_filtered`]).
     pub(super) pcols: Vec<f64>,
+    /// Whether this asterism is booked exactly (its pair columns read).
+    pub(super) exact: bool,
     /// Look-up scratch of the covariance table, one block, the zero-separation block.
     table_scratch: Vec<f64>,
     blk: Vec<f64>,
@@ -27,13 +29,15 @@ pub(super) struct AsterismCovariances {
 
 impl PreparedSystem {
     /// Fill `ac` for `stars` seen from `science`; `read_columns`: also read the stars' horizon
-    /// columns (when the caller has not).
+    /// columns (when the caller has not); `exact`: book the asterism's tomography exactly
+    /// (when the exact tables exist).
     pub(super) fn asterism_covariances(
         &self,
         stars: &[Star],
         science: (f64, f64),
         ac: &mut AsterismCovariances,
         read_columns: bool,
+        exact: bool,
     ) -> Result<()> {
         let k = stars.len();
         let nmod = self.covariance.model().n_modes();
@@ -92,6 +96,7 @@ impl PreparedSystem {
                 )?;
             }
         }
-        self.pair_columns(stars, &mut ac.pcols)
+        ac.exact = exact && self.loop_filtered.is_some();
+        self.pair_columns(stars, ac.exact, &mut ac.pcols)
     }
 }

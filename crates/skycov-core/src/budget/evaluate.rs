@@ -67,12 +67,28 @@ impl PreparedSystem {
         cols: Option<&[f64]>,
     ) -> Result<Option<Budget>> {
         let (order, nr) = self.rates_by_lower_bound();
-        self.evaluate_in_order(stars, science, sc, bound, cols, &order[..nr])
+        self.evaluate_in_order(stars, science, sc, bound, cols, &order[..nr], self.books_exact())
+    }
+
+    /// The budget of one asterism booked with the exact loop-filtered tomography (every rate
+    /// tried, as [`PreparedSystem::evaluate`] of a system prepared with "exact"): the asterism
+    /// search's report of its chosen asterism under "exact_chosen". None as
+    /// [`PreparedSystem::evaluate_bounded`].
+    pub(crate) fn evaluate_exact_with(
+        &self,
+        stars: &[Star],
+        science: (f64, f64),
+        sc: &mut Scratch,
+        cols: Option<&[f64]>,
+    ) -> Result<Option<Budget>> {
+        let (order, nr) = self.rates_by_lower_bound();
+        self.evaluate_in_order(stars, science, sc, f64::INFINITY, cols, &order[..nr], true)
     }
 
     /// [`PreparedSystem::evaluate_bounded_with`] trying the rates in `order` (that of
     /// [`PreparedSystem::rates_by_lower_bound`]): the batch driver sorts them once per batch, not
-    /// once per asterism.
+    /// once per asterism. `exact`: book the tomography exactly (with the exact tables).
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn evaluate_in_order(
         &self,
         stars: &[Star],
@@ -81,9 +97,10 @@ impl PreparedSystem {
         bound: f64,
         cols: Option<&[f64]>,
         order: &[usize],
+        exact: bool,
     ) -> Result<Option<Budget>> {
         check_stars(stars)?;
-        self.asterism_covariances(stars, science, &mut sc.covariances, cols.is_none())?;
+        self.asterism_covariances(stars, science, &mut sc.covariances, cols.is_none(), exact)?;
         // the horizon columns: the caller's, or those just read
         let hcols: &[f64] = cols.unwrap_or(&sc.covariances.hcols);
         let mut best: Option<Budget> = None;
@@ -167,7 +184,7 @@ impl PreparedSystem {
             return Ok(None);
         }
         // the chosen rate again: its pass-2 reconstructor is left in sc.r
-        self.asterism_covariances(stars, science, &mut sc.covariances, true)?;
+        self.asterism_covariances(stars, science, &mut sc.covariances, true, self.books_exact())?;
         let hcols = sc.covariances.hcols.clone();
         let again = self.evaluate_rate(
             b.rate,

@@ -21,7 +21,8 @@ impl PreparedSystem {
     /// Anisoplanatism per axis of the reconstructor `r` (m²) against the science tilt at the
     /// horizons `dt_s`; `t` holds its terms at Δt = 0 on `p` (projection in `ws`). NaN when
     /// a horizon is not finite (an infeasible node). Without a horizon table: `t.aniso`. With
-    /// the exact bookkeeping ([`super::loop_filtered`]) it is the exact loop-filtered residual
+    /// the exact bookkeeping ([`super::loop_filtered`]; `cols.1`: the star pairs' columns, None
+    /// for the horizon bookkeeping) it is the exact loop-filtered residual
     /// of the atmosphere at the nodes `nodes` less the tables' temporal term at τ*, so that
     /// the budget's tomography + temporal is that exact residual; `aux` is a scratch buffer.
     #[allow(clippy::too_many_arguments)]
@@ -32,7 +33,7 @@ impl PreparedSystem {
         r: &[f64],
         ws: &Workspace,
         t: &ErrorTerms,
-        cols: (&[f64], &[f64]),
+        cols: (&[f64], Option<&[f64]>),
         used: &[usize],
         n_stars: usize,
         nodes: [usize; 2],
@@ -47,7 +48,7 @@ impl PreparedSystem {
         }
         let (hcols, pcols) = cols;
         let mut exact = [None; 2];
-        if let Some(lf) = &self.loop_filtered {
+        if let (Some(lf), Some(pcols)) = (&self.loop_filtered, pcols) {
             modal_reconstructor(p, r, aux);
             let m2 = self.mas2_per_m2();
             for (a, o) in exact.iter_mut().enumerate() {

@@ -30,8 +30,13 @@ pub enum TomographyBooking {
     /// within 0.1 % of the exact residual and the kernel is faster (docs/performance.md).
     #[default]
     Horizon,
-    /// The exact loop-filtered residual C_ββ − 2ρ·X_T + ρᵀY_Tρ ([`LoopFiltered`]).
+    /// The exact loop-filtered residual C_ββ − 2ρ·X_T + ρᵀY_Tρ ([`LoopFiltered`]) for every
+    /// asterism.
     Exact,
+    /// The asterism search ranks with the horizon bookkeeping and reports the chosen
+    /// asterism's budget re-evaluated exactly ([`crate::search`]); every other evaluation
+    /// (single asterisms, the batch kernel) books the horizon. docs/validation.md §Loop horizon.
+    ExactChosen,
 }
 
 impl TomographyBooking {
@@ -39,12 +44,20 @@ impl TomographyBooking {
         match s {
             "exact" => Ok(Self::Exact),
             "horizon" => Ok(Self::Horizon),
+            "exact_chosen" => Ok(Self::ExactChosen),
             other => Err(Error::invalid(
                 "reconstruction.tomography",
                 format!("{other:?}"),
-                "\"exact\" (the loop-filtered covariances) or \"horizon\" (tomography at the loop horizon)",
+                "\"exact\" (the loop-filtered covariances), \"horizon\" (tomography at the loop horizon) \
+                 or \"exact_chosen\" (the search ranks with \"horizon\", the chosen asterism is booked exactly)",
             )),
         }
+    }
+
+    /// Whether the exact tables (impulse responses, their weights, the table's wider lags) are
+    /// needed: only when some evaluation books exactly.
+    pub fn needs_exact_tables(self) -> bool {
+        self != Self::Horizon
     }
 }
 
@@ -417,9 +430,16 @@ pub fn pair_columns(tab: &PredictedCrossTable, stars: &[(f64, f64)], out: &mut V
 }
 
 impl PreparedSystem {
-    /// The pair columns of `stars` into `out` (nothing without the exact bookkeeping).
-    pub(super) fn pair_columns(&self, stars: &[super::Star], out: &mut Vec<f64>) -> Result<()> {
-        let (Some(_), Some(tab)) = (&self.loop_filtered, &self.horizon) else {
+    /// Whether the kernel books every asterism exactly (the asterism search's re-evaluation of
+    /// its chosen asterism asks for it explicitly, [`TomographyBooking::ExactChosen`]).
+    #[inline]
+    pub(super) fn books_exact(&self) -> bool {
+        self.tomography == TomographyBooking::Exact
+    }
+
+    /// The pair columns of `stars` into `out` when `exact` (nothing without the exact tables).
+    pub(super) fn pair_columns(&self, stars: &[super::Star], exact: bool, out: &mut Vec<f64>) -> Result<()> {
+        let (true, Some(_), Some(tab)) = (exact, &self.loop_filtered, &self.horizon) else {
             return Ok(());
         };
         let xy: Vec<(f64, f64)> = stars.iter().map(|s| (s.x, s.y)).collect();

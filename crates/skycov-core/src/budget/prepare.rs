@@ -125,8 +125,9 @@ impl PreparedSystem {
         let tables = [axis_table(spec, 0, cancel)?, axis_table(spec, 1, cancel)?];
         let covariance = covariance_table(spec, cancel)?;
         // the exact bookkeeping: the nodes' impulse responses, whose lags the table must cover
-        let responses = match (spec.horizon, spec.tomography) {
-            (true, TomographyBooking::Exact) => Some(loop_filtered::node_responses(
+        // built only when some evaluation books exactly ("exact", "exact_chosen")
+        let responses = match (spec.horizon, spec.tomography.needs_exact_tables()) {
+            (true, true) => Some(loop_filtered::node_responses(
                 &tables,
                 spec.control.delay_frames,
                 spec.control.mirrors,
@@ -161,6 +162,7 @@ impl PreparedSystem {
             open_loop: spec.open_loop,
             horizon,
             loop_filtered,
+            tomography: spec.tomography,
             predict: spec.predict,
             telescope_jitter: Default::default(),
             common,

@@ -123,7 +123,7 @@ impl PreparedSystem {
         }
         // 7. the tomography at each axis's loop horizon
         let dts = self.horizons_s(nodes, rate);
-        let cols = (hcols, &ac.pcols[..]);
+        let cols = (hcols, ac.exact.then_some(&ac.pcols[..]));
         let aniso = self.tomography_at_horizon(&p1, r, ws, &t, cols, used, stars.len(), nodes, dts, cyx_h)?;
         // 8. the terms
         Ok(self.terms_at_nodes(ri, used.len(), nodes, dts, &t, aniso, m2))

@@ -37,6 +37,9 @@ pub struct PreparedSystem {
     /// The exact loop-filtered tomography's weights per controller node (None: the horizon
     /// bookkeeping). docs/system.md §Loop horizon, [`super::loop_filtered`].
     pub loop_filtered: Option<super::LoopFiltered>,
+    /// Which evaluations book the exact loop-filtered tomography (with `loop_filtered`): every
+    /// one, or the asterism search's chosen asterism only ([`super::TomographyBooking`]).
+    pub tomography: super::TomographyBooking,
     /// Temporal prediction: the MMSE estimates the science tilt at the loop horizon instead of
     /// now [seed §4.2; Correia et al. 2015] (needs `horizon` and the MMSE reconstructor).
     pub predict: bool,
