@@ -102,24 +102,86 @@ def test_more_photons_or_less_read_noise_never_lose_coverage(photon_steps):
 
 
 def test_pinned_numbers_of_the_photon_steps(photon_steps):
-    # Pinned from this run (1500 fields at the pole, seed 2, the lean preset with the residual floor
-    # of issue #13 and the corrected centroid noise of issue #12; re-pinned 2026-12-21 after the
-    # common-mode wind-shake prior and the continuous-residual M4/M5 noise of issue #12 item 4,
-    # baseline 0.5213 → 0.506): the
-    # baseline coverage and the throughput Δ at 2 mas, ±0.004 (6 fields)
+    # Pinned from this run (1500 fields at the pole, seed 2, the lean preset), ±0.004 (6 fields):
+    # the baseline coverage and the throughput Δ at 2 mas. Re-pinned 2026-12-22 for the physical
+    # centroid noise, the preset's default since 3545ab6 (docs/system.md "Centroid noise from the
+    # physical-optics images"): 0.506 → 0.293333, Δ −0.036667 → −0.020. Why they moved: the budget's
+    # noise is now the window response measured on the Fourier spot's short exposures (the Airy
+    # rings and the speckle floor inside the 30 mas window), which the photon-drawing simulation
+    # validates (docs/validation.md) — the coverage at 2 mas falls by the 20 points docs/coverage.md
+    # measures at 10⁵ fields (50.6 → 30.9 %), and the throughput matters less because the floor,
+    # photon-independent, carries part of the jitter. The old pins are the analytic model's: the
+    # same run with lowfs.noise_model = "analytic" gives 0.506000 and −0.036667 exactly (checked
+    # 2026-12-22); the regression history: 0.5213 → 0.506 after the common-mode wind-shake prior
+    # and the continuous-residual M4/M5 noise (issue #12 item 4).
     res = photon_steps
     assert res.row("baseline", "baseline")["coverage_2mas"] == pytest.approx(PINNED_BASE_2MAS, abs=0.004)
     assert res.row("throughput", "×0.8")["delta_2mas"] == pytest.approx(PINNED_DOWN_2MAS, abs=0.004)
 
 
-PINNED_BASE_2MAS = 0.506000
-PINNED_DOWN_2MAS = -0.036667
+PINNED_BASE_2MAS = 0.293333
+PINNED_DOWN_2MAS = -0.020000
+
+
+def _toml_diff(a, b) -> set:
+    la, lb = a.to_toml().splitlines(), b.to_toml().splitlines()
+    return set(la) ^ set(lb)
+
+
+@pytest.mark.parametrize(("step", "key", "values"), [("window", "window_px", (4, 10)),
+                                                     ("pixel_scale", "pixel_scale_mas", (3.5, 8.0))])
+def test_window_and_pixel_steps_change_exactly_that_field(system, step, key, values):
+    # Each variant's system differs from the base in exactly [lowfs] <key> (its TOML, every section
+    # written out, differs in that one line each way), with the values of the task: window 6 → 4 /
+    # 10 px, pixel 5 → 3.5 / 8 mas (×0.7 / ×1.6, exact in binary to 1e-12)
+    (st,) = [s for s in sens.default_steps(system) if s.name == step]
+    assert len(st.variants) == 2
+    for v, want in zip(st.variants, values, strict=True):
+        s2 = v.system(system)
+        assert getattr(s2.lowfs, key) == pytest.approx(want, abs=1e-12)
+        assert dataclasses.replace(s2.lowfs, **{key: getattr(system.lowfs, key)}) == system.lowfs
+        diff = _toml_diff(system, s2)
+        assert len(diff) == 2 and all(line.startswith(f"{key} =") for line in diff), diff
+
+
+def test_a_narrower_window_lowers_the_speckle_floor_at_30_arcsec(system):
+    # Physics: the floor of the measured window response, Var(c/g − t) per frame (docs/system.md),
+    # is the centroid motion of the short-exposure speckle inside the window that is not the
+    # Z-tilt t. At 30″ the H-band spot has Strehl 0.05: most of the light in the window is the
+    # LTAO residual's speckle halo, each speckle entering the CoG with its lever arm, so a window
+    # cut closer to the core (4 px = 20 mas ≈ 2.3 λ/D) admits less of it and a wider one (10 px =
+    # 50 mas) more: floor(4 px) < floor(6 px) < floor(10 px). The window does not truncate a
+    # core that moves (the tilt is removed): it is the halo it lets in that sets the floor.
+    # Measured through physics.window_response_at on the lean preset (64 noise-free frames per
+    # node, fixed seeds: standard error ≈ 18 % on the floor's variance, 9 % on its rms), pinned
+    # ±30 % (> 3σ); the order is asserted with the margin of a factor 1.3 between neighbours.
+    from skycov.system import physics
+    from skycov.units import RAD_TO_MAS
+
+    (st,) = [s for s in sens.default_steps(system) if s.name == "window"]
+    j = physics.WINDOW_RESPONSE_FIELDS.index("floor")
+
+    def floor_mas(s):
+        return math.sqrt(physics.window_response_at(s, [30.0])[0, j]) * RAD_TO_MAS
+
+    f4, f10 = (floor_mas(v.system(system)) for v in st.variants)
+    f6 = floor_mas(system)
+    assert f4 == pytest.approx(PINNED_FLOOR_30_4PX_MAS, rel=0.3)
+    assert f6 == pytest.approx(PINNED_FLOOR_30_6PX_MAS, rel=0.3)
+    assert f10 == pytest.approx(PINNED_FLOOR_30_10PX_MAS, rel=0.3)
+    assert 1.3 * f4 < f6 and 1.3 * f6 < f10
+
+
+PINNED_FLOOR_30_4PX_MAS = 1.22
+PINNED_FLOOR_30_6PX_MAS = 3.37
+PINNED_FLOOR_30_10PX_MAS = 5.09
 
 
 def test_default_steps_cover_the_issue_list(system):
     names = [s.name for s in sens.default_steps(system)]
-    assert names == ["throughput", "qe", "read_noise", "excess_noise", "spot_model", "snr_threshold", "keepout",
-                     "L0", "delay", "controller", "windshake", "star_counts", "floor", "max_ngs"]
+    assert names == ["throughput", "qe", "read_noise", "excess_noise", "window", "pixel_scale", "spot_model",
+                     "snr_threshold", "keepout", "L0", "delay", "controller", "windshake", "star_counts", "floor",
+                     "max_ngs"]
     # the wind shake's own rms: the bundled ELT PSD holds 173 mas on tilt (skycov.psd.windshake_elt)
     assert sens.windshake_rms_mas(system) == pytest.approx(173.0, abs=0.5)
 

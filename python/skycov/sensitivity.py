@@ -126,6 +126,10 @@ def default_steps(system) -> list[Step]:
     l0 = 50.0 if system.atmosphere.L0_m != 50.0 else 25.0
     ctl = [c for c in ("integrator", "di_lead", "lqg_ar2") if c != system.loop.controller][:2]
     d = w.delay_frames
+    # the window and the pixel set the window response of the spot table (docs/system.md): each
+    # variant re-prepares its system, like every System → System step
+    windows = [k for k in (w.window_px - 2, w.window_px + 4) if k >= 2]
+    pixels = [round(f * w.pixel_scale_mas, 6) for f in (0.7, 1.6)]
     return [
         Step("throughput", "LO path throughput ×0.8 / ×1.2 (0.3 assumed: no public HARMONI LOWFS budget)",
              (Variant("×0.8", _scaled_bands("throughput", 0.8)), Variant("×1.2", _scaled_bands("throughput", 1.2)))),
@@ -137,6 +141,13 @@ def default_steps(system) -> list[Step]:
         Step("excess_noise", f"excess-noise factor F = 1 (none) / √2 (EMCCD at high gain) ({w.excess_noise:.3g}: "
              "√1.3, TIPTOP HarmoniLTAO's variance multiplier)",
              (Variant("1.0", _lowfs(excess_noise=1.0)), Variant("√2", _lowfs(excess_noise=math.sqrt(2.0))))),
+        Step("window", f"CoG window {' / '.join(f'{k} px' for k in windows)} of {w.pixel_scale_mas:g} mas pixels "
+             f"({w.window_px} px = {w.window_px * w.pixel_scale_mas:g} mas: an assumption; TIPTOP HarmoniLTAO's "
+             "wcog window has a 2-px radius, ≈ 4 px across)",
+             tuple(Variant(f"{k} px", _lowfs(window_px=k)) for k in windows)),
+        Step("pixel_scale", f"LO pixel scale ×0.7 / ×1.6 ({w.pixel_scale_mas:g} mas: TIPTOP HarmoniLTAO), the "
+             f"window kept at {w.window_px} px ({' / '.join(f'{w.window_px * p:g}' for p in pixels)} mas)",
+             tuple(Variant(f"{p:g} mas", _lowfs(pixel_scale_mas=p)) for p in pixels)),
         Step("spot_model", f"NGS spot: {other_spot} instead of {system.spot.model}",
              (Variant(other_spot, _spot(other_spot)),)),
         Step("snr_threshold", f"SNR threshold 2 / 5 ({w.snr_min:g})",

@@ -17,8 +17,9 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "sensitivity",
         help="which assumption matters: each assumption one step either way, a tornado chart of the change",
         description="Run the coverage of the baseline system and of every step of its assumptions, one step "
-        "either way (throughput, QE, read noise, excess noise, NGS spot model, SNR threshold, keep-out, L0, loop "
-        "delay, controller, wind-shake rms, star counts +-20 %), all on the same star fields (same seed: common "
+        "either way (throughput, QE, read noise, excess noise, LO window and pixel scale, NGS spot model, SNR "
+        "threshold, keep-out, L0, loop delay, controller, wind-shake rms, star counts +-20 %, residual floor, "
+        "pick-off arms), all on the same star fields (same seed: common "
         "random numbers), and print each step's change in coverage at the thresholds and in the median jitter "
         "with its paired Monte Carlo error (and the unpaired error two independent runs would have). With --out, "
         "writes sensitivity.parquet (system TOML and command in the metadata), sensitivity.csv and "
