@@ -24,7 +24,8 @@ def add_parser(sub) -> argparse.ArgumentParser:
         "with its paired Monte Carlo error (and the unpaired error two independent runs would have). With --out, "
         "writes sensitivity.parquet (system TOML and command in the metadata), sensitivity.csv and "
         "sensitivity.png (the tornado chart, steps sorted by their largest change). Default: galactic pole, "
-        "20 000 fields per run (≤ 3 min of CPU: a few minutes on a quiet 2-core machine, docs/performance.md).",
+        "20 000 fields per run (≈ 10 min of CPU with the physical noise: each variant re-prepares its system; "
+        "docs/coverage.md).",
         epilog="Examples:\n  skycov sensitivity --out runs/sensitivity\n  skycov sensitivity --list\n"
         "  skycov sensitivity --steps throughput,L0,controller --latitude 30 --thresholds 2",
         formatter_class=argparse.RawDescriptionHelpFormatter,
