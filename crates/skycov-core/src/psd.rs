@@ -56,17 +56,38 @@ pub fn turbulence_tilt(atm: &Atmosphere, tel: &Telescope, f_hz: &[f64]) -> Resul
         .filter(|l| l.weight > 0.0 && l.wind_speed_mps > 0.0)
         .map(|l| (l.weight, l.wind_speed_mps, l.wind_dir_rad))
         .collect();
+    // The expensive part of the ⊥ integral (W and the Bessel factor at each quadrature node)
+    // depends on the layer only through f_∥ = ν/v: layers of one speed share it (the ESO
+    // 35-layer profile has 24 speeds); the direction enters after, per layer, in the same
+    // operations as for a layer alone (bit for bit).
+    let mut speeds: Vec<f64> = Vec::new();
+    let layer_speed: Vec<usize> = moving
+        .iter()
+        .map(|&(_, v, _)| match speeds.iter().position(|&u| u == v) {
+            Some(k) => k,
+            None => {
+                speeds.push(v);
+                speeds.len() - 1
+            }
+        })
+        .collect();
     let (gx, gw) = gauss_legendre(16);
     let out: Vec<(f64, f64)> = f_hz
         .par_iter()
         .map(|&nu| {
+            // ∫ over f_⊥ ∈ (−∞, ∞) as ∫_0^∞ of the sum at ±f_⊥.
+            let nodes: Vec<Vec<PerpendicularNode>> = speeds
+                .iter()
+                .map(|&v| {
+                    let fpar = nu / v;
+                    let scale = (fpar * fpar + inv_l0_sq).sqrt();
+                    perpendicular_nodes(fpar, scale, d, &psd, &gx, &gw)
+                })
+                .collect();
             let (mut sx, mut sy) = (0.0, 0.0);
-            for &(w, v, dir) in &moving {
-                let fpar = nu / v;
+            for (&(w, v, dir), &k) in moving.iter().zip(&layer_speed) {
                 let (c, s) = (dir.cos(), dir.sin());
-                // ∫ over f_⊥ ∈ (−∞, ∞) as ∫_0^∞ of the sum at ±f_⊥.
-                let scale = (fpar * fpar + inv_l0_sq).sqrt();
-                let (ix, iy) = perpendicular_integral(fpar, scale, d, c, s, &psd, &gx, &gw);
+                let (ix, iy) = perpendicular_integral(nu / v, c, s, &nodes[k]);
                 // two-sided → one-sided: × 2
                 sx += 2.0 * w / v * ix;
                 sy += 2.0 * w / v * iy;
@@ -95,26 +116,52 @@ pub fn turbulence_tilt(atm: &Atmosphere, tel: &Telescope, f_hz: &[f64]) -> Resul
     })
 }
 
+/// One quadrature node of the ⊥ integral: f_⊥, its weight (panel half-width × Gauss weight)
+/// and W(f) 4 B_1(π|f|D)²/|f|² there.
+struct PerpendicularNode {
+    fp: f64,
+    weight: f64,
+    common: f64,
+}
+
 /// ∫_{−∞}^{∞} df_⊥ W(f) |M_2|², |M_3|² (rad² m² units of W) for f = f_par ê + f_⊥ ê_⊥, where ê
-/// has direction (c, s). |M_2|² = 4 (f_x/|f|)² B_1(π|f|D)², B_1(x) = 2J_2(x)/x.
-#[allow(clippy::too_many_arguments)]
-fn perpendicular_integral(
+/// has direction (c, s), on the nodes of [`perpendicular_nodes`] for this f_par.
+/// |M_2|² = 4 (f_x/|f|)² B_1(π|f|D)², B_1(x) = 2J_2(x)/x.
+fn perpendicular_integral(fpar: f64, c: f64, s: f64, nodes: &[PerpendicularNode]) -> (f64, f64) {
+    let (mut ix, mut iy) = (0.0, 0.0);
+    for n in nodes {
+        let (mut sx, mut sy) = (0.0, 0.0);
+        for sign in [1.0, -1.0] {
+            let fperp = sign * n.fp;
+            // f = fpar (c, s) + fperp (−s, c)
+            let fx = fpar * c - fperp * s;
+            let fy = fpar * s + fperp * c;
+            sx += n.common * fx * fx;
+            sy += n.common * fy * fy;
+        }
+        ix += n.weight * sx;
+        iy += n.weight * sy;
+    }
+    (ix, iy)
+}
+
+/// The quadrature nodes in f_⊥ ≥ 0 of the ⊥ integral at `fpar` (Gauss–Legendre panels) with
+/// the direction-free factor of the integrand at each.
+fn perpendicular_nodes(
     fpar: f64,
     scale: f64,
     d: f64,
-    c: f64,
-    s: f64,
     psd: &dyn Fn(f64) -> f64,
     gx: &[f64],
     gw: &[f64],
-) -> (f64, f64) {
+) -> Vec<PerpendicularNode> {
     let mut jb = [0.0; BESSEL_MAX_ORDER + 1];
     // Past x = πfD = X_MEAN the squared Bessel function is replaced by its mean 1/(πx) (DLMF
     // 10.17.3: J_2(x)² = (1 + sin 2x)/(πx) + O(x⁻²)): its oscillation averages out over the
     // smooth envelope, and high temporal frequencies (|f| ≥ ν/v) would otherwise need
     // thousands of panels. The PSD there is ~1e-6 of its peak.
     const X_MEAN: f64 = 80.0;
-    let mut eval = |fp: f64| -> (f64, f64) {
+    let mut common = |fp: f64| -> f64 {
         let f2 = fpar * fpar + fp * fp;
         let f = f2.sqrt();
         let x = PI * f * d;
@@ -125,18 +172,7 @@ fn perpendicular_integral(
             let b = 2.0 * jb[2] / x;
             b * b
         };
-        let common = psd(f2) * 4.0 * b2 / f2;
-        let mut sx = 0.0;
-        let mut sy = 0.0;
-        for sign in [1.0, -1.0] {
-            let fperp = sign * fp;
-            // f = fpar (c, s) + fperp (−s, c)
-            let fx = fpar * c - fperp * s;
-            let fy = fpar * s + fperp * c;
-            sx += common * fx * fx;
-            sy += common * fy * fy;
-        }
-        (sx, sy)
+        psd(f2) * 4.0 * b2 / f2
     };
     // Panels in f_⊥: doubling from scale/64 (resolves the peak of width ~scale at f_⊥ = 0),
     // limited to steps of 1/D (half a period of J2²) while x < X_MEAN, up to 40 × the larger of
@@ -160,17 +196,20 @@ fn perpendicular_integral(
         cur = next.min(f_end);
         cuts.push(cur);
     }
-    let (mut ix, mut iy) = (0.0, 0.0);
+    let mut nodes = Vec::with_capacity(gx.len() * (cuts.len() - 1));
     for w in cuts.windows(2) {
         let (a, bb) = (w[0], w[1]);
         let h = 0.5 * (bb - a);
         for (u, wu) in gx.iter().zip(gw) {
-            let (vx, vy) = eval(a + h * (u + 1.0));
-            ix += h * wu * vx;
-            iy += h * wu * vy;
+            let fp = a + h * (u + 1.0);
+            nodes.push(PerpendicularNode {
+                fp,
+                weight: h * wu,
+                common: common(fp),
+            });
         }
     }
-    (ix, iy)
+    nodes
 }
 
 /// One-sided PSD (mas²/Hz) of a damped vibration of rms `rms_mas` at `f0_hz` with damping
@@ -328,6 +367,58 @@ fn interp_linear(x: &[f64], y: &[f64], v: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The turbulence PSDs of `layers` (weight, speed m/s, direction deg) at `f`, r0 = 0.15 m,
+    /// L0 = 25 m, on a 39 m telescope.
+    fn tilt_psds(layers: &[(f64, f64, f64)], f: &[f64]) -> TurbulenceTilt {
+        let h: Vec<f64> = (0..layers.len()).map(|i| 1000.0 * i as f64).collect();
+        let col = |k: usize| -> Vec<f64> { layers.iter().map(|l| [l.0, l.1, l.2][k]).collect() };
+        let atm = Atmosphere::new(&h, &col(0), &col(1), &col(2), 0.15, 25.0, 0.0).unwrap();
+        turbulence_tilt(&atm, &Telescope::new(39.0, 0.28).unwrap(), f).unwrap()
+    }
+
+    #[test]
+    fn layers_of_one_speed_add_like_layers_apart_and_rotate_like_a_tensor() {
+        // Independent truths, exact up to rounding (tolerance 1e-12 relative): (1) the PSDs are
+        // linear in the layers' weights, so a profile of two layers of the same speed (their
+        // quadrature nodes shared) is the weighted sum of the two single-layer profiles
+        // (nothing shared); (2) the tilt tensor of a layer moving towards θ is the rotation of
+        // the one towards 0: tip(θ) = cos²θ tip(0) + sin²θ tilt(0), and alike for the tilt.
+        let f = [0.05, 0.7, 3.0, 21.0, 160.0];
+        let rel = |a: f64, b: f64| (a - b).abs() / b.abs().max(1e-300);
+        let pair = tilt_psds(&[(0.3, 8.0, 30.0), (0.7, 8.0, -75.0)], &f);
+        let a = tilt_psds(&[(1.0, 8.0, 30.0)], &f);
+        let b = tilt_psds(&[(1.0, 8.0, -75.0)], &f);
+        let zero = tilt_psds(&[(1.0, 8.0, 0.0)], &f);
+        let (c2, s2) = (30f64.to_radians().cos().powi(2), 30f64.to_radians().sin().powi(2));
+        for i in 0..f.len() {
+            let tip = 0.3 * a.tip[i] + 0.7 * b.tip[i];
+            let tilt = 0.3 * a.tilt[i] + 0.7 * b.tilt[i];
+            assert!(
+                rel(pair.tip[i], tip) < 1e-12,
+                "tip at {} Hz: {} vs {tip}",
+                f[i],
+                pair.tip[i]
+            );
+            assert!(
+                rel(pair.tilt[i], tilt) < 1e-12,
+                "tilt at {} Hz: {} vs {tilt}",
+                f[i],
+                pair.tilt[i]
+            );
+            let tip30 = c2 * zero.tip[i] + s2 * zero.tilt[i];
+            let tilt30 = s2 * zero.tip[i] + c2 * zero.tilt[i];
+            assert!(rel(a.tip[i], tip30) < 1e-12, "tip(30°) at {} Hz", f[i]);
+            assert!(rel(a.tilt[i], tilt30) < 1e-12, "tilt(30°) at {} Hz", f[i]);
+            // the check sees the direction: along the wind and across differ (> 10 %)
+            assert!(
+                rel(zero.tip[i], zero.tilt[i]) > 0.1,
+                "{} vs {}",
+                zero.tip[i],
+                zero.tilt[i]
+            );
+        }
+    }
 
     #[test]
     fn timeseries_variance_is_the_psd_integral() {
