@@ -47,11 +47,17 @@ fn rows(a: &mut [Complex64], n: usize, fft: &std::sync::Arc<dyn rustfft::Fft<f64
     });
 }
 
-/// In-place transpose of a square row-major array.
+/// In-place transpose of a square row-major array, by tiles (the same swaps, cache-friendly).
 fn transpose(a: &mut [Complex64], n: usize) {
-    for i in 0..n {
-        for j in i + 1..n {
-            a.swap(i * n + j, j * n + i);
+    const TILE: usize = 32;
+    for ib in (0..n).step_by(TILE) {
+        for jb in (ib..n).step_by(TILE) {
+            for i in ib..(ib + TILE).min(n) {
+                let j0 = if jb == ib { i + 1 } else { jb };
+                for j in j0..(jb + TILE).min(n) {
+                    a.swap(i * n + j, j * n + i);
+                }
+            }
         }
     }
 }
@@ -142,6 +148,22 @@ mod tests {
             .map(|(a, b)| (a * (n * n) as f64 - b).norm())
             .fold(0.0, f64::max);
         assert!(err < 1e-9, "{err}");
+    }
+
+    /// The tiled transpose is the transpose: b[j][i] = a[i][j] exactly, for sides below, at and
+    /// across the tile (8, 32, 70).
+    #[test]
+    fn tiled_transpose_is_the_transpose() {
+        for n in [8usize, 32, 70] {
+            let x = sample(n);
+            let mut y = x.clone();
+            transpose(&mut y, n);
+            for i in 0..n {
+                for j in 0..n {
+                    assert_eq!(y[j * n + i], x[i * n + j], "n={n} ({i}, {j})");
+                }
+            }
+        }
     }
 
     #[test]

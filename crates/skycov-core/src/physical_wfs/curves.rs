@@ -132,12 +132,15 @@ impl Simulator {
             .into_par_iter()
             .map(|p| {
                 let (a, b) = self.screens.draw_pair(&mut frame_rng(seed, 2, p as u64));
-                tilts
-                    .iter()
-                    .map(|&t| {
-                        let (ia, ib) = (self.image(&a, t), self.image(&b, t));
-                        ia.iter().zip(&ib).map(|(x, y)| x + y).collect()
-                    })
+                // one pupil field per screen for the four tilts (image.rs: to rounding)
+                let tilted = |s: &[f64]| {
+                    self.imaging
+                        .images_tilted(&self.pupil, s, self.removed(s), &tilts)
+                };
+                let (ia, ib) = (tilted(&a), tilted(&b));
+                ia.iter()
+                    .zip(&ib)
+                    .map(|(x, y)| x.iter().zip(y).map(|(u, v)| u + v).collect())
                     .collect()
             })
             .collect();

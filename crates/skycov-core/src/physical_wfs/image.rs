@@ -102,6 +102,39 @@ impl PlaneFit {
 /// (r_in ≤ r ≤ r_out) ∩ the box [bx0, bx1]×[by0, by1].
 fn area(x: f64, y: f64, dx: f64, ann: (f64, f64), bx: [f64; 4]) -> f64 {
     let m = AREA_SUBSAMPLES;
+    // The sub-samples fill the square [x ± hs]×[y ± hs]: a square wholly inside (or outside)
+    // the region by more than the rounding of their coordinates (eps) counts m² (or 0) of
+    // them, so only the squares on an edge are counted one by one (the same result).
+    let hs = (0.5 - 0.5 / m as f64) * dx;
+    let eps = 1e-9 * dx;
+    let (ax, ay) = (x.abs(), y.abs());
+    let far = (ax + hs).hypot(ay + hs);
+    let near = (ax - hs).max(0.0).hypot((ay - hs).max(0.0));
+    let (lo_x, hi_x, lo_y, hi_y) = (x - hs, x + hs, y - hs, y + hs);
+    if far < ann.0 - eps
+        && near > ann.1 + eps
+        && lo_x > bx[0] + eps
+        && hi_x < bx[1] - eps
+        && lo_y > bx[2] + eps
+        && hi_y < bx[3] - eps
+    {
+        return 1.0;
+    }
+    if near > ann.0 + eps
+        || far < ann.1 - eps
+        || hi_x < bx[0] - eps
+        || lo_x > bx[1] + eps
+        || hi_y < bx[2] - eps
+        || lo_y > bx[3] + eps
+    {
+        return 0.0;
+    }
+    area_counted(x, y, dx, ann, bx)
+}
+
+/// [`area`] by counting the m² sub-samples.
+fn area_counted(x: f64, y: f64, dx: f64, ann: (f64, f64), bx: [f64; 4]) -> f64 {
+    let m = AREA_SUBSAMPLES;
     let mut inside = 0usize;
     for a in 0..m {
         let sy = y + ((a as f64 + 0.5) / m as f64 - 0.5) * dx;
@@ -328,10 +361,52 @@ impl ImagingGeometry {
         remove: [f64; 2],
         tilt_rad: [f64; 2],
     ) -> Vec<f64> {
+        self.image_of_field(pupil, &self.field(pupil, screen_nm, remove, tilt_rad))
+    }
+
+    /// The images of one screen at several tilts (the RTC calibration's): the field of the
+    /// screen is formed once and each tilt multiplies it by its phase ramp e^{ik(t·x)} (a
+    /// product of two unit phasors instead of one; equal to [`ImagingGeometry::image`] to
+    /// rounding, ~1e-16 of each pixel).
+    pub fn images_tilted(
+        &self,
+        pupil: &SubaperturePupil,
+        screen_nm: &[f64],
+        remove: [f64; 2],
+        tilts_rad: &[[f64; 2]],
+    ) -> Vec<Vec<f64>> {
+        let u0 = self.field(pupil, screen_nm, remove, [0.0; 2]);
+        let k2 = 2.0 * PI / self.wavelength_m;
+        let ramp = |t: f64, v: &[f64]| -> Vec<c64> {
+            v.iter()
+                .map(|&p| {
+                    let (s, c) = (k2 * t * p).sin_cos();
+                    c64::new(c, s)
+                })
+                .collect()
+        };
+        tilts_rad
+            .iter()
+            .map(|t| {
+                let (px, py) = (ramp(t[0], &pupil.xs), ramp(t[1], &pupil.ys));
+                let u = Mat::<c64>::from_fn(u0.nrows(), u0.ncols(), |a, b| u0[(a, b)] * py[a] * px[b]);
+                self.image_of_field(pupil, &u)
+            })
+            .collect()
+    }
+
+    /// The complex pupil field amp·e^{ikW} on the sub-aperture's box.
+    fn field(
+        &self,
+        pupil: &SubaperturePupil,
+        screen_nm: &[f64],
+        remove: [f64; 2],
+        tilt_rad: [f64; 2],
+    ) -> Mat<c64> {
         let (n, (i0, j0), (mr, mc)) = (pupil.grid.n, pupil.box0, pupil.shape);
         let dx = pupil.dx();
         let k2 = 2.0 * PI / self.wavelength_m;
-        let u = Mat::<c64>::from_fn(mr, mc, |a, b| {
+        Mat::<c64>::from_fn(mr, mc, |a, b| {
             let amp = pupil.amplitude[a * mc + b];
             if amp == 0.0 {
                 return c64::new(0.0, 0.0);
@@ -343,8 +418,13 @@ impl ImagingGeometry {
                 + tilt_rad[1] * pupil.ys[a];
             let (s, c) = (k2 * w_m).sin_cos();
             c64::new(amp * c, amp * s)
-        });
-        let e = &self.cy * &u * &self.cx;
+        })
+    }
+
+    /// The window's pixels of a pupil field (matrix Fourier transform, sub-pixels summed).
+    fn image_of_field(&self, pupil: &SubaperturePupil, u: &Mat<c64>) -> Vec<f64> {
+        let dx = pupil.dx();
+        let e = &self.cy * u * &self.cx;
         let q = self.oversample;
         let nw = self.window_px;
         let step = self.pixel_scale_rad / q as f64;
@@ -357,5 +437,94 @@ impl ImagingGeometry {
             }
         }
         img
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The shortcut of `area` (squares wholly inside or outside) against the m² count itself,
+    /// on every square of a 0.3125 m grid over an ELT-like annulus (R = 19.5 m, obstruction
+    /// 0.28) cut by a box, and on squares straddling each edge by a sliver: equal exactly (the
+    /// count is an integer over m², the shortcut returns 0 or 1 only where the count is).
+    #[test]
+    fn area_shortcut_is_the_count() {
+        let (r, dx) = (19.5, 0.3125);
+        let ann = (r, 0.28 * r);
+        let bx = [-3.1, 12.45, -19.6, 0.0];
+        let unbounded = [f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY];
+        let (mut partial, mut whole) = (0, 0);
+        for b in [bx, unbounded] {
+            for i in -70..=70 {
+                for j in -70..=70 {
+                    let (x, y) = (j as f64 * dx, i as f64 * dx);
+                    let a = area(x, y, dx, ann, b);
+                    assert_eq!(a, area_counted(x, y, dx, ann, b), "({x}, {y}) box {b:?}");
+                    if a > 0.0 && a < 1.0 {
+                        partial += 1;
+                    } else if a == 1.0 {
+                        whole += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            partial > 500 && whole > 10_000,
+            "{partial} partial, {whole} whole squares"
+        );
+        // squares whose sub-samples sit at an edge to within 1e-12 m
+        let hs = (0.5 - 0.5 / AREA_SUBSAMPLES as f64) * dx;
+        for d in [-1e-12, 0.0, 1e-12] {
+            for (x, y) in [
+                (r - hs + d, 0.0),
+                (0.28 * r + hs + d, 0.0),
+                (bx[0] - hs + d, -5.0),
+                (5.0, hs + d),
+            ] {
+                assert_eq!(
+                    area(x, y, dx, ann, bx),
+                    area_counted(x, y, dx, ann, bx),
+                    "({x}, {y})"
+                );
+            }
+        }
+    }
+
+    /// The calibration's tilted images (one field, phase ramps) against `image` with the tilt
+    /// inside the phase, on a random-like screen: equal to 1e-13 of the peak pixel (rounding of
+    /// a unit phasor product, ~1e-16 per pupil sample, summed over 1.2·10⁴ samples).
+    #[test]
+    fn tilted_images_are_the_images_of_the_tilts() {
+        let g = FrequencyGrid::new(256, 1.0 / 80.0).unwrap();
+        let tel = Telescope::new(39.0, 0.28).unwrap();
+        let pupil = SubaperturePupil::new(&tel, 1, g).unwrap();
+        let (lam, pix) = (1.65e-6, 4.0 * 4.848_136_811_095_36e-9);
+        let geo = ImagingGeometry::new(&pupil, lam, pix, 6, 0).unwrap();
+        let screen: Vec<f64> = (0..g.n * g.n).map(|k| 150.0 * (k as f64 * 0.731).sin()).collect();
+        let remove = [0.3, -0.2];
+        let delta = 0.1 * lam / pupil.side_m;
+        let tilts = [
+            [delta, 0.0],
+            [-delta, 0.0],
+            [0.0, delta],
+            [0.0, -delta],
+            [0.7 * delta, -2.0 * delta],
+        ];
+        let got = geo.images_tilted(&pupil, &screen, remove, &tilts);
+        for (t, img) in tilts.iter().zip(&got) {
+            let want = geo.image(&pupil, &screen, remove, *t);
+            let peak = want.iter().cloned().fold(0.0, f64::max);
+            for (a, b) in img.iter().zip(&want) {
+                assert!((a - b).abs() < 1e-13 * peak, "tilt {t:?}: {a} vs {b}");
+            }
+        }
+        // the tilts move the image (the check is not of four equal images)
+        let diff = got[0]
+            .iter()
+            .zip(&got[1])
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(diff > 1e-3 * got[0].iter().cloned().fold(0.0, f64::max), "{diff}");
     }
 }
