@@ -14,7 +14,7 @@ beside the isotropic response's F²⟨A⟩/g² and floor. A second table checks 
 PSD under the star's rotation (30″, 0) → (0, 30″): identical arrays mean the position angle is
 lost, an array equal to the transpose means the PSD rotates with the star.
 
-    python bench/window_response_axes.py [--frames 1000] [--distances 0,15,30,60]
+    python bench/window_response_axes.py [--frames 1000] [--distances 0,15,30,60] [--seed 2016]
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ from skycov.system.fourier_spot import RESPONSE_CROP_N, RESPONSE_FRAMES, RESPONS
 from skycov.units import RAD_TO_MAS
 
 
-def per_axis(system, d: float, frames: int, photons: np.ndarray) -> dict:
+def per_axis(system, d: float, frames: int, photons: np.ndarray, seed: int = RESPONSE_SEED) -> dict:
     """Per-axis simulated numbers and the isotropic response at (d, 0)."""
     w = system.lowfs
     lam = photometry.band_wavelength_m(w.sensed_bands[0])
@@ -38,14 +38,14 @@ def per_axis(system, d: float, frames: int, photons: np.ndarray) -> dict:
     args = (psd, dk, system.telescope._core, w.n_subapertures, lam, w.pixel_scale_mas / RAD_TO_MAS,
             w.window_px, w.centroider)
     # same seed as the budget's response: the same gain calibration (stream 2) and first frames
-    c = _core.noise_curve(*args, 0.0, 0.0, 1.0, photons, frames, RESPONSE_SEED)
-    r = _core.window_response(*args, RESPONSE_FRAMES, RESPONSE_SEED)
+    c = _core.noise_curve(*args, 0.0, 0.0, 1.0, photons, frames, seed)
+    r = _core.window_response(*args, RESPONSE_FRAMES, seed)
     m2 = RAD_TO_MAS ** 2
     out = {"gain": c["gain"], "floor": tuple(v * m2 for v in c["floor_var"]),
            "floor_se": tuple(v * m2 for v in c["floor_var_se"]),
            "iso_photon": r["photon"] / r["calibrated_gain"] ** 2 * m2, "iso_floor": r["floor"] * m2,
            "iso_gain": r["calibrated_gain"], "true_tilt": tuple(v * m2 for v in c["true_tilt_var"])}
-    conv = _core.window_response(*args, frames, RESPONSE_SEED)
+    conv = _core.window_response(*args, frames, seed)
     out["iso_photon_conv"] = conv["photon"] / conv["calibrated_gain"] ** 2 * m2
     out["iso_floor_conv"] = conv["floor"] * m2
     for k, ax in enumerate(("x", "y")):
@@ -84,19 +84,23 @@ def main() -> None:
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--distances", default="0,15,30,60")
     ap.add_argument("--no-psd-check", action="store_true")
+    # the gain calibration (32 screens, stream 2 of the seed) scatters by ~10 % per axis at 30″
+    # from seed to seed, and the noise with 1/g²: compare seeds (the preset's node i uses 2016 + i)
+    ap.add_argument("--seed", type=int, default=RESPONSE_SEED)
     a = ap.parse_args()
     system = System.harmoni_ltao()
     ph = np.array([1e2, 1e3])
     t0 = time.perf_counter()
     print(f"HARMONI preset LO sensor {system.lowfs.n_subapertures}x{system.lowfs.n_subapertures} "
           f"{system.lowfs.band}, {system.lowfs.window_px}px window of {system.lowfs.pixel_scale_mas} mas, "
-          f"star at (d, 0): x radial, y tangential; {a.frames} frames; PSD cropped to {RESPONSE_CROP_N}²")
-    print("per-axis: x radial (r), y tangential (t); iso: the budget's averaged response at the preparation's "
+          f"star at (d, 0): x radial, y tangential; {a.frames} frames; PSD cropped to {RESPONSE_CROP_N}²"
+          f"; seed {a.seed}")
+    print("per-axis: x radial (r), y tangential (t); iso: the budget's axis-averaged response at the preparation's "
           f"{RESPONSE_FRAMES} frames [and at {a.frames}]; photon coefficient N·(σ²(N) − floor) in mas²·photon")
     print("   d″ | gain r, t [iso]        | floor r, t ± SE mas² | iso floor     | photon r, t at N=1e2 | "
           "at N=1e3               | iso F²A/g²    | t/r photon, floor | (r+t)/2 ÷ iso[conv] photon, floor")
     for d in (float(s) for s in a.distances.split(",")):
-        o = per_axis(system, d, a.frames, ph)
+        o = per_axis(system, d, a.frames, ph, a.seed)
         gx, gy = o["gain"]
         fx, fy = o["floor"]
         sx, sy = o["floor_se"]
