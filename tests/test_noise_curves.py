@@ -4,6 +4,7 @@ closed form, the excess-noise convention, determinism, and bad input named. The 
 centroid (photon term with p²/12, read-noise Σx², quad-cell gain, Poisson, Parseval and the
 structure function of the screens) are tested in crates/skycov-core/src/physical_wfs/tests.rs."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -129,3 +130,21 @@ def test_core_bad_input_is_named(harmoni):
     with pytest.raises(ValueError, match="centroider"):
         s, psd, dk = harmoni
         _core.noise_curve(psd, dk, s.telescope._core, 1, H, 1e-8, 6, "peak", 0.0, 0.0, 1.0, np.ones(1), 4, 1)
+
+
+def test_residual_psd_turns_with_the_star():
+    """The HO residual PSD at (0, 30″) is the one at (30″, 0) turned by 90° (the array's
+    transpose: f_x ↔ f_y), not the same array: the anisoplanatic residual is elongated along the
+    star's direction, so a star's position angle must reach its images (skycov.simulate's pixel
+    sensor). Tolerance 2 % of the peak: the preset's six LGS sit every 60°, a ring that a 90° turn
+    does not map onto itself (0.41 % measured at n = 256); the untransposed arrays differ by the
+    order of the peak (0.99 measured)."""
+    s = System.harmoni_ltao()
+    s = s.with_(ho=dataclasses.replace(s.ho, psd_n=256))
+    a, _ = noise_curves.residual_psd(s, 30.0)
+    b, _ = noise_curves.residual_psd(s, 30.0, position_angle_rad=math.pi / 2)
+    peak = a.max()
+    assert np.abs(b - a.T).max() / peak < 0.02
+    assert np.abs(b - a).max() / peak > 0.5
+    with pytest.raises(ValueError, match="position_angle_rad"):
+        noise_curves.residual_psd(s, 30.0, position_angle_rad=math.nan)

@@ -39,9 +39,12 @@ DEFAULT_PHOTONS = np.geomspace(1.0, 1e5, 26)
 MAX_FRAMES = 1_000_000
 
 
-def residual_psd(system, distance_arcsec: float = 0.0, crop_n: int | None = None) -> tuple[np.ndarray, float]:
-    """(total residual wavefront PSD n×n nm²·m², dk) of the system's HO loop at (distance, 0)
-    arcsec, on the system's Fourier grid (:meth:`skycov.System.psd_grid`). ``crop_n`` keeps the
+def residual_psd(system, distance_arcsec: float = 0.0, crop_n: int | None = None,
+                 position_angle_rad: float = 0.0) -> tuple[np.ndarray, float]:
+    """(total residual wavefront PSD n×n nm²·m², dk) of the system's HO loop at the field position
+    distance·(cos, sin)(position_angle_rad) arcsec (default (distance, 0): the radial axis is x),
+    on the system's Fourier grid (:meth:`skycov.System.psd_grid`). The PSD turns with the star
+    (the anisoplanatic residual is elongated along the star's direction). ``crop_n`` keeps the
     central crop_n × crop_n frequencies (same dk, so the screen's box is unchanged and its step
     doubles for half the side): the fitting residual beyond (crop_n/2)·dk is dropped — its light
     goes to angles ≥ λ·crop_n·dk/2 (0.5″ in H for 256 × 0.0125/m), far outside a LO window, so the
@@ -51,7 +54,11 @@ def residual_psd(system, distance_arcsec: float = 0.0, crop_n: int | None = None
     d = float(distance_arcsec)
     if not (math.isfinite(d) and 0.0 <= d <= 600.0):
         raise bad("distance_arcsec", distance_arcsec, "an off-axis distance in [0, 600] arcsec")
-    p = fourier.field_psds(system.high_order_loop(), system.atmosphere, system.telescope, [(d, 0.0)],
+    a = float(position_angle_rad)
+    if not math.isfinite(a):
+        raise bad("position_angle_rad", position_angle_rad, "a finite angle in radians")
+    p = fourier.field_psds(system.high_order_loop(), system.atmosphere, system.telescope,
+                           [(d * math.cos(a), d * math.sin(a))],
                            **system.psd_grid())[0]
     w = np.asarray(p.total, dtype=float)
     if crop_n is not None:

@@ -126,7 +126,7 @@ def _end_to_end(system) -> _core.EndToEnd:
 
 def _pixel_optics(system, x_arcsec, y_arcsec, correlation_s) -> dict:
     """The pixel sensor's keywords of ``_core.EndToEnd.simulate``: the HO residual PSD at each
-    star's distance (the Fourier spot's PSDs, skycov.noise_curves.residual_psd, cropped to
+    star's position (the Fourier spot's PSDs, skycov.noise_curves.residual_psd, cropped to
     :data:`PIXEL_PSD_N`), the sensing band's wavelength and the speckle's correlation time."""
     from . import photometry
     from .noise_curves import residual_psd
@@ -147,8 +147,9 @@ def _pixel_optics(system, x_arcsec, y_arcsec, correlation_s) -> dict:
         raise ValueError(f"invalid speckle_correlation_s = {correlation_s!r}: finite and ≥ 0 s (0: white)")
     crop = PIXEL_PSD_N if system.ho.psd_n > PIXEL_PSD_N else None
     psds = []
-    for d in np.hypot(x_arcsec, y_arcsec):
-        p, dk = residual_psd(system, float(d), crop_n=crop)
+    for x, y in zip(np.atleast_1d(x_arcsec), np.atleast_1d(y_arcsec), strict=True):
+        # at the star's own position: the residual halo is elongated along its direction
+        p, dk = residual_psd(system, math.hypot(x, y), crop_n=crop, position_angle_rad=math.atan2(y, x))
         psds.append(p)
     return {"psds": psds, "dk": dk, "wavelength_m": photometry.band_wavelength_m(w.sensed_bands[0]),
             "correlation_s": c}
