@@ -12,6 +12,9 @@
 //!    ∫|1 − g H_a|² S_a + G_ab² ∫|H_a|² S_b = (1 − g)² v + 2g(1 − g) e + g² r + G_ab² h
 //!    (g = G_aa; v = ∫S_a, e = ∫Re(E_a) S_a, r = ∫|E_a|² S_a — the controller table's own
 //!    component — and h = ∫|H_a|² S_b, tabulated per node here). G = 1 gives r bit for bit.
+//!    With the mirrors H_a is the correction's component A_0 at ν and E_a = 1 − A_0; the
+//!    intersample ripple Σ_{m≠0}|A_m|² scales as |H_a|² does, so it joins every |H_a|² and
+//!    |E_a|² above (r, h: `control::loops::ToneResponse`).
 
 use super::sensor::MeasurementModel;
 use super::terms::Budget;
@@ -27,7 +30,7 @@ use rayon::prelude::*;
 pub const N_COMMON: usize = 3;
 
 /// Per-node integrals of one common disturbance on one axis a (mas²): v = ∫S_a, e = ∫Re(E_a) S_a,
-/// h = ∫|1 − E_a|² S_b (b the other axis). NaN at an infeasible node.
+/// h = ∫(|1 − E_a|² + ripple) S_b (b the other axis). NaN at an infeasible node.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct LeakIntegrals {
     pub v: f64,
@@ -103,15 +106,20 @@ pub(super) fn leak_integrals(
             };
             let rate = table.frame_rates_hz[node / table.n_noise];
             let lp = Loop::new(ctl.clone(), rate, delay_frames, mirrors)?;
-            let rtf: Vec<_> = f_hz.iter().map(|&f| lp.rtf(f)).collect();
+            // E = 1 − A_0; the ripple scales with the correction's gain as |A_0|² does
+            let tone: Vec<_> = f_hz.iter().map(|&f| lp.tone_response(f)).collect();
             let res: Vec<LeakIntegrals> = pairs
                 .iter()
                 .map(|(own, other)| {
-                    let we: Vec<f64> = rtf.iter().zip(*own).map(|(e, s)| e.re * s).collect();
-                    let wh: Vec<f64> = rtf
+                    let we: Vec<f64> = tone
+                        .iter()
+                        .zip(*own)
+                        .map(|(t, s)| (1.0 - t.correction.re) * s)
+                        .collect();
+                    let wh: Vec<f64> = tone
                         .iter()
                         .zip(*other)
-                        .map(|(e, s)| (1.0 - e).norm_sqr() * s)
+                        .map(|(t, s)| (t.correction.norm_sqr() + t.ripple) * s)
                         .collect();
                     LeakIntegrals {
                         v: crate::psd::integrate(f_hz, own),

@@ -31,13 +31,16 @@ pub(super) fn design_gain(sys: &PreparedSystem, stars: &[super::Star]) -> [[f64;
 }
 
 /// A common disturbance's residual on axis a through the loop `lp`, by the trapezoid written
-/// here: ∫|1 − g H|² S_a + c² ∫|H|² S_b, H = 1 − RTF (the correction of the reconstructed
-/// signal, g of the axis's own disturbance and c of the other axis's).
+/// here: ∫(|1 − g H|² + g² ρ) S_a + c² ∫(|H|² + ρ) S_b, H = A_0 the correction's component at
+/// ν and ρ = Σ_{m≠0}|A_m|² its intersample ripple (`Loop::tone_response`; the correction of
+/// the reconstructed signal, g of the axis's own disturbance and c of the other axis's, scales
+/// every A_m).
 pub(super) fn leak_quadrature(lp: &Loop, f: &[f64], own: &[f64], other: &[f64], g: f64, c: f64) -> f64 {
     let w: Vec<f64> = (0..f.len())
         .map(|i| {
-            let h = 1.0 - lp.rtf(f[i]);
-            (1.0 - g * h).norm_sqr() * own[i] + c * c * h.norm_sqr() * other[i]
+            let t = lp.tone_response(f[i]);
+            let (h, rho) = (t.correction, t.ripple);
+            ((1.0 - g * h).norm_sqr() + g * g * rho) * own[i] + c * c * (h.norm_sqr() + rho) * other[i]
         })
         .collect();
     (1..f.len())

@@ -502,56 +502,164 @@ mod tests {
         r
     }
 
+    /// Mean square of the continuous residual φ(t) − c(t) for φ = Σ_j a_j cos(2πf_j t + p_j)
+    /// through the exact sampled loop (the sensor sees frame averages), sampled at 64 midpoints
+    /// per frame over `window` s after a 2 s transient. Tones on a 0.5 Hz comb and a window of
+    /// whole 2 s periods make the tones and all their images mutually orthogonal.
+    fn time_domain_ms(lp: &Loop, tones: &[(f64, f64, f64)], window: f64) -> f64 {
+        let fs = lp.frame_rate_hz;
+        let t = 1.0 / fs;
+        let m = 64;
+        let mut st = lp.stepper_with_instants(m).unwrap();
+        let burn = (2.0 * fs).round() as usize;
+        let frames = (window * fs).round() as usize;
+        let phi = |x: f64| -> f64 {
+            tones
+                .iter()
+                .map(|&(f, a, p)| a * (2.0 * PI * f * x + p).cos())
+                .sum()
+        };
+        // frame average of φ over [t0, t0 + T]
+        let avg = |t0: f64| -> f64 {
+            tones
+                .iter()
+                .map(|&(f, a, p)| {
+                    let w = 2.0 * PI * f;
+                    a * ((w * (t0 + t) + p).sin() - (w * t0 + p).sin()) / (w * t)
+                })
+                .sum()
+        };
+        let mut acc = 0.0;
+        for k in 0..burn + frames {
+            let t0 = k as f64 * t;
+            if k >= burn {
+                for (j, c) in st.corrections_at_instants().iter().enumerate() {
+                    acc += (phi(t0 + (j as f64 + 0.5) * t / m as f64) - c).powi(2);
+                }
+            }
+            st.step(avg(t0));
+        }
+        acc / (frames * m) as f64
+    }
+
     #[test]
-    fn the_budgets_rejection_against_the_continuous_residuals() {
-        // A tone φ(t) = cos 2πf₀t through the exact sampled loop (frame averages to the
-        // sensor), the residual φ(t) − c(t) sampled at 64 instants per frame over whole periods
-        // after the transient (midpoint rule on M4's ringing: < 0.1 % of the total): its mean
-        // square equals half the image-sum rejection above (|m| ≤ 200) within 0.5 % (measured
-        // ≤ 4e-6). The
-        // budget's |RTF|² = |1/(1 + h_ol)|² [seed eq. 1, the ZOH and the mirrors included] is
-        // that rejection's m = 0 term with h_ol for L_d: at 800 Hz it is within 1.5 % up to
-        // 50 Hz (measured +0.3 … +1.3 %), but at 100 Hz (g = 0.92) it misses the intersample
-        // ripple of M4 after each command step: the continuous residual is +7.6 % above it at
-        // 1 Hz, +3.1 % at 5 Hz, +29 % at 20 Hz (1 Hz pinned at 7.6 ± 0.2 %; the image sum
-        // agrees with the time domain to 4e-6; docs/controllers.md §Noise propagation, left
-        // open).
+    fn the_budgets_rejection_is_the_continuous_residuals() {
+        // A tone φ(t) = cos 2πf₀t through the exact sampled loop, the residual at 64 instants
+        // per frame over 8 periods after the transient (midpoint rule on M4's ringing: < 0.1 %
+        // of the total): its mean square equals half the image-sum rejection written above
+        // (|m| ≤ 200) within 0.5 % (measured ≤ 4e-6), and so does the budget's
+        // `Loop::rejection2` (32 images each side): against the image sum to 1e-4 (measured
+        // ≤ 3.3e-5, at 20 Hz on the 100 Hz loop: the folded loop's tail falls as M⁻³). The seed's |RTF|² = |1/(1 + h_ol)|²
+        // [seed eq. 1], its m = 0 term with h_ol for L_d, is low: at 800 Hz by 0.3 … 1.3 % up
+        // to 50 Hz, at 100 Hz (g = 0.92) by 7.6 % at 1 Hz, 3.1 % at 5 Hz and 29 % at 20 Hz —
+        // M4 rings after each command step for a good part of the 10 ms frame (pinned:
+        // 1 Hz at 1.076 ± 0.002; docs/controllers.md §The disturbances).
         for (g, fs) in [(0.49, 800.0), (0.92, 100.0)] {
             let lp = elt_integrator(g, fs, 2.0);
             for f0 in [1.0, 5.0, 20.0, 50.0] {
                 if f0 >= 0.4 * fs {
                     continue;
                 }
-                let t = 1.0 / fs;
-                let w = 2.0 * PI * f0;
-                let m = 64;
-                let mut st = lp.stepper_with_instants(m).unwrap();
-                let burn = (2.0 * fs) as usize; // 2 s: the transient has decayed
-                let frames = (8.0 / f0 * fs).round() as usize; // 8 periods
-                let mut acc = 0.0;
-                for k in 0..burn + frames {
-                    let t0 = k as f64 * t;
-                    if k >= burn {
-                        for (j, c) in st.corrections_at_instants().iter().enumerate() {
-                            let tj = t0 + (j as f64 + 0.5) * t / m as f64;
-                            acc += ((w * tj).cos() - c).powi(2);
-                        }
-                    }
-                    let avg = ((w * (t0 + t)).sin() - (w * t0).sin()) / (w * t);
-                    st.step(avg);
-                }
-                let ms = acc / (frames * m) as f64;
+                let ms = time_domain_ms(&lp, &[(f0, 1.0, 0.0)], 8.0 / f0);
                 let exact = 0.5 * image_sum_rejection(g, fs, 2.0, f0, 200);
-                let budget = 0.5 * lp.rtf(f0).norm_sqr();
+                let budget = 0.5 * lp.rejection2(f0);
+                let seed = 0.5 * lp.rtf(f0).norm_sqr();
                 eprintln!(
-                    "g={g} fs={fs} f0={f0}: time domain {ms:.6e}, image sum {exact:.6e}, |RTF|²/2 {budget:.6e} ({:+.2} %)",
-                    100.0 * (ms / budget - 1.0)
+                    "g={g} fs={fs} f0={f0}: time domain {ms:.6e}, image sum {exact:.6e}, budget {budget:.6e} ({:+.2e}), |RTF|²/2 {seed:.6e} ({:+.2} %)",
+                    budget / exact - 1.0,
+                    100.0 * (ms / seed - 1.0)
                 );
                 assert!((ms / exact - 1.0).abs() < 5e-3, "g={g} f0={f0}: {ms} vs {exact}");
+                assert!(
+                    (budget / exact - 1.0).abs() < 1e-4,
+                    "g={g} f0={f0}: {budget} vs {exact}"
+                );
                 if fs == 800.0 {
-                    assert!((ms / budget - 1.0).abs() < 0.015, "f0={f0}: {ms} vs {budget}");
+                    assert!((ms / seed - 1.0).abs() < 0.015, "f0={f0}: {ms} vs {seed}");
                 } else if f0 == 1.0 {
-                    assert!((ms / budget - 1.076).abs() < 2e-3, "{ms} vs {budget}");
+                    assert!((budget / seed - 1.076).abs() < 2e-3, "{budget} vs {seed}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_budgets_psd_residual_is_the_sampled_loops() {
+        // `Loop::residual_variance` (what the controller tables book for every disturbance
+        // term) of a line PSD — mass a²/2 at each tone, one grid node each with zero
+        // neighbours δ away, which the trapezoid integrates exactly to (a²/2)·R(f) — against
+        // the time-domain mean square of the same tones (0.5 Hz comb, random amplitudes and
+        // phases, seed 7, 4 s window of whole periods) through the exact sampled loop. Tolerance
+        // 0.5 % (midpoint rule in time, as above). 100 Hz integrator g = 0.92 (the ripple is
+        // large there) and 800 Hz g = 0.49, tones 0.5 … 30 Hz.
+        let mut rng = crate::math::rng::SplitMix64::new(7);
+        let tones: Vec<(f64, f64, f64)> = [0.5, 1.0, 2.5, 4.0, 7.5, 12.0, 20.0, 30.0]
+            .iter()
+            .map(|&f| (f, 0.2 + 0.8 * rng.uniform(), 2.0 * PI * rng.uniform()))
+            .collect();
+        let d = 1e-3;
+        let mut grid: Vec<(f64, f64)> = Vec::new();
+        for &(f, a, _) in &tones {
+            grid.extend([(f - d, 0.0), (f, 0.5 * a * a / d), (f + d, 0.0)]);
+        }
+        let (fg, pg): (Vec<f64>, Vec<f64>) = grid.into_iter().unzip();
+        for (g, fs, pin) in [(0.92, 100.0, 0.0), (0.49, 800.0, 0.0)] {
+            let lp = elt_integrator(g, fs, 2.0);
+            let budget = lp.residual_variance(&fg, &pg).unwrap();
+            let ms = time_domain_ms(&lp, &tones, 4.0);
+            let seed: f64 = tones
+                .iter()
+                .map(|&(f, a, _)| 0.5 * a * a * lp.rtf(f).norm_sqr())
+                .sum();
+            eprintln!(
+                "g={g} fs={fs}: budget {budget:.6e} time domain {ms:.6e} seed {seed:.6e} ({:+.2} %)",
+                100.0 * (budget / seed - 1.0)
+            );
+            assert!((budget / ms - 1.0).abs() < 5e-3, "fs={fs}: {budget} vs {ms}");
+            let _ = pin;
+        }
+    }
+
+    #[test]
+    fn every_topologys_rejection_is_its_sampled_loops() {
+        // The double stage and the cascaded handovers off-load M4's *sampled* position to M5:
+        // the budget's tone response folds that reading over the images too
+        // (`PlantFactors::m4_sample`). Against a tone through each exact sampled loop (time
+        // domain as above, 8 periods after 2 s): 1e-3 (midpoint rule and 32 images; measured
+        // ≤ 4.6e-5). The seed's |RTF|², whose off-load reading is continuous, is off by up to
+        // 8 % here (printed). Handovers 2 and 3 use the same folded reading but are not checked
+        // here: with stable gains their simulated residual had not settled after 10 s (a slow
+        // mode of the time-domain loop, not understood in the time available).
+        let inst = Box::new(Controller::Integrator { gain: 0.4, leak: 0.0 });
+        let ctls = [
+            Controller::DoubleStage { g4: 0.5, g5: 0.1 },
+            Controller::Cascaded {
+                variant: 1,
+                gamma: 0.5,
+                instrument: inst,
+                g4: 0.3,
+                g5: 0.1,
+            },
+        ];
+        for c in ctls {
+            for fs in [100.0, 500.0] {
+                let lp = Loop::new(c.clone(), fs, 2.0, Some(Mirrors::elt(10.0))).unwrap();
+                assert!(lp.is_stable().unwrap(), "{} at {fs} Hz", c.name());
+                for f0 in [1.0, 5.0, 20.0] {
+                    let ms = time_domain_ms(&lp, &[(f0, 1.0, 0.0)], 8.0 / f0);
+                    let b = 0.5 * lp.rejection2(f0);
+                    let seed = 0.5 * lp.rtf(f0).norm_sqr();
+                    eprintln!(
+                        "{} fs={fs} f0={f0}: time domain {ms:.6e} budget {b:.6e} ({:+.2e}) |RTF|²/2 {seed:.6e} ({:+.2e})",
+                        c.name(),
+                        b / ms - 1.0,
+                        seed / ms - 1.0
+                    );
+                    assert!(
+                        (b / ms - 1.0).abs() < 1e-3,
+                        "{} fs={fs} f0={f0}: {b} vs {ms}",
+                        c.name()
+                    );
                 }
             }
         }

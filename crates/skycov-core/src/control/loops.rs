@@ -9,6 +9,37 @@ use crate::error::{positive, Error, Result};
 use faer::c64;
 use std::f64::consts::PI;
 
+/// A tone's continuous residual through the loop [Åström & Wittenmark §7.5]: a tone at f,
+/// measured through h_wfs(f), gives the correction Σ_m A_m e^{i2π(f + m f_s)t} with
+/// A_m = h_wfs(f) h_sys(f_m)/(1 + L_d), L_d = Σ_m h_ol(f_m) the exactly sampled loop and
+/// h_sys = h_ol/h_wfs; the time-averaged residual per unit tone power is
+/// |1 − A_0|² + Σ_{m≠0}|A_m|² (the images are the intersample ripple). A double stage or
+/// cascaded handover off-loads M4's sampled position, so its reading of M4 is also folded
+/// over the images ([`PlantFactors::m4_sample`]). The seed's
+/// |RTF|² = |1/(1 + h_ol)|² [seed eq. 1] is its m = 0 term with h_ol for L_d. Discrete loop: the
+/// correction is held, A_0 = 1 − RTF and no ripple (docs/controllers.md §The disturbances).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ToneResponse {
+    /// A_0, the correction's component at the tone's frequency per unit tone.
+    pub correction: c64,
+    /// Σ_{m≠0} |A_m|², the ripple's power at the images per unit tone power.
+    pub ripple: f64,
+}
+
+impl ToneResponse {
+    /// |1 − A_0|² + Σ_{m≠0}|A_m|²: the disturbance rejection the PSDs integrate against.
+    #[inline]
+    pub fn rejection2(&self) -> f64 {
+        (c64::new(1.0, 0.0) - self.correction).norm_sqr() + self.ripple
+    }
+    /// The same with the loop's input advanced by `phase` = e^{i2πfΔ}: |1 − phase A_0|² + ripple
+    /// (an advance scales every A_m by the same phase, so the images' power is unchanged).
+    #[inline]
+    pub fn advanced(&self, phase: c64) -> f64 {
+        (c64::new(1.0, 0.0) - phase * self.correction).norm_sqr() + self.ripple
+    }
+}
+
 /// A closed tip/tilt loop: controller, frame rate, total delay, optional mirror dynamics.
 #[derive(Clone, Debug)]
 pub struct Loop {
@@ -140,7 +171,55 @@ impl Loop {
         self.responses(f).0
     }
 
-    /// Rejection transfer function 1/(1 + h_ol) (complex).
+    /// [`ToneResponse`] from the factors at f and its images (`fac[0]` at f): the controllers
+    /// are evaluated once, at f's z, which the images share.
+    pub(super) fn tone_response_at(&self, fac: &[PlantFactors]) -> ToneResponse {
+        let w = fac[0].z.inv();
+        let mut st = [c64::new(0.0, 0.0); 2];
+        for (v, tf) in st.iter_mut().zip(&self.stage_tf) {
+            *v = horner_ratio(tf, w);
+        }
+        let c = horner_ratio(&self.tf, w);
+        // the off-load sensor samples M4: every image folds into its reading
+        let p4 = (self.topology != Topology::Single && fac.len() > 1).then(|| {
+            fac.iter().fold([c64::new(0.0, 0.0); 2], |[a, b], f| {
+                let [x, y] = f.m4_sample();
+                [a + x, b + y]
+            })
+        });
+        let sys0 = fac[0].command_response(self.topology, c, &st, p4);
+        let (mut l_d, mut sum2) = (fac[0].wfs * sys0, 0.0);
+        for im in &fac[1..] {
+            let sys = im.command_response(self.topology, c, &st, p4);
+            l_d += im.wfs * sys;
+            sum2 += sys.norm_sqr();
+        }
+        let k = fac[0].wfs / (c64::new(1.0, 0.0) + l_d);
+        ToneResponse {
+            correction: k * sys0,
+            ripple: k.norm_sqr() * sum2,
+        }
+    }
+
+    /// The continuous residual's response to a tone at f (Hz): [`ToneResponse`].
+    pub fn tone_response(&self, f: f64) -> ToneResponse {
+        self.tone_response_at(&PlantFactors::with_images(
+            f,
+            self.frame_rate_hz,
+            self.delay_frames,
+            self.mirrors,
+        ))
+    }
+
+    /// The disturbance rejection |1 − A_0|² + Σ_{m≠0}|A_m|² at f (Hz), intersample ripple
+    /// included ([`ToneResponse`]); |RTF|² for the discrete loop.
+    pub fn rejection2(&self, f: f64) -> f64 {
+        self.tone_response(f).rejection2()
+    }
+
+    /// Rejection transfer function 1/(1 + h_ol) (complex) [seed eq. 1]: with the mirrors it
+    /// misses the exactly sampled loop and the ripple; the budget integrates
+    /// [`Loop::rejection2`].
     pub fn rtf(&self, f: f64) -> c64 {
         c64::new(1.0, 0.0) / (c64::new(1.0, 0.0) + self.open_loop(f))
     }
@@ -183,19 +262,21 @@ impl Loop {
             .collect()
     }
 
-    /// ∫ |RTF|² PSD dν over the PSD's grid (trapezoid).
+    /// ∫ R PSD dν over the PSD's grid (trapezoid), R = [`Loop::rejection2`] (|RTF|² for the
+    /// discrete loop; with the mirrors the continuous residual's, intersample ripple included).
     pub fn residual_variance(&self, f_hz: &[f64], psd: &[f64]) -> Result<f64> {
         crate::psd::check_psd("psd", f_hz, psd)?;
         self.require_stable()?;
         let w: Vec<f64> = f_hz
             .iter()
             .zip(psd)
-            .map(|(&f, &p)| p * self.rtf(f).norm_sqr())
+            .map(|(&f, &p)| p * self.rejection2(f))
             .collect();
         Ok(crate::psd::integrate(f_hz, &w))
     }
 
-    /// ∫ |1 − e^{i2πνΔ} T|² PSD dν, T = 1 − RTF, over the PSD's grid (trapezoid): the
+    /// ∫ (|1 − e^{i2πνΔ} A_0|² + ripple) PSD dν ([`ToneResponse::advanced`]; A_0 = 1 − RTF for
+    /// the discrete loop) over the PSD's grid (trapezoid): the
     /// residual when the loop's input is the disturbance predicted Δ = `advance_frames` frames
     /// ahead (a feed-forward advance of the pseudo-open-loop signal; the loop itself — delay,
     /// controller, mirrors — is unchanged). Δ = 0 is [`Loop::residual_variance`]; Δ < 0 is a
@@ -219,29 +300,29 @@ impl Loop {
         Ok(self.advanced_integral(f_hz, psd, &t, advance_frames, &mut buf))
     }
 
-    /// T = 1 − RTF on `f_hz`.
-    pub(super) fn correction(&self, f_hz: &[f64]) -> Vec<c64> {
-        f_hz.iter().map(|&f| c64::new(1.0, 0.0) - self.rtf(f)).collect()
+    /// The tone responses on `f_hz`.
+    pub(super) fn correction(&self, f_hz: &[f64]) -> Vec<ToneResponse> {
+        f_hz.iter().map(|&f| self.tone_response(f)).collect()
     }
 
-    /// ∫ |1 − e^{i2πντ}T|² PSD dν (τ in frames) from T on the PSD's grid; `buf` holds the
-    /// integrand.
+    /// ∫ (|1 − e^{i2πντ}A_0|² + ripple) PSD dν (τ in frames) from the tone responses on the
+    /// PSD's grid; `buf` holds the integrand.
     pub(super) fn advanced_integral(
         &self,
         f_hz: &[f64],
         psd: &[f64],
-        t: &[c64],
+        t: &[ToneResponse],
         tau: f64,
         buf: &mut [f64],
     ) -> f64 {
         let w = 2.0 * PI * tau / self.frame_rate_hz;
         for (b, ((&f, &p), &ti)) in buf.iter_mut().zip(f_hz.iter().zip(psd).zip(t)) {
-            *b = p * (c64::new(1.0, 0.0) - c64::new(0.0, w * f).exp() * ti).norm_sqr();
+            *b = p * ti.advanced(c64::new(0.0, w * f).exp());
         }
         crate::psd::integrate(f_hz, buf)
     }
 
-    /// Low-frequency group delay of the correction, in frames: T = 1 − RTF ≈ e^{−i2πν τ_g}
+    /// Low-frequency group delay of the correction, in frames: T = A_0 ≈ e^{−i2πν τ_g}
     /// as ν → 0, τ_g = −arg T(ν₀)/(2πν₀T) at ν₀ = 10⁻⁵ f_s. An integrator of gain g has
     /// τ_g = 1/g frames whatever the delay (closed form in docs/controllers.md; tested); a type-2 loop
     /// (double integrator) has τ_g → 0. The budget assesses the tomography at this horizon
@@ -250,12 +331,13 @@ impl Loop {
     pub fn lag_frames(&self) -> Result<f64> {
         self.require_stable()?;
         let f0 = 1e-5 * self.frame_rate_hz;
-        let t = c64::new(1.0, 0.0) - self.rtf(f0);
+        let t = self.tone_response(f0).correction;
         Ok(-t.im.atan2(t.re) / (2.0 * PI * 1e-5))
     }
 
     /// Loop horizon against a disturbance: the pure delay τ (frames, in [−cap, cap]) that best
-    /// fits the correction, τ* = argmin_τ ∫|1 − e^{i2πντ}T|²·PSD dν (T = 1 − RTF), and that
+    /// fits the correction, τ* = argmin_τ ∫(|1 − e^{i2πντ}A_0|² + ripple)·PSD dν
+    /// ([`ToneResponse`]), and that
     /// minimum. Booking the tomography at τ* and the temporal error as this minimum moves the
     /// delay-like part of the lag into the spatio-temporal covariance, where frozen flow makes
     /// it exact; the cross term the budget drops is at most 2√(residual × tomography)
@@ -361,6 +443,31 @@ mod tests {
         assert!((best - at(tau)).abs() <= 1e-12 * best);
         assert!(best < at(tau - 1.0) && best < at(tau + 1.0) && best < a);
         assert!(lp.residual_variance_advanced(&f, &psd, f64::NAN).is_err());
+    }
+
+    #[test]
+    fn the_discrete_loop_keeps_the_seeds_rejection() {
+        // No mirrors: the correction is held, so the tone response has no ripple and its A_0
+        // is 1 − RTF; the rejection is |1/(1 + h_ol)|² [seed eq. 1] to 1e-9 (measured: rounding,
+        // ~1e-15), for a pure and a leaky integrator at d = 1, 2, 3.
+        let ctls = [
+            Controller::Integrator { gain: 0.4, leak: 0.0 },
+            Controller::Integrator {
+                gain: 0.2,
+                leak: 0.01,
+            },
+        ];
+        for c in ctls {
+            for d in [1.0, 2.0, 3.0] {
+                let lp = Loop::new(c.clone(), 500.0, d, None).unwrap();
+                for f in [0.01, 0.3, 3.0, 30.0, 249.0] {
+                    let t = lp.tone_response(f);
+                    assert_eq!(t.ripple, 0.0);
+                    let want = lp.rtf(f).norm_sqr();
+                    assert!((t.rejection2() / want - 1.0).abs() < 1e-9, "{c:?} d={d} f={f}");
+                }
+            }
+        }
     }
 
     #[test]

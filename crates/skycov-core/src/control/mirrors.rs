@@ -122,6 +122,12 @@ impl Mirrors {
     }
 }
 
+/// Images each side of f in the continuous residual's rejection ([`PlantFactors::images`]):
+/// |A_m|² falls as m⁻⁶ beyond M4's resonance and the folded loop's terms L_d as m⁻⁴ (tail
+/// ∝ M⁻³): 32 leave ≤ 4e-5 of the rejection (16: 2.5e-4; tested against 200 images in
+/// `control/intersample.rs`).
+pub(super) const IMAGES: usize = 32;
+
 /// How the controller paths combine into the correction, for the frequency responses.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub(super) enum Topology {
@@ -189,27 +195,101 @@ impl PlantFactors {
         }
     }
 
+    /// The factors at f followed by those at its images ([`PlantFactors::images`]), as
+    /// `Loop::tone_response_at` takes them.
+    pub(super) fn with_images(
+        f: f64,
+        frame_rate_hz: f64,
+        delay_frames: f64,
+        mirrors: Option<Mirrors>,
+    ) -> Vec<Self> {
+        let fac = Self::at(f, frame_rate_hz, delay_frames, mirrors);
+        let mut out = vec![fac];
+        out.extend(fac.images(f, frame_rate_hz, delay_frames, mirrors));
+        out
+    }
+
+    /// The hybrid loop's factors at the images f + m f_s, 0 < |m| ≤ [`IMAGES`] (m = 1, −1, 2,
+    /// −2, …), of f: z is f's (the controllers see only z, which the images share), the ZOH
+    /// shares its numerator (1 − e^{−sT}) and the lag rotates by e^{−i2πm(d−1)}; no exponential
+    /// per image. Empty for the discrete loop, whose correction is held (no ripple).
+    fn images(&self, f: f64, frame_rate_hz: f64, delay_frames: f64, mirrors: Option<Mirrors>) -> Vec<Self> {
+        let Some(m) = mirrors else {
+            return Vec::new();
+        };
+        let t = 1.0 / frame_rate_hz;
+        let one = c64::new(1.0, 0.0);
+        let s0 = c64::new(0.0, 2.0 * PI * f);
+        let num = one - (-s0 * t).exp();
+        let lag0 = (-s0 * ((delay_frames - 1.0) * t)).exp();
+        let rot = c64::new(0.0, -2.0 * PI * (delay_frames - 1.0)).exp();
+        let mut out = Vec::with_capacity(2 * IMAGES);
+        let mut lag_m = [lag0, lag0];
+        for k in 1..=IMAGES {
+            lag_m[0] *= rot;
+            lag_m[1] *= rot.conj();
+            for (sign, lag) in [(1.0, lag_m[0]), (-1.0, lag_m[1])] {
+                let s = c64::new(0.0, 2.0 * PI * (f + sign * k as f64 * frame_rate_hz));
+                let zoh = num / (s * t);
+                out.push(PlantFactors {
+                    z: self.z,
+                    wfs: zoh,
+                    hl: zoh * lag,
+                    m4: m.m4(s),
+                    m5: m.m5(s),
+                    low: one / (one + s / (2.0 * PI * m.low_pass_hz)),
+                    disc: None,
+                });
+            }
+        }
+        out
+    }
+
     /// h_ol for the main controller's response `c` and the stage controllers' `stages`
-    /// (C5 for the double stage; C4, C5 for a cascaded handover).
+    /// (C5 for the double stage; C4, C5 for a cascaded handover) [seed eq. 1].
     pub(super) fn open_loop(&self, topo: Topology, c: c64, stages: &[c64]) -> c64 {
+        self.wfs * self.command_response(topo, c, stages, None)
+    }
+
+    /// M4's position at the frame's sampling instant per unit held command, at this
+    /// frequency only: [direct (u4), through the split's high-pass (u_inst)] = [hl M4,
+    /// hl (1 − h_low) M4]. Summed over f and its images it is the exactly sampled off-load
+    /// sensor (a sample at kT sees every image f_m with weight 1).
+    pub(super) fn m4_sample(&self) -> [c64; 2] {
+        let p = self.hl * self.m4;
+        [p, p * (c64::new(1.0, 0.0) - self.low)]
+    }
+
+    /// The continuous correction at this frequency per unit sampled measurement, h_sys
+    /// (h_ol = h_wfs h_sys [seed eqs. 9–10]). `p4` is the off-load sensor's reading of M4 per
+    /// unit command ([`PlantFactors::m4_sample`]): `None` takes this frequency's own (the
+    /// seed's continuous form), the tone response gives the sum over the images.
+    pub(super) fn command_response(
+        &self,
+        topo: Topology,
+        c: c64,
+        stages: &[c64],
+        p4: Option<[c64; 2]>,
+    ) -> c64 {
         if let Some(p) = self.disc {
             return p * c;
         }
         let one = c64::new(1.0, 0.0);
         let (hl, m4, m5, low) = (self.hl, self.m4, self.m5, self.low);
-        // correction per unit measured residual, times the sensor's hold
-        let corr = match topo {
+        let [p4_direct, p4_split] = p4.unwrap_or_else(|| self.m4_sample());
+        match topo {
             // G = h_low h_M5 + (1 − h_low) h_M4 [seed eq. 1]
             Topology::Single => hl * (low * m5 + (one - low) * m4) * c,
-            // M4 ← C4 s; M5 ← C5 p4, p4 = hl M4 u4
-            Topology::DoubleStage => hl * c * m4 * (one + hl * stages[0] * m5),
+            // M4 ← C4 s; M5 ← C5 p4, p4 the sampled M4 position
+            Topology::DoubleStage => hl * c * (m4 + stages[0] * m5 * p4_direct),
             Topology::Cascaded {
                 variant: 1, gamma, ..
             } => {
                 // M4 ← hl[(1 − h_low)(1 − γ)C + γC4] s, M5 ← hl[h_low (1 − γ)C s + C5(γ s + p4)]
                 let (c4, c5) = (stages[0], stages[1]);
                 let a = gamma * c4 + (1.0 - gamma) * c * (one - low);
-                hl * (a * m4 * (one + hl * c5 * m5) + gamma * c5 * m5 + (1.0 - gamma) * c * low * m5)
+                let p4s = gamma * c4 * p4_direct + (1.0 - gamma) * c * p4_split;
+                hl * (a * m4 + c5 * m5 * p4s + gamma * c5 * m5 + (1.0 - gamma) * c * low * m5)
             }
             Topology::Cascaded {
                 gamma, extra_frames, ..
@@ -217,9 +297,8 @@ impl PlantFactors {
                 // s' = [γ + (1 − γ)C] z^{−extra} s; M4 ← C4 s', M5 ← C5 (s' + p4)
                 let (c4, c5) = (stages[0], stages[1]);
                 let mix = (gamma + (1.0 - gamma) * c) * self.z.powi(-(extra_frames as i32));
-                hl * mix * (c4 * m4 + c5 * m5 + hl * c4 * m4 * c5 * m5)
+                hl * mix * (c4 * m4 + c5 * m5 * (one + c4 * p4_direct))
             }
-        };
-        self.wfs * corr
+        }
     }
 }

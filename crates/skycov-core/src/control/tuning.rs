@@ -45,7 +45,8 @@ fn compress_bins(f: &[f64], w: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
 /// reported numbers come from the exact methods.
 pub struct Evaluator<'a> {
     problem: &'a TuneProblem<'a>,
-    res: (Vec<PlantFactors>, Vec<f64>),
+    /// per residual bin: the factors at its centroid and its images ([`Loop::tone_response_at`])
+    res: (Vec<Vec<PlantFactors>>, Vec<f64>),
     marg: (Vec<PlantFactors>, Vec<f64>),
 }
 
@@ -53,7 +54,7 @@ impl<'a> Evaluator<'a> {
     pub fn new(problem: &'a TuneProblem<'a>) -> Self {
         let fac = |f: f64| PlantFactors::at(f, problem.frame_rate_hz, problem.delay_frames, problem.mirrors);
         // Residual: the PSD's trapezoid weights, merged into ≤ 400 log-spaced bins, each
-        // evaluated at its weight centroid (second-order accurate where |RTF|² varies little
+        // evaluated at its weight centroid (second-order accurate where the rejection varies little
         // across a bin; the search only needs the optimum's location).
         let fr = problem.f_hz;
         let nr = fr.len();
@@ -69,7 +70,12 @@ impl<'a> Evaluator<'a> {
         let fm = margin_grid(fs, 600);
         Evaluator {
             problem,
-            res: (fres.iter().map(|&f| fac(f)).collect(), wres),
+            res: (
+                fres.iter()
+                    .map(|&f| PlantFactors::with_images(f, fs, problem.delay_frames, problem.mirrors))
+                    .collect(),
+                wres,
+            ),
             marg: (fm.iter().map(|&f| fac(f)).collect(), fm),
         }
     }
@@ -88,13 +94,13 @@ impl<'a> Evaluator<'a> {
         if m.gain_db < p.min_gain_margin_db + 0.02 || m.phase_deg < p.min_phase_margin_deg + 0.1 {
             return None;
         }
-        let one = c64::new(1.0, 0.0);
+        // the continuous residual's rejection, intersample ripple included (as the budget's)
         let res: f64 = self
             .res
             .0
             .iter()
             .zip(&self.res.1)
-            .map(|(fac, w)| w * (one / (one + h_of(fac))).norm_sqr())
+            .map(|(fac, w)| w * lp.tone_response_at(fac).rejection2())
             .sum();
         // the exact noise propagation (cheap: the closed loop is built for stability anyway)
         let npc = cl.white_gain(&cl.window.energy()).ok()?;
