@@ -23,7 +23,9 @@ import skycov
 from skycov.asterism import kernel_stars, stars_from
 
 
-def batch_rate(system, mags_range, n_ast=30000, seed=0):
+def batch_rate(system, mags_range, n_ast=30000, seed=0, reps=3, clock=time.perf_counter):
+    """Asterisms per second of the batch kernel (best of `reps` by `clock`) and the valid
+    fraction, on `n_ast` random three-star asterisms in a 1' radius field."""
     rng = np.random.default_rng(seed)
     n = 3 * n_ast
     r = 60 * np.sqrt(rng.uniform(0, 1, n))
@@ -35,10 +37,10 @@ def batch_rate(system, mags_range, n_ast=30000, seed=0):
     idx = np.arange(n, dtype=np.int64)
     core = system.prepared().core
     best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
+    for _ in range(reps):
+        t0 = clock()
         b = core.evaluate_batch(arrays, off, idx, np.zeros(1), np.zeros(1))
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return n_ast / best, float(np.mean(b["valid"]))
 
 

@@ -16,11 +16,11 @@ os.environ.setdefault("RAYON_NUM_THREADS", "1")
 
 import time  # noqa: E402
 
-import numpy as np  # noqa: E402
 import pyarrow as pa  # noqa: E402
+from asterism import batch_rate  # noqa: E402  (bench/asterism.py, this script's directory)
 
 import skycov  # noqa: E402
-from skycov.asterism import evaluate_asterism, kernel_stars, stars_from  # noqa: E402
+from skycov.asterism import evaluate_asterism  # noqa: E402
 
 ASTERISMS = {
     "1 star 20″ H 14": [(20.0, 0.0, 14.0)],
@@ -32,24 +32,6 @@ ASTERISMS = {
     "2 stars 30″/45″ H 17/17.5": [(30.0, 0.0, 17.0), (-20.0, 40.0, 17.5)],
     "2 stars 20″/60″ H 15/17": [(0.0, 20.0, 15.0), (60.0, 0.0, 17.0)],
 }
-
-
-def batch_rate(system, mags_range, n_ast=20000, seed=0):
-    rng = np.random.default_rng(seed)
-    n = 3 * n_ast
-    r = 60 * np.sqrt(rng.uniform(0, 1, n))
-    th = rng.uniform(0, 2 * np.pi, n)
-    tbl = pa.table({"x_arcsec": r * np.cos(th), "y_arcsec": r * np.sin(th), "mag_H": rng.uniform(*mags_range, n)})
-    arrays = kernel_stars(system, *stars_from(tbl))
-    off = np.arange(0, n + 1, 3, dtype=np.int64)
-    idx = np.arange(n, dtype=np.int64)
-    core = system.prepared().core
-    best = np.inf
-    for _ in range(5):
-        t0 = time.process_time()
-        core.evaluate_batch(arrays, off, idx, np.zeros(1), np.zeros(1))
-        best = min(best, time.process_time() - t0)
-    return n_ast / best
 
 
 def main():
@@ -76,7 +58,8 @@ def main():
         print(f"| {name} | {e.frame_rate_hz:g} / {h.frame_rate_hz:g} | {atm['exact'][0]:.3f}, {atm['exact'][1]:.3f} | "
               f"{gap[0]:+.1%}, {gap[1]:+.1%} | {e.jitter_mas:.3f} / {h.jitter_mas:.3f} |")
     for name, mr in (("bright mix H 12-19", (12.0, 19.0)), ("faint mix H 17-20", (17.0, 20.0))):
-        rates = {k: batch_rate(s, mr) for k, s in systems.items()}
+        # CPU time, best of 5 (one thread): the machine is shared
+        rates = {k: batch_rate(s, mr, n_ast=20000, reps=5, clock=time.process_time)[0] for k, s in systems.items()}
         print(f"batch kernel, 1 thread, {name}: exact {rates['exact']:,.0f} /s, horizon {rates['horizon']:,.0f} /s")
 
 

@@ -82,14 +82,16 @@ def test_white_jitter_is_rejected_by_the_chosen_controller(preset):
     white = psd.telescope_jitter_white(prep.f_hz, var, 100.0)
     assert np.trapezoid(white, prep.f_hz) == pytest.approx(var, rel=1e-12)
     # The jitter moves the telescope: common to the star and the science, it goes through the
-    # reconstructor's common-mode gain G (budget/common_mode.rs): ∫|1 − G_aa H|²·PSD +
-    # G_ab² ∫|H|²·PSD, H = 1 − RTF, by np.trapezoid here; G is the design's (a 0.25 s noise-only
-    # simulation reports it: 200 frames, the minimum).
+    # reconstructor's common-mode gain G (budget/common_mode.rs): ∫(|1 − G_aa H|² + G_aa² ρ)·PSD +
+    # G_ab² ∫(|H|² + ρ)·PSD, H = A_0 the correction's component at ν and ρ its intersample ripple
+    # (Loop.tone_response: M4/M5 with the images of the sampled loop; H = 1 − RTF and ρ = 0 in the
+    # seed's form), by np.trapezoid here; G is the design's (a 0.25 s noise-only simulation
+    # reports it: 200 frames, the minimum).
     g = np.asarray(simulate_asterism(s, BRIGHT, duration_s=0.25, seed=1, terms=("noise",), total=False).common_gain)
     for k, a in enumerate(("x", "y")):
         lp = Loop(r.controller[a], r.frame_rate_hz, s.lowfs.delay_frames, s.loop.mirror_model())
-        h = 1.0 - lp.rtf(prep.f_hz)
-        w = np.abs(1.0 - g[k, k] * h) ** 2 * white + g[k, 1 - k] ** 2 * np.abs(h) ** 2 * white
+        h, rho = lp.tone_response(prep.f_hz)
+        w = (np.abs(1.0 - g[k, k] * h) ** 2 + g[k, k] ** 2 * rho) * white + g[k, 1 - k] ** 2 * (np.abs(h) ** 2 + rho) * white
         want = np.trapezoid(w, prep.f_hz)
         got = getattr(r, f"terms_{a}")["telescope_jitter"]
         # relative 1e-6: measured 3.8e-7 on x (not traced in the time available; perhaps the

@@ -248,8 +248,22 @@ class Loop:
         return self._core.open_loop(_f(f_hz))
 
     def rtf(self, f_hz) -> np.ndarray:
-        """Rejection transfer function 1/(1 + h_ol) (complex); |rtf|² multiplies PSDs."""
+        """Rejection transfer function 1/(1 + h_ol) (complex) [seed eq. 1]. With M4/M5 it misses
+        the exactly sampled loop and the intersample ripple: the budget integrates
+        `rejection2` (docs/controllers.md §The disturbances); discrete loop: |rtf|² is it."""
         return self._core.rtf(_f(f_hz))
+
+    def tone_response(self, f_hz) -> tuple[np.ndarray, np.ndarray]:
+        """(A_0, ripple): a tone at f gives the continuous correction Σ_m A_m e^{i2π(f + m f_s)t};
+        A_0 its component at f (complex; 1 − rtf for the discrete loop) and ripple = Σ_{m≠0}|A_m|²
+        the intersample ripple's power (0 for the discrete loop), per unit tone."""
+        return self._core.tone_response(_f(f_hz))
+
+    def rejection2(self, f_hz) -> np.ndarray:
+        """The disturbance rejection the budget integrates: |1 − A_0|² + ripple (|rtf|² for the
+        discrete loop)."""
+        a0, ripple = self.tone_response(f_hz)
+        return np.abs(1.0 - a0) ** 2 + ripple
 
     def ntf(self, f_hz) -> np.ndarray:
         """Noise transfer function h_sys/(1 + h_ol), h_sys = h_ol/h_wfs (complex)."""

@@ -91,6 +91,18 @@ impl PyLoop {
         let f = f_hz.as_slice()?;
         Ok(complex_array(py, f.iter().map(|&f| self.inner.rtf(f)).collect()))
     }
+    fn tone_response<'py>(
+        &self,
+        py: Python<'py>,
+        f_hz: PyReadonlyArray1<'py, f64>,
+    ) -> Result<(ComplexArray<'py>, Bound<'py, PyArray1<f64>>)> {
+        let f = f_hz.as_slice()?;
+        let t: Vec<_> = f.iter().map(|&f| self.inner.tone_response(f)).collect();
+        Ok((
+            complex_array(py, t.iter().map(|t| t.correction).collect()),
+            t.iter().map(|t| t.ripple).collect::<Vec<f64>>().into_pyarray(py),
+        ))
+    }
     fn ntf<'py>(&self, py: Python<'py>, f_hz: PyReadonlyArray1<'py, f64>) -> Result<ComplexArray<'py>> {
         let f = f_hz.as_slice()?;
         Ok(complex_array(py, f.iter().map(|&f| self.inner.ntf(f)).collect()))

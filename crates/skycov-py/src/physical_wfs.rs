@@ -49,6 +49,61 @@ fn spec(
     Ok(s)
 }
 
+/// The inputs a simulated run shares (`noise_curve`, `window_response`): the phase PSD on its
+/// grid, the sub-aperture's spec (`oversample` None: automatic, ≥ 4 sub-samples per λ/d), the
+/// frame count and the seed.
+struct Run {
+    grid: core::psf::FrequencyGrid,
+    psd: Vec<f64>,
+    spec: SensorSpec,
+    frames: usize,
+    seed: u64,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run(
+    psd_nm2m2: &PyReadonlyArray2<'_, f64>,
+    dk: f64,
+    telescope: &PyTelescope,
+    n_sub: &Bound<'_, PyAny>,
+    wavelength_m: f64,
+    pixel_scale_rad: f64,
+    window_px: &Bound<'_, PyAny>,
+    centroider: &str,
+    [background_e, read_noise_e, excess_variance, threshold]: [f64; 4],
+    remove_tilt: bool,
+    oversample: Option<Bound<'_, PyAny>>,
+    frames: &Bound<'_, PyAny>,
+    seed: &Bound<'_, PyAny>,
+) -> Result<Run> {
+    let (grid, psd) = psd_grid(psd_nm2m2, dk)?;
+    let q = match oversample {
+        None => 0,
+        Some(o) => count("oversample", &o, pw::image::MAX_OVERSAMPLE)?,
+    };
+    let spec = spec(
+        telescope,
+        n_sub,
+        wavelength_m,
+        pixel_scale_rad,
+        window_px,
+        centroider,
+        background_e,
+        read_noise_e,
+        excess_variance,
+        threshold,
+        remove_tilt,
+        q,
+    )?;
+    Ok(Run {
+        grid,
+        psd,
+        spec,
+        frames: count("frames", frames, pw::MAX_FRAMES)?,
+        seed: seed_u64(seed)?,
+    })
+}
+
 /// The simulated slope-error curve of one LO sub-aperture (skycov.noise_curves documents it):
 /// a dict of per-flux arrays (photons, mean_x/y, var_x/y, var_se_x/y in rad, rad²) and the
 /// floor, true-tilt variance, gain, fill, centre, oversampling and frame count.
@@ -75,31 +130,24 @@ fn noise_curve<'py>(
     remove_tilt: bool,
     oversample: Option<Bound<'py, PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
-    let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
-    // None: automatic (≥ 4 sub-samples per λ/d)
-    let q = match oversample {
-        None => 0,
-        Some(o) => count("oversample", &o, pw::image::MAX_OVERSAMPLE)?,
-    };
-    let spec = spec(
+    let r = run(
+        &psd_nm2m2,
+        dk,
         telescope,
         &n_sub,
         wavelength_m,
         pixel_scale_rad,
         &window_px,
         centroider,
-        background_e,
-        read_noise_e,
-        excess_variance,
-        threshold,
+        [background_e, read_noise_e, excess_variance, threshold],
         remove_tilt,
-        q,
+        oversample,
+        &frames,
+        &seed,
     )?;
-    let frames = count("frames", &frames, pw::MAX_FRAMES)?;
-    let seed = seed_u64(&seed)?;
     let ph = photons.as_slice()?.to_vec();
     let c = interruptible(py, |cancel| {
-        pw::noise_curve(spec, &psd, grid, &ph, frames, seed, cancel)
+        pw::noise_curve(r.spec, &r.psd, r.grid, &ph, r.frames, r.seed, cancel)
     })?;
     let d = PyDict::new(py);
     let col = |f: &dyn Fn(&pw::CurvePoint) -> f64| c.points.iter().map(f).collect::<Vec<f64>>();
@@ -145,30 +193,25 @@ fn window_response<'py>(
     remove_tilt: bool,
     oversample: Option<Bound<'py, PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
-    let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
-    let q = match oversample {
-        None => 0,
-        Some(o) => count("oversample", &o, pw::image::MAX_OVERSAMPLE)?,
-    };
-    let spec = spec(
+    // the detector does not enter: a noiseless one
+    let run = run(
+        &psd_nm2m2,
+        dk,
         telescope,
         &n_sub,
         wavelength_m,
         pixel_scale_rad,
         &window_px,
         centroider,
-        0.0,
-        0.0,
-        1.0,
-        0.0,
+        [0.0, 0.0, 1.0, 0.0],
         remove_tilt,
-        q,
+        oversample,
+        &frames,
+        &seed,
     )?;
-    let frames = count("frames", &frames, pw::MAX_FRAMES)?;
-    let seed = seed_u64(&seed)?;
     let r = interruptible(py, |cancel| {
-        let sim = pw::Simulator::new(spec, &psd, grid, seed)?;
-        pw::response(&sim, frames, seed, cancel)
+        let sim = pw::Simulator::new(run.spec, &run.psd, run.grid, run.seed)?;
+        pw::response(&sim, run.frames, run.seed, cancel)
     })?;
     let w = r.window_response();
     let d = PyDict::new(py);

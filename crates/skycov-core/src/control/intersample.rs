@@ -603,7 +603,8 @@ mod tests {
             grid.extend([(f - d, 0.0), (f, 0.5 * a * a / d), (f + d, 0.0)]);
         }
         let (fg, pg): (Vec<f64>, Vec<f64>) = grid.into_iter().unzip();
-        for (g, fs, pin) in [(0.92, 100.0, 0.0), (0.49, 800.0, 0.0)] {
+        // pinned: the budget above the seed's |RTF|² by +19.7 % at 100 Hz, +0.68 % at 800 Hz
+        for (g, fs, pin) in [(0.92, 100.0, 0.1972), (0.49, 800.0, 0.0068)] {
             let lp = elt_integrator(g, fs, 2.0);
             let budget = lp.residual_variance(&fg, &pg).unwrap();
             let ms = time_domain_ms(&lp, &tones, 4.0);
@@ -616,7 +617,14 @@ mod tests {
                 100.0 * (budget / seed - 1.0)
             );
             assert!((budget / ms - 1.0).abs() < 5e-3, "fs={fs}: {budget} vs {ms}");
-            let _ = pin;
+            assert!(
+                (budget / seed - 1.0 - pin).abs() < 1e-3,
+                "fs={fs}: {budget} vs {seed}"
+            );
+            // PSD grids hold the multiples of f_s: there the rejection is 1 (tone unseen)
+            for k in [1.0, 3.0] {
+                assert!((lp.rejection2(k * fs) - 1.0).abs() < 1e-6, "{k} f_s");
+            }
         }
     }
 
@@ -658,6 +666,16 @@ mod tests {
                     assert!(
                         (b / ms - 1.0).abs() < 1e-3,
                         "{} fs={fs} f0={f0}: {b} vs {ms}",
+                        c.name()
+                    );
+                }
+                // a tone at a multiple of f_s averages to 0 over every frame: the loop does not
+                // see it, the rejection is 1 (the image at 0 Hz takes the ZOH's limit)
+                for k in [1.0, 2.0, 5.0] {
+                    let r = lp.rejection2(k * fs);
+                    assert!(
+                        r.is_finite() && (r - 1.0).abs() < 1e-6,
+                        "{} at {k} f_s: {r}",
                         c.name()
                     );
                 }

@@ -229,8 +229,14 @@ impl PlantFactors {
             lag_m[0] *= rot;
             lag_m[1] *= rot.conj();
             for (sign, lag) in [(1.0, lag_m[0]), (-1.0, lag_m[1])] {
-                let s = c64::new(0.0, 2.0 * PI * (f + sign * k as f64 * frame_rate_hz));
-                let zoh = num / (s * t);
+                let fm = f + sign * k as f64 * frame_rate_hz;
+                let s = c64::new(0.0, 2.0 * PI * fm);
+                // the image at 0 Hz of a tone at a multiple of f_s: the ZOH's limit 1
+                let zoh = if fm.abs() < 1e-9 * frame_rate_hz {
+                    one
+                } else {
+                    num / (s * t)
+                };
                 out.push(PlantFactors {
                     z: self.z,
                     wfs: zoh,
