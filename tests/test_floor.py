@@ -91,7 +91,8 @@ def test_white_jitter_is_rejected_by_the_chosen_controller(preset):
     for k, a in enumerate(("x", "y")):
         lp = Loop(r.controller[a], r.frame_rate_hz, s.lowfs.delay_frames, s.loop.mirror_model())
         h, rho = lp.tone_response(prep.f_hz)
-        w = (np.abs(1.0 - g[k, k] * h) ** 2 + g[k, k] ** 2 * rho) * white + g[k, 1 - k] ** 2 * (np.abs(h) ** 2 + rho) * white
+        own = np.abs(1.0 - g[k, k] * h) ** 2 + g[k, k] ** 2 * rho
+        w = own * white + g[k, 1 - k] ** 2 * (np.abs(h) ** 2 + rho) * white
         want = np.trapezoid(w, prep.f_hz)
         got = getattr(r, f"terms_{a}")["telescope_jitter"]
         # relative 1e-6: measured 3.8e-7 on x (not traced in the time available; perhaps the
