@@ -20,7 +20,7 @@ use super::sensor::MeasurementModel;
 use super::terms::Budget;
 use super::PreparedSystem;
 use crate::cancel::{poll, Cancel};
-use crate::control::{ControllerTable, Loop, Mirrors};
+use crate::control::{ControllerTable, Loop, Mirrors, ToneGrid};
 use crate::error::{Error, Result};
 use crate::tomography::CommonMode;
 use rayon::prelude::*;
@@ -96,6 +96,12 @@ pub(super) fn leak_integrals(
         e: f64::NAN,
         h: f64::NAN,
     };
+    // the image sums depend on the rate only: once per rate, shared by its nodes
+    let grids: Vec<ToneGrid> = table
+        .frame_rates_hz
+        .par_iter()
+        .map(|&r| ToneGrid::new(f_hz, r, delay_frames, mirrors))
+        .collect();
     let out: Vec<Result<Vec<LeakIntegrals>>> = (0..n_nodes)
         .into_par_iter()
         .map(|node| {
@@ -107,7 +113,7 @@ pub(super) fn leak_integrals(
             let rate = table.frame_rates_hz[node / table.n_noise];
             let lp = Loop::new(ctl.clone(), rate, delay_frames, mirrors)?;
             // E = 1 − A_0; the ripple scales with the correction's gain as |A_0|² does
-            let tone: Vec<_> = f_hz.iter().map(|&f| lp.tone_response(f)).collect();
+            let tone = lp.tone_responses(&grids[node / table.n_noise])?;
             let res: Vec<LeakIntegrals> = pairs
                 .iter()
                 .map(|(own, other)| {

@@ -2,6 +2,7 @@
 //! shake, vibrations), and each node's loop horizon on the frozen-flow atmosphere
 //! (docs/system.md §Loop horizon).
 
+use super::mirrors::ToneGrid;
 use super::tables::{min_per_rate, ControllerTable, HORIZON_CAP_FRAMES};
 use super::{Loop, Mirrors};
 use crate::cancel::{never, poll, Cancel};
@@ -114,6 +115,11 @@ impl ControllerTable {
         }
         let n_noise = self.n_noise;
         let rates = &self.frame_rates_hz;
+        // the image sums depend on the rate only: once per rate, shared by its nodes
+        let grids: Vec<ToneGrid> = rates
+            .par_iter()
+            .map(|&r| ToneGrid::new(f_hz, r, delay_frames, mirrors))
+            .collect();
         let parts: Vec<(f64, Vec<f64>)> = self
             .controllers
             .par_iter()
@@ -123,12 +129,16 @@ impl ControllerTable {
                     return (f64::NAN, Vec::new());
                 }
                 let rate = rates[node / n_noise];
-                let lp = ctl
-                    .as_ref()
-                    .and_then(|c| Loop::new(c.clone(), rate, delay_frames, mirrors).ok());
+                // the tone responses of a stable loop, shared by its components
+                let lp = ctl.as_ref().and_then(|c| {
+                    let lp = Loop::new(c.clone(), rate, delay_frames, mirrors).ok()?;
+                    lp.require_stable().ok()?;
+                    let t = lp.tone_responses(&grids[node / n_noise]).ok()?;
+                    Some((lp, t))
+                });
                 let best = turbulence.and_then(|t| {
                     lp.as_ref()
-                        .and_then(|l| l.horizon_frames(f_hz, &components[t], HORIZON_CAP_FRAMES).ok())
+                        .map(|(l, tr)| l.horizon_of(f_hz, &components[t], tr, HORIZON_CAP_FRAMES))
                 });
                 let comps = components
                     .iter()
@@ -138,8 +148,7 @@ impl ControllerTable {
                         (true, None) => f64::NAN,
                         (false, _) => lp
                             .as_ref()
-                            .and_then(|l| l.residual_variance(f_hz, psd).ok())
-                            .unwrap_or(f64::NAN),
+                            .map_or(f64::NAN, |(_, tr)| Loop::residual_of(f_hz, psd, tr)),
                     })
                     .collect();
                 (best.map_or(f64::NAN, |b| b.0), comps)

@@ -2,7 +2,7 @@
 //! functions, noise propagation, residuals, the loop's lag and its horizon against a disturbance.
 
 use super::controller::integer_delay;
-use super::mirrors::{PlantFactors, Topology};
+use super::mirrors::{FoldedFactors, PlantFactors, ToneGrid, Topology};
 use super::state_space::horner_ratio;
 use super::{Controller, Mirrors, StateSpace};
 use crate::error::{positive, Error, Result};
@@ -171,44 +171,51 @@ impl Loop {
         self.responses(f).0
     }
 
-    /// [`ToneResponse`] from the factors at f and its images (`fac[0]` at f): the controllers
-    /// are evaluated once, at f's z, which the images share.
-    pub(super) fn tone_response_at(&self, fac: &[PlantFactors]) -> ToneResponse {
-        let w = fac[0].z.inv();
+    /// [`ToneResponse`] from the factors at f folded with its images: the controllers are
+    /// evaluated once, at f's z, which the images share.
+    pub(super) fn tone_response_at(&self, fac: &FoldedFactors) -> ToneResponse {
+        let w = fac.at.z.inv();
         let mut st = [c64::new(0.0, 0.0); 2];
         for (v, tf) in st.iter_mut().zip(&self.stage_tf) {
             *v = horner_ratio(tf, w);
         }
-        let c = horner_ratio(&self.tf, w);
-        // the off-load sensor samples M4: every image folds into its reading
-        let p4 = (self.topology != Topology::Single && fac.len() > 1).then(|| {
-            fac.iter().fold([c64::new(0.0, 0.0); 2], |[a, b], f| {
-                let [x, y] = f.m4_sample();
-                [a + x, b + y]
-            })
-        });
-        let sys0 = fac[0].command_response(self.topology, c, &st, p4);
-        let (mut l_d, mut sum2) = (fac[0].wfs * sys0, 0.0);
-        for im in &fac[1..] {
-            let sys = im.command_response(self.topology, c, &st, p4);
-            l_d += im.wfs * sys;
-            sum2 += sys.norm_sqr();
-        }
-        let k = fac[0].wfs / (c64::new(1.0, 0.0) + l_d);
-        ToneResponse {
-            correction: k * sys0,
-            ripple: k.norm_sqr() * sum2,
-        }
+        let (correction, ripple) = fac.tone(self.topology, horner_ratio(&self.tf, w), &st);
+        ToneResponse { correction, ripple }
     }
 
     /// The continuous residual's response to a tone at f (Hz): [`ToneResponse`].
     pub fn tone_response(&self, f: f64) -> ToneResponse {
-        self.tone_response_at(&PlantFactors::with_images(
+        self.tone_response_at(&FoldedFactors::new(
             f,
             self.frame_rate_hz,
             self.delay_frames,
             self.mirrors,
         ))
+    }
+
+    /// The tone responses on a [`ToneGrid`] built for this loop's frame rate, delay and
+    /// mirrors (an error names the one that differs).
+    pub fn tone_responses(&self, grid: &ToneGrid) -> Result<Vec<ToneResponse>> {
+        for (name, mine, its) in [
+            ("frame_rate_hz", self.frame_rate_hz, grid.frame_rate_hz),
+            ("delay_frames", self.delay_frames, grid.delay_frames),
+        ] {
+            if mine != its {
+                return Err(Error::invalid(
+                    name,
+                    its,
+                    format!("the tone grid must be the loop's ({mine})"),
+                ));
+            }
+        }
+        if self.mirrors != grid.mirrors {
+            return Err(Error::invalid(
+                "mirrors",
+                format!("{:?}", grid.mirrors),
+                format!("the tone grid must be the loop's ({:?})", self.mirrors),
+            ));
+        }
+        Ok(grid.folded.iter().map(|f| self.tone_response_at(f)).collect())
     }
 
     /// The disturbance rejection |1 − A_0|² + Σ_{m≠0}|A_m|² at f (Hz), intersample ripple
@@ -267,12 +274,14 @@ impl Loop {
     pub fn residual_variance(&self, f_hz: &[f64], psd: &[f64]) -> Result<f64> {
         crate::psd::check_psd("psd", f_hz, psd)?;
         self.require_stable()?;
-        let w: Vec<f64> = f_hz
-            .iter()
-            .zip(psd)
-            .map(|(&f, &p)| p * self.rejection2(f))
-            .collect();
-        Ok(crate::psd::integrate(f_hz, &w))
+        Ok(Self::residual_of(f_hz, psd, &self.correction(f_hz)))
+    }
+
+    /// [`Loop::residual_variance`] from the tone responses `t` on the PSD's grid (a
+    /// [`ToneGrid`]'s, shared by the loops at one frame rate).
+    pub fn residual_of(f_hz: &[f64], psd: &[f64], t: &[ToneResponse]) -> f64 {
+        let w: Vec<f64> = t.iter().zip(psd).map(|(t, &p)| p * t.rejection2()).collect();
+        crate::psd::integrate(f_hz, &w)
     }
 
     /// ∫ (|1 − e^{i2πνΔ} A_0|² + ripple) PSD dν ([`ToneResponse::advanced`]; A_0 = 1 − RTF for
@@ -302,7 +311,8 @@ impl Loop {
 
     /// The tone responses on `f_hz`.
     pub(super) fn correction(&self, f_hz: &[f64]) -> Vec<ToneResponse> {
-        f_hz.iter().map(|&f| self.tone_response(f)).collect()
+        let grid = ToneGrid::new(f_hz, self.frame_rate_hz, self.delay_frames, self.mirrors);
+        grid.folded.iter().map(|f| self.tone_response_at(f)).collect()
     }
 
     /// ∫ (|1 − e^{i2πντ}A_0|² + ripple) PSD dν (τ in frames) from the tone responses on the
@@ -349,9 +359,14 @@ impl Loop {
         if !(cap.is_finite() && cap >= 0.0) {
             return Err(Error::invalid("cap", cap, "a horizon bound ≥ 0 frames"));
         }
-        let t = self.correction(f_hz);
+        Ok(self.horizon_of(f_hz, psd, &self.correction(f_hz), cap))
+    }
+
+    /// [`Loop::horizon_frames`] from the tone responses `t` on the PSD's grid (a
+    /// [`ToneGrid`]'s); the caller checks the PSD, the loop's stability and `cap`.
+    pub fn horizon_of(&self, f_hz: &[f64], psd: &[f64], t: &[ToneResponse], cap: f64) -> (f64, f64) {
         let mut buf = vec![0.0; f_hz.len()];
-        let mut cost = |tau: f64| self.advanced_integral(f_hz, psd, &t, tau, &mut buf);
+        let mut cost = |tau: f64| self.advanced_integral(f_hz, psd, t, tau, &mut buf);
         // coarse scan (¼ frame), then golden-section refinement around the best node
         let n = (4.0 * 2.0 * cap).ceil().max(1.0) as usize;
         let grid: Vec<f64> = (0..=n).map(|i| -cap + 2.0 * cap * i as f64 / n as f64).collect();
@@ -380,7 +395,11 @@ impl Loop {
             }
         }
         let (x, fx) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
-        Ok(if fx < cb { (x, fx) } else { (grid[ib], cb) })
+        if fx < cb {
+            (x, fx)
+        } else {
+            (grid[ib], cb)
+        }
     }
 }
 

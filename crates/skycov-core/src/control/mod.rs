@@ -57,7 +57,7 @@ pub use controller::Controller;
 pub use loops::Loop;
 pub use lqg::ArModel;
 pub use margins::Margins;
-pub use mirrors::Mirrors;
+pub use mirrors::{Mirrors, ToneGrid};
 pub use state_space::StateSpace;
 pub use tables::{ControllerTable, TableSpec, HORIZON_CAP_FRAMES};
 pub use transient::offload_transient;

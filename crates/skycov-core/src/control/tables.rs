@@ -1,6 +1,7 @@
 //! Prepared controller tables: per frame rate, the tuned controller's residual and noise
 //! propagation on a grid of noise levels, for the sky-coverage engine's per-asterism look-ups.
 
+use super::mirrors::ToneGrid;
 use super::tuning::{tune, Evaluator, TuneProblem};
 use super::{ArModel, Controller, Loop, Mirrors};
 use crate::cancel::{poll, Cancel};
@@ -234,6 +235,8 @@ impl Build<'_> {
         let edges = margin_cuts(&eval, &xs, &fam);
         poll(self.cancel)?;
         let n_noise = grid.n;
+        // the exact budgets' image sums, once for the column's controllers
+        let tones = ToneGrid::new(self.spec.f_hz, rate, self.spec.delay_frames, self.spec.mirrors);
         let mut res = vec![f64::NAN; n_noise];
         let mut npc = vec![f64::NAN; n_noise];
         let mut ctl = vec![None; n_noise];
@@ -247,8 +250,11 @@ impl Build<'_> {
             let chosen = member(best.2);
             let exact =
                 Loop::new(chosen.clone(), rate, self.spec.delay_frames, self.spec.mirrors).and_then(|lp| {
+                    crate::psd::check_psd("psd", self.spec.f_hz, self.spec.psd)?;
+                    lp.require_stable()?;
+                    let t = lp.tone_responses(&tones)?;
                     Ok((
-                        lp.residual_variance(self.spec.f_hz, self.spec.psd)?,
+                        Loop::residual_of(self.spec.f_hz, self.spec.psd, &t),
                         lp.noise_propagation()?,
                     ))
                 });

@@ -2,7 +2,7 @@
 //! under stability and margin constraints (docs/controllers.md §Tuning).
 
 use super::margins::margin_grid;
-use super::mirrors::PlantFactors;
+use super::mirrors::{FoldedFactors, PlantFactors};
 use super::{ArModel, Controller, Loop, Margins, Mirrors};
 use crate::error::{Error, Result};
 use crate::math::optimise::{nelder_mead, scan_then_golden};
@@ -45,8 +45,9 @@ fn compress_bins(f: &[f64], w: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
 /// reported numbers come from the exact methods.
 pub struct Evaluator<'a> {
     problem: &'a TuneProblem<'a>,
-    /// per residual bin: the factors at its centroid and its images ([`Loop::tone_response_at`])
-    res: (Vec<Vec<PlantFactors>>, Vec<f64>),
+    /// per residual bin: the factors at its centroid folded with its images (summed once,
+    /// shared by every candidate: [`FoldedFactors`])
+    res: (Vec<FoldedFactors>, Vec<f64>),
     marg: (Vec<PlantFactors>, Vec<f64>),
 }
 
@@ -72,7 +73,7 @@ impl<'a> Evaluator<'a> {
             problem,
             res: (
                 fres.iter()
-                    .map(|&f| PlantFactors::with_images(f, fs, problem.delay_frames, problem.mirrors))
+                    .map(|&f| FoldedFactors::new(f, fs, problem.delay_frames, problem.mirrors))
                     .collect(),
                 wres,
             ),
