@@ -85,7 +85,12 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     # analytic one (tests/test_jitter_table.py, tests/test_simulate.py), so every cell falls, and
     # Q1's −24 points at 2 mas is the size of the preset's headline move at 2 mas (51 → 31 %,
     # docs/coverage.md). (Previous re-pin, 2026-12-21: the common-mode wind-shake prior and the
-    # continuous-residual noise of the M4/M5 loop, Q1 at 2 mas 0.6727 → 0.6587.)
+    # continuous-residual noise of the M4/M5 loop, Q1 at 2 mas 0.6727 → 0.6587.) Re-pinned again
+    # 2026-12-22 for the budget's disturbance rejection made the continuous residual's (the
+    # intersample ripple of M4, docs/controllers.md "The disturbances"): Q1 at 2 / 5 mas 0.4220 →
+    # 0.4140 / 0.7087 → 0.6973, Q4 at 60° 0.0167 → 0.0160 / 0.0400 → 0.0380 — every disturbance
+    # term gains the ripple Σ_{m≠0}|A_m|² ≥ 0, so no cell rises; −0.8 points at 2 mas, the size of
+    # the default's move at 10⁵ fields (30.4 → 30.0 %).
     res, _ = small_sweep
     q1 = [res.coverage(t, profile="eso-q1", zenith_deg=0.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
     q4 = [res.coverage(t, profile="eso-q4", zenith_deg=60.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
@@ -93,8 +98,8 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     assert q4 == pytest.approx(PINNED_Q4, abs=0.004)
 
 
-PINNED_Q1 = [0.0, 0.422, 0.708667]
-PINNED_Q4 = [0.0, 0.016667, 0.04]
+PINNED_Q1 = [0.0, 0.414, 0.697333]
+PINNED_Q4 = [0.0, 0.016, 0.038]
 
 
 def test_cell_interval_is_wilson_as_scipy_computes_it(small_sweep):

@@ -104,6 +104,14 @@ def test_pinned_rows(rows):
     # mas² (analytic 0.556: the physical images' window response gives 2.6× the Gaussian model's),
     # wind shake 0.564 (0.315: the noisier loop has less bandwidth), tomography 0.258 (0.241),
     # and their sum with the 1.154 mas² floor is 1.8606² mas².
+    # Re-pinned 2026-12-22 for the budget's disturbance rejection made the continuous residual's
+    # (|1 − A_0|² + the intersample ripple, docs/controllers.md "The disturbances"): bright 1.0880
+    # → 1.0894 mas (within the ±1 %, not re-pinned), 17 @ 20'' 1.8606 → 1.8953 mas. Why: M4's
+    # staircase between commands leaves a wind-shake residual the m = 0 rejection did not book, so
+    # the shake term rises and the search moves the star from 300 to 400 Hz (terms now: noise 1.378,
+    # wind shake 0.778, tomography 0.257, temporal 0.025 mas², + the floor = 1.8953² mas²); the
+    # end-to-end Monte Carlo's LQG y-shake rows, 1.8–2× the old budget, agree with the new one
+    # within 1σ (docs/validation.md).
     r = _row(rows, 1, 12.0, 0.0)
     assert r["var_telescope_jitter"] == pytest.approx((2.53 / (2 * math.sqrt(2 * math.log(2)))) ** 2, rel=1e-9)
     assert _row(rows, 1, 12.0, 0.0)["jitter_mas"] == pytest.approx(PINNED_BRIGHT, rel=0.01)
@@ -111,7 +119,7 @@ def test_pinned_rows(rows):
 
 
 PINNED_BRIGHT = 1.087956
-PINNED_17_20 = 1.860638
+PINNED_17_20 = 1.895296
 
 
 def test_bad_inputs(system):

@@ -113,14 +113,19 @@ def test_pinned_numbers_of_the_photon_steps(photon_steps):
     # photon-independent, carries part of the jitter. The old pins are the analytic model's: the
     # same run with lowfs.noise_model = "analytic" gives 0.506000 and −0.036667 exactly (checked
     # 2026-12-22); the regression history: 0.5213 → 0.506 after the common-mode wind-shake prior
-    # and the continuous-residual M4/M5 noise (issue #12 item 4).
+    # and the continuous-residual M4/M5 noise (issue #12 item 4). Re-pinned 2026-12-22 for the
+    # budget's disturbance rejection made the continuous residual's (the intersample ripple of M4,
+    # docs/controllers.md "The disturbances"): 0.293333 → 0.283333, Δ −0.020 → −0.017333 — every
+    # disturbance term gains the ripple Σ_{m≠0}|A_m|² ≥ 0 (M4's staircase), so the baseline falls, by
+    # 15 fields of 1500, the size of the default's move at 10⁵ fields (30.4 → 30.0 %, −0.4 points
+    # there against −1.0 here: within this small run's ±1.2-point binomial spread).
     res = photon_steps
     assert res.row("baseline", "baseline")["coverage_2mas"] == pytest.approx(PINNED_BASE_2MAS, abs=0.004)
     assert res.row("throughput", "×0.8")["delta_2mas"] == pytest.approx(PINNED_DOWN_2MAS, abs=0.004)
 
 
-PINNED_BASE_2MAS = 0.293333
-PINNED_DOWN_2MAS = -0.020000
+PINNED_BASE_2MAS = 0.283333
+PINNED_DOWN_2MAS = -0.017333
 
 
 def _toml_diff(a, b) -> set:
