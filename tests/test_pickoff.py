@@ -155,8 +155,11 @@ def test_a_fast_rate_threshold_excludes_a_star_the_slow_rates_accept(preset):
     preset = preset.with_(lowfs=dataclasses.replace(preset.lowfs, noise_model="analytic"))
     strict = _with_thresholds(preset, {"800": 20.0})
     outcomes = set()
-    for m in (16.0, 16.5):
-        stars = [(10.0, 0.0, {b: 12.0 for b in BANDS}), (-12.0, 15.0, {b: m for b in BANDS})]
+    # (B, M) pairs: B at H 12 with M at 16 takes B alone at 800 Hz; B at H 14.5 with M at 16.5
+    # both at 500 Hz (measured 2026-12-22 after the continuous-residual rejection, whose ripple
+    # made the slow rates costlier: with B at H 12 the slow branch no longer occurs for any M).
+    for bm, m in ((12.0, 16.0), (14.5, 16.5)):
+        stars = [(10.0, 0.0, {b: bm for b in BANDS}), (-12.0, 15.0, {b: m for b in BANDS})]
         base = skycov.evaluate_asterism(preset, stars)
         assert base.valid and base.frame_rate_hz == 800.0 and base.n_used == 2
         assert 3.0 <= base.stars[1].snr < 20.0
