@@ -635,19 +635,24 @@ mod tests {
         // (`PlantFactors::m4_sample`). Against a tone through each exact sampled loop (time
         // domain as above, 8 periods after 2 s): 1e-3 (midpoint rule and 32 images; measured
         // ≤ 4.6e-5). The seed's |RTF|², whose off-load reading is continuous, is off by up to
-        // 8 % here (printed). Handovers 2 and 3 use the same folded reading but are not checked
-        // here: with stable gains their simulated residual had not settled after 10 s (a slow
-        // mode of the time-domain loop, not understood in the time available).
-        let inst = Box::new(Controller::Integrator { gain: 0.4, leak: 0.0 });
+        // 8 % here (printed). Handovers 2 and 3 (the end-to-end loop's steppers run them too)
+        // with their own gains: handover 1's (0.4, 0.3, 0.1) make them unstable (closed-loop
+        // poles at |z| 1.004 and 1.055 at 100 Hz), which is why they once "had not settled";
+        // with (0.1, 0.5, 0.05) every pole lies within |z| ≤ 0.956 at both rates (measured
+        // ≤ 4.3e-5; their seed's form is off by up to 30 %, at 1 Hz and 500 Hz).
+        let inst = |gain| Box::new(Controller::Integrator { gain, leak: 0.0 });
+        let casc = |variant, gi, g4, g5| Controller::Cascaded {
+            variant,
+            gamma: 0.5,
+            instrument: inst(gi),
+            g4,
+            g5,
+        };
         let ctls = [
             Controller::DoubleStage { g4: 0.5, g5: 0.1 },
-            Controller::Cascaded {
-                variant: 1,
-                gamma: 0.5,
-                instrument: inst,
-                g4: 0.3,
-                g5: 0.1,
-            },
+            casc(1, 0.4, 0.3, 0.1),
+            casc(2, 0.1, 0.5, 0.05),
+            casc(3, 0.1, 0.5, 0.05),
         ];
         for c in ctls {
             for fs in [100.0, 500.0] {
