@@ -653,6 +653,16 @@ mod tests {
             casc(1, 0.4, 0.3, 0.1),
             casc(2, 0.1, 0.5, 0.05),
             casc(3, 0.1, 0.5, 0.05),
+            // the preset's LQG-AR2 node of a bright star on axis, y (800 Hz design; measured
+            // ≤ 1.2e-5 here and ≤ 1.5e-4 at 800 Hz, 0.25–20 Hz; the seed's form is 85 % low at
+            // 1 Hz, 500 Hz, where the residual is 1e-5 of the tone)
+            Controller::Lqg {
+                model: crate::control::ArModel {
+                    coefs: vec![1.999_932_525_1, -0.999_947_175_7],
+                    innovation_var: 4.669_597e-5,
+                },
+                measurement_var: 1.412_885e-3,
+            },
         ];
         for c in ctls {
             for fs in [100.0, 500.0] {
