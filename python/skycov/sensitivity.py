@@ -128,7 +128,10 @@ def default_steps(system) -> list[Step]:
     d = w.delay_frames
     # the window and the pixel set the window response of the spot table (docs/system.md): each
     # variant re-prepares its system, like every System → System step
-    windows = [k for k in (w.window_px - 2, w.window_px + 4) if k >= 2]
+    # window −1 / +2 px: 3 / 6 px around the preset's 4 (15 / 30 mas: the core of the H spot,
+    # λ/D = 8.7 mas, and the window of the preset before issue #13's switch); −2 px would be 2 px,
+    # a quad cell in all but name
+    windows = [k for k in (w.window_px - 1, w.window_px + 2) if k >= 2]
     pixels = [round(f * w.pixel_scale_mas, 6) for f in (0.7, 1.6)]
     return [
         Step("throughput", "LO path throughput ×0.8 / ×1.2 (0.3 assumed: no public HARMONI LOWFS budget)",
@@ -142,8 +145,8 @@ def default_steps(system) -> list[Step]:
              "√1.3, TIPTOP HarmoniLTAO's variance multiplier)",
              (Variant("1.0", _lowfs(excess_noise=1.0)), Variant("√2", _lowfs(excess_noise=math.sqrt(2.0))))),
         Step("window", f"CoG window {' / '.join(f'{k} px' for k in windows)} of {w.pixel_scale_mas:g} mas pixels "
-             f"({w.window_px} px = {w.window_px * w.pixel_scale_mas:g} mas: an assumption; TIPTOP HarmoniLTAO's "
-             "wcog window has a 2-px radius, ≈ 4 px across)",
+             f"({w.window_px} px = {w.window_px * w.pixel_scale_mas:g} mas; the preset's 4 px is TIPTOP "
+             "HarmoniLTAO's wcog window, WindowRadiusWCoG = 2 px, as a square)",
              tuple(Variant(f"{k} px", _lowfs(window_px=k)) for k in windows)),
         Step("pixel_scale", f"LO pixel scale ×0.7 / ×1.6 ({w.pixel_scale_mas:g} mas: TIPTOP HarmoniLTAO), the "
              f"window kept at {w.window_px} px ({' / '.join(f'{w.window_px * p:g}' for p in pixels)} mas)",

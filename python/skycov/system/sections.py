@@ -76,7 +76,9 @@ class LowOrderWFS:
     band: str = "H"
     n_subapertures: int = 1
     pixel_scale_mas: float = 5.0
-    window_px: int = 6
+    # 4 × 4 px = 20 mas: TIPTOP HarmoniLTAO_3.ini [sensor_LO] WindowRadiusWCoG = 2 (a radius in
+    # pixels; MASTSEL sizes N_W = 2R = 4 px; a disc of 12 pixels there, a square here: docs/system.md)
+    window_px: int = 4
     centroider: str = "cog"
     read_noise_e: float = 1.0
     dark_e_per_s: float = 30.0
