@@ -90,7 +90,14 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     # intersample ripple of M4, docs/controllers.md "The disturbances"): Q1 at 2 / 5 mas 0.4220 →
     # 0.4140 / 0.7087 → 0.6973, Q4 at 60° 0.0167 → 0.0160 / 0.0400 → 0.0380 — every disturbance
     # term gains the ripple Σ_{m≠0}|A_m|² ≥ 0, so no cell rises; −0.8 points at 2 mas, the size of
-    # the default's move at 10⁵ fields (30.4 → 30.0 %).
+    # the default's move at 10⁵ fields (30.4 → 30.0 %). Re-pinned 2026-12-22 for the preset's LO
+    # window 6 → 4 px (TIPTOP HarmoniLTAO_3.ini's WindowRadiusWCoG = 2, docs/system.md): Q1 at 2 /
+    # 5 mas 0.4140 → 0.6153 / 0.6973 → 0.7780, Q4 at 60° 0.0160 → 0.0280 / 0.0380 → 0.0440. Why:
+    # the 20 mas window admits less of the LTAO residual's speckle (floor 1.22 against 3.37 mas
+    # per frame at 30″) and 16 pixels of read noise and sky instead of 36, so no cell falls
+    # (Q1 at 2 mas +20 points, the median-profile default +13.7 at 10⁵ fields: 30.0 → 43.7 %).
+    # Check of the move: the same sweep with lowfs.window_px = 6 gives the old pins exactly
+    # (0.414, 0.697333; 0.016, 0.038).
     res, _ = small_sweep
     q1 = [res.coverage(t, profile="eso-q1", zenith_deg=0.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
     q4 = [res.coverage(t, profile="eso-q4", zenith_deg=60.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
@@ -98,8 +105,8 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     assert q4 == pytest.approx(PINNED_Q4, abs=0.004)
 
 
-PINNED_Q1 = [0.0, 0.414, 0.697333]
-PINNED_Q4 = [0.0, 0.016, 0.038]
+PINNED_Q1 = [0.0, 0.615333, 0.778]  # LO window 6 → 4 px (2026-12-22): was [0.0, 0.414, 0.697333]
+PINNED_Q4 = [0.0, 0.028, 0.044]  # LO window 6 → 4 px (2026-12-22): was [0.0, 0.016, 0.038]
 
 
 def test_cell_interval_is_wilson_as_scipy_computes_it(small_sweep):
