@@ -33,7 +33,7 @@ def _curve(harmoni, photons, *, ron=0.0, bg=0.0, f2=1.0, frames=400, seed=3, n_s
 
 
 def test_photon_noise_slope_is_minus_half(harmoni):
-    # photon noise only, full pupil, 5 mas pixels, 6×6 window: the std of (measured − true) with
+    # photon noise only, full pupil, 5 mas pixels, the preset's 4×4 window: the std of (measured − true) with
     # the noise-free floor removed falls as n_ph^(−1/2) between 10² and 10⁴ PDE — least-squares slope
     # of log σ over 5 fluxes, −0.5 within 0.04 (400 frames: ~7 % per variance, 3.5 % per σ)
     ph = np.geomspace(1e2, 1e4, 5)
@@ -43,7 +43,7 @@ def test_photon_noise_slope_is_minus_half(harmoni):
     assert abs(slope + 0.5) < 0.04, slope
     # N = 1 with the global tilt removed over the same pupil: no true tilt left
     assert max(c["true_tilt_var"]) < 1e-28
-    # the gain of a 30 mas window on the H-band ELT spot is below 1 (the window truncates the halo)
+    # the gain of the 20 mas window on the H-band ELT spot is below 1 (the window truncates the halo)
     assert 0.5 < c["gain"][0] < 1.0
 
 
@@ -62,8 +62,11 @@ def test_low_flux_saturation_is_a_clamped_cauchy(harmoni):
     for a, g in zip("xy", c["gain"], strict=True):
         v, se = c[f"var_{a}"][0] * g * g, c[f"var_se_{a}"][0] * g * g
         assert abs(v - truth) < 4 * se, (a, v, se, truth)
-    # pinned: 4.271 px² for 6×6 pixels (the analytic model's uniform limit is L²/3 = 3 px²)
-    assert truth / p**2 == pytest.approx(4.271, abs=2e-3)
+    # pinned: 1.877 px² for the preset's 4×4 pixels (the analytic model's uniform limit is L²/3 =
+    # 1.333 px²); it was 4.271 px² (uniform 3 px²) for the 6×6 window before the preset's switch to
+    # TIPTOP's 4 px (2026-12-22): the same closed form at N_w = 6
+    assert nw == 4
+    assert truth / p**2 == pytest.approx(1.877, abs=2e-3)  # LO window 6 → 4 px (2026-12-22): was 4.271
 
 
 def test_excess_noise_is_a_variance_multiplier(harmoni):
