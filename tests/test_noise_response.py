@@ -52,9 +52,14 @@ def test_star_arrays_carry_the_response(harmoni):
     for j, f in enumerate(physics.WINDOW_RESPONSE_FIELDS):
         assert a[6][0, j] == pytest.approx(rows[6][f], rel=1e-12)
         assert a[6][1, j] == pytest.approx(0.5 * (rows[6][f] + rows[7][f]), rel=1e-12)
-    # the window loses light off axis: 63 % on axis, 7 % at 30″ (the Strehl 0.74 → 0.05)
-    assert rows[0]["in_window"] == pytest.approx(0.635, abs=0.01)
-    assert rows[6]["in_window"] == pytest.approx(0.074, abs=0.01)
+    # the window loses light off axis: 53 % on axis, 5 % at 30″ (the Strehl 0.74 → 0.05). Re-pinned
+    # for the preset's LO window 6 → 4 px (2026-12-22; 30 → 20 mas): on axis the Strehl times an
+    # obstructed Airy core's share of a 20 mas square (0.720, bench/window_disc_vs_square.py's
+    # spot; 0.863 in 30 mas) gives 0.74 × 0.720 = 0.533 (0.639 for the old 0.635), the halo's
+    # light inside the square being small; at 30″ the halo is most of it (0.052 × 0.720 = 0.038
+    # from the core)
+    assert rows[0]["in_window"] == pytest.approx(0.527, abs=0.01)  # LO window 6 → 4 px: was 0.635
+    assert rows[6]["in_window"] == pytest.approx(0.048, abs=0.01)  # LO window 6 → 4 px: was 0.074
     b = physics.star_arrays(_harmoni(noise_model="analytic"), [30.0], [0.0], [1e5], {"H": np.array([15.0])})
     assert len(b) == 6
 
@@ -74,10 +79,14 @@ def test_crop_strehl_factor_against_the_whole_grid(harmoni):
 
 
 def test_budget_against_the_full_simulation(harmoni):
-    """HARMONI preset, H, on axis, 1×1 CoG (5 mas, 6×6, 1 e⁻, F² = 1.3, dark + sky at 800 Hz) on the
+    """HARMONI preset, H, on axis, 1×1 CoG (5 mas, 4×4, 1 e⁻, F² = 1.3, dark + sky at 800 Hz) on the
     PSD cropped to 256² for both: the budget's physical σ² (response of 200 frames, another seed)
     against noise_curve (600 frames, Poisson photons) within 10 % + 3 combined SE at 10², 10³ and
-    10⁴ PDE (model SNR 6–75); the analytic model is 2–4× below there (docs/validation.md)."""
+    10⁴ PDE (model SNR 6–75); the analytic model misses the simulation by more than that at the
+    ends (docs/validation.md). With the former 6×6 window it was 2–4× below at every flux; with
+    the preset's 4×4 (TIPTOP's window, 2026-12-22) it is 0.74× at 10² PDE, 0.97× at 10³ and 1.66×
+    at 10⁴ (measured 2026-12-22; why the Gaussian model crosses the images at this window is not
+    analysed here — the budget does not use it for the Fourier spot)."""
     psd, dk = noise_curves.residual_psd(harmoni, 0.0, crop_n=256)
     ph = np.array([1e2, 1e3, 1e4])
     rate = 800.0
@@ -89,7 +98,8 @@ def test_budget_against_the_full_simulation(harmoni):
     assert np.all(snr >= 3.0)
     assert np.all(np.abs(var - v) < 0.1 * v + 3 * se), (var / v, se / v)
     va, _ = noise_curves.analytic_curve(harmoni, ph, 0.0, rate)
-    assert np.all(va < 0.6 * v)
+    # LO window 6 → 4 px (2026-12-22): was np.all(va < 0.6 * v), 2–4× below at 6 px
+    assert va[0] < 0.8 * v[0] and va[2] > 1.4 * v[2], va / v
 
 
 def test_slope_noise_names_a_bad_response():
