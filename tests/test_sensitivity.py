@@ -119,13 +119,21 @@ def test_pinned_numbers_of_the_photon_steps(photon_steps):
     # disturbance term gains the ripple Σ_{m≠0}|A_m|² ≥ 0 (M4's staircase), so the baseline falls, by
     # 15 fields of 1500, the size of the default's move at 10⁵ fields (30.4 → 30.0 %, −0.4 points
     # there against −1.0 here: within this small run's ±1.2-point binomial spread).
+    # Re-pinned 2026-12-22 for the preset's LO window 6 → 4 px (TIPTOP HarmoniLTAO_3.ini's
+    # WindowRadiusWCoG = 2, docs/system.md): 0.283333 → 0.424, Δ −0.017333 → −0.034667. Why: the
+    # 20 mas window's speckle floor is 1.22 against 3.37 mas per frame at 30″ and its 16 pixels
+    # carry less read noise and sky than 36, so the baseline rises by the size of the default's
+    # move at 10⁵ fields (30.0 → 43.7 %: +14.1 points here against +13.7 there), and with less
+    # photon-independent floor the photons matter more again (throughput ×0.8: −3.5 points, as
+    # the analytic default's −3.7 of 2026-12-21 above). Check of the move: the same run with
+    # lowfs.window_px = 6 gives the old pins exactly (0.283333, −0.017333).
     res = photon_steps
     assert res.row("baseline", "baseline")["coverage_2mas"] == pytest.approx(PINNED_BASE_2MAS, abs=0.004)
     assert res.row("throughput", "×0.8")["delta_2mas"] == pytest.approx(PINNED_DOWN_2MAS, abs=0.004)
 
 
-PINNED_BASE_2MAS = 0.283333
-PINNED_DOWN_2MAS = -0.017333
+PINNED_BASE_2MAS = 0.424  # LO window 6 → 4 px (2026-12-22): was 0.283333
+PINNED_DOWN_2MAS = -0.034667  # LO window 6 → 4 px (2026-12-22): was -0.017333
 
 
 def _toml_diff(a, b) -> set:
@@ -133,12 +141,13 @@ def _toml_diff(a, b) -> set:
     return set(la) ^ set(lb)
 
 
-@pytest.mark.parametrize(("step", "key", "values"), [("window", "window_px", (4, 10)),
+@pytest.mark.parametrize(("step", "key", "values"), [("window", "window_px", (3, 6)),
                                                      ("pixel_scale", "pixel_scale_mas", (3.5, 8.0))])
 def test_window_and_pixel_steps_change_exactly_that_field(system, step, key, values):
     # Each variant's system differs from the base in exactly [lowfs] <key> (its TOML, every section
-    # written out, differs in that one line each way), with the values of the task: window 6 → 4 /
-    # 10 px, pixel 5 → 3.5 / 8 mas (×0.7 / ×1.6, exact in binary to 1e-12)
+    # written out, differs in that one line each way), with the values of the task: window 4 → 3 /
+    # 6 px (−1 / +2 px around TIPTOP's 4 px, since the preset's switch of 2026-12-22), pixel 5 →
+    # 3.5 / 8 mas (×0.7 / ×1.6, exact in binary to 1e-12)
     (st,) = [s for s in sens.default_steps(system) if s.name == step]
     assert len(st.variants) == 2
     for v, want in zip(st.variants, values, strict=True):
@@ -154,12 +163,16 @@ def test_a_narrower_window_lowers_the_speckle_floor_at_30_arcsec(system):
     # is the centroid motion of the short-exposure speckle inside the window that is not the
     # Z-tilt t. At 30″ the H-band spot has Strehl 0.05: most of the light in the window is the
     # LTAO residual's speckle halo, each speckle entering the CoG with its lever arm, so a window
-    # cut closer to the core (4 px = 20 mas ≈ 2.3 λ/D) admits less of it and a wider one (10 px =
-    # 50 mas) more: floor(4 px) < floor(6 px) < floor(10 px). The window does not truncate a
-    # core that moves (the tilt is removed): it is the halo it lets in that sets the floor.
+    # cut closer to the core (3 px = 15 mas ≈ 1.7 λ/D) admits less of it and a wider one (6 px =
+    # 30 mas) more: floor(3 px) < floor(4 px) < floor(6 px), the preset's 4 px (TIPTOP's window)
+    # between its two steps. The window does not truncate a core that moves (the tilt is removed):
+    # it is the halo it lets in that sets the floor.
     # Measured through physics.window_response_at on the lean preset (64 noise-free frames per
     # node, fixed seeds: standard error ≈ 18 % on the floor's variance, 9 % on its rms), pinned
     # ±30 % (> 3σ); the order is asserted with the margin of a factor 1.3 between neighbours.
+    # The steps were 4 / 10 px around the former 6 px default until the window switch of
+    # 2026-12-22: the 4 and 6 px pins are the same measurement as then (1.22, 3.37 mas), 3 px is
+    # new (0.842 mas, measured 2026-12-22), the 10 px pin (5.09 mas) left with its step.
     from skycov.system import physics
     from skycov.units import RAD_TO_MAS
 
@@ -169,17 +182,18 @@ def test_a_narrower_window_lowers_the_speckle_floor_at_30_arcsec(system):
     def floor_mas(s):
         return math.sqrt(physics.window_response_at(s, [30.0])[0, j]) * RAD_TO_MAS
 
-    f4, f10 = (floor_mas(v.system(system)) for v in st.variants)
-    f6 = floor_mas(system)
+    assert system.lowfs.window_px == 4
+    f3, f6 = (floor_mas(v.system(system)) for v in st.variants)
+    f4 = floor_mas(system)
+    assert f3 == pytest.approx(PINNED_FLOOR_30_3PX_MAS, rel=0.3)
     assert f4 == pytest.approx(PINNED_FLOOR_30_4PX_MAS, rel=0.3)
     assert f6 == pytest.approx(PINNED_FLOOR_30_6PX_MAS, rel=0.3)
-    assert f10 == pytest.approx(PINNED_FLOOR_30_10PX_MAS, rel=0.3)
-    assert 1.3 * f4 < f6 and 1.3 * f6 < f10
+    assert 1.3 * f3 < f4 and 1.3 * f4 < f6
 
 
-PINNED_FLOOR_30_4PX_MAS = 1.22
-PINNED_FLOOR_30_6PX_MAS = 3.37
-PINNED_FLOOR_30_10PX_MAS = 5.09
+PINNED_FLOOR_30_3PX_MAS = 0.842  # new step of the window switch (2026-12-22): 4 → 3 px
+PINNED_FLOOR_30_4PX_MAS = 1.22  # now the preset's window (was the −2 px step of 6 px)
+PINNED_FLOOR_30_6PX_MAS = 3.37  # now the +2 px step (was the preset)
 
 
 def test_default_steps_cover_the_issue_list(system):
