@@ -34,8 +34,9 @@ def test_noise_only_run_propagates_noise_by_the_integrator_closed_form(discrete)
     # The gain is the budget's per axis (the physical noise is the window response measured per
     # axis, and the disturbances differ per axis, so the optimal gains differ), hence the closed
     # form per axis. Tolerance 3 batch-means SE (20 s at the chosen rate: SE ≈ 1.7 % of the variance).
-    # Measured (seed 5): x 0.01350 ± 0.00024 vs NPC σ²_n 0.01372 (−0.9 SE), y 0.01800 ± 0.00030 vs
-    # 0.01826 (−0.9 SE); the budget's terms 0.01368 / 0.01843 mas².
+    # Measured (seed 5, the preset's 4 px window since 2026-12-22): x 0.001974 ± 0.000035 vs NPC
+    # σ²_n 0.002007 (−0.9 SE), y 0.001955 ± 0.000032 vs 0.001983 (−0.9 SE); the budget's terms
+    # 0.002002 / 0.002002 mas² (6 px: x 0.01350 vs 0.01372, y 0.01800 vs 0.01826).
     r = simulate_asterism(discrete, BRIGHT, duration_s=20.0, seed=5, terms=("noise",), total=False)
     m = r.terms["noise"]
     gains = {}
@@ -47,12 +48,15 @@ def test_noise_only_run_propagates_noise_by_the_integrator_closed_form(discrete)
         # the budget's noise term is the same closed form on its own σ²_n: within 2 σ of the run
         b = r.budget_x["noise"] if ax == "x" else r.budget_y["noise"]
         assert abs(ms - b) < 2 * se + 0.02 * b, (ax, ms, se, b)
-    # Regression pins of the budget's design: 800 Hz; g_y = 0.5 (NPC 0.6), g_x = 0.431 (NPC 0.446):
-    # x has far less wind shake than y, so with the physical noise (σ²_n ≈ 0.031 mas² per frame on
-    # both axes, 5.5× the analytic model's 0.0056) its optimum drops below the 0.5 both axes have
-    # with noise_model = "analytic".
+    # Regression pins of the budget's design: 800 Hz; g_y = g_x = 0.5 (NPC 0.6), the largest gain
+    # of the integrator's grid. With the former 6 px window x's optimum was 0.431 (NPC 0.446): x
+    # has far less wind shake than y, and the 6 px physical noise (σ²_n ≈ 0.031 mas² per frame)
+    # pulled it below the bound; the preset's 4 px window (2026-12-22) measures σ²_n ≈ 0.0033 mas²
+    # per frame (above: 9× less, the 20 mas window's smaller speckle floor and 16 pixels of read
+    # noise), so both axes sit at the bound again, as with noise_model = "analytic".
     assert r.frame_rate_hz == 800.0
-    assert gains["y"] == pytest.approx(0.5, abs=1e-4) and gains["x"] == pytest.approx(0.431, abs=1e-3)
+    assert gains["y"] == pytest.approx(0.5, abs=1e-4)
+    assert gains["x"] == pytest.approx(0.5, abs=1e-4)  # LO window 6 → 4 px (2026-12-22): was 0.431
 
 
 def test_bright_on_axis_integrator_matches_the_budget(discrete):
