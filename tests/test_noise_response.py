@@ -39,7 +39,7 @@ def test_noise_model_key_is_validated():
 
 
 def test_star_arrays_carry_the_response(harmoni):
-    """"physical": a seventh (n × 5) array, at a node the node's row, midway between two nodes
+    """"physical": a seventh (n × 9) array, at a node the node's row, midway between two nodes
     their mean (linear in distance, as the Strehl); "analytic" (explicit: the preset's None
     resolves to "physical" for the Fourier spot, physics.noise_model) gives the six arrays of
     the Gaussian spot."""
@@ -48,7 +48,7 @@ def test_star_arrays_carry_the_response(harmoni):
     assert physics.noise_model(_harmoni(noise_model="analytic")) == "analytic"
     rows = sorted((r for r in harmoni.spot_table() if r["band"] == "H"), key=lambda r: r["distance_arcsec"])
     a = physics.star_arrays(harmoni, [30.0, 32.5], [0.0, 0.0], [1e5, 1e5], {"H": np.array([15.0, 15.0])})
-    assert len(a) == 7 and a[6].shape == (2, 5)
+    assert len(a) == 7 and a[6].shape == (2, len(physics.WINDOW_RESPONSE_FIELDS))
     for j, f in enumerate(physics.WINDOW_RESPONSE_FIELDS):
         assert a[6][0, j] == pytest.approx(rows[6][f], rel=1e-12)
         assert a[6][1, j] == pytest.approx(0.5 * (rows[6][f] + rows[7][f]), rel=1e-12)
@@ -68,7 +68,7 @@ def test_crop_strehl_factor_against_the_whole_grid(harmoni):
     full = fourier_spot.window_response(harmoni, psd, dk, "H", frames=48, crop_n=None)
     crop = fourier_spot.window_response(harmoni, psd, dk, "H", frames=48, crop_n=256)
     assert crop["cropped_phase_var_rad2"] == pytest.approx(0.046, abs=0.002)
-    for k in ("in_window", "gain", "moment", "pixel_moment"):
+    for k in ("in_window", "gain_r", "gain_t", "moment_r", "moment_t", "pixel_moment_r", "pixel_moment_t"):
         assert crop[k] == pytest.approx(full[k], rel=0.01), k
     assert crop["window"] / full["window"] - 1.0 == pytest.approx(0.047, abs=0.01)
 
@@ -83,9 +83,9 @@ def test_budget_against_the_full_simulation(harmoni):
     rate = 800.0
     sim = noise_curves.simulate_size(harmoni, psd, dk, photons=ph, frames=600, seed=5, frame_rate_hz=rate)
     var, snr, r = noise_curves.physical_curve(harmoni, psd, dk, ph, rate, frames=200, seed=6)
-    v = 0.5 * (sim["var_x"] + sim["var_y"])
+    v = 0.5 * (sim["var_x"] + sim["var_y"])  # physical_curve's σ² is the mean of the axes
     se = 0.5 * np.hypot(sim["var_se_x"], sim["var_se_y"])
-    se = np.hypot(se, r["floor_se"])
+    se = np.hypot(se, 0.5 * np.hypot(r["floor_se_r"], r["floor_se_t"]))
     assert np.all(snr >= 3.0)
     assert np.all(np.abs(var - v) < 0.1 * v + 3 * se), (var / v, se / v)
     va, _ = noise_curves.analytic_curve(harmoni, ph, 0.0, rate)
@@ -95,18 +95,20 @@ def test_budget_against_the_full_simulation(harmoni):
 def test_slope_noise_names_a_bad_response():
     with pytest.raises(ValueError, match="window_response"):
         _core.slope_noise("cog", 6, 2.4e-8, 1.0, 1.0, 0.0, np.array([100.0]), 0.5, 0.5, 4e-8, 3e-6,
-                          window_response=(0.0, 1.0, 1.0, 1.0, 0.0))
+                          window_response=(0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.0, 0.0))
 
 
 def test_kernel_reads_a_nan_response_as_the_analytic_one(harmoni):
     """A star whose response row is NaN (no tilt response at its node) is evaluated with the
-    analytic response: the budget equals the six-array (analytic) evaluation bit for bit; a
-    response array of the wrong shape is refused naming window_response."""
+    analytic response: the budget equals the six-array evaluation of the analytic system (the
+    same preparation; the physical one refuses six arrays) bit for bit; a response array of the
+    wrong shape is refused naming window_response."""
     prep = harmoni.prepared()
     a = physics.star_arrays(harmoni, [10.0], [0.0], [2e5], {"H": np.array([15.0])})
-    nan = a[:6] + (np.full((1, 5), np.nan),)
+    nan = a[:6] + (np.full((1, len(physics.WINDOW_RESPONSE_FIELDS)), np.nan),)
     b7, _ = prep.core.evaluate(nan, (0.0, 0.0))
-    b6, _ = prep.core.evaluate(a[:6], (0.0, 0.0))
+    analytic = _core.PreparedSystem(*prep.core_args, **{**prep.core_kwargs, "noise_model": "analytic"})
+    b6, _ = analytic.evaluate(a[:6], (0.0, 0.0))
     for k in b6:
         np.testing.assert_array_equal(b7[k], b6[k])
     bp, _ = prep.core.evaluate(a, (0.0, 0.0))

@@ -395,6 +395,7 @@ class PreparedSystem:
         horizon: bool = True,
         predict: bool = False,
         tomography: str = "horizon",
+        noise_model: str = "analytic",
     ) -> PreparedSystem: ...
     @property
     def tables(self) -> tuple[ControllerTable, ControllerTable]: ...
@@ -478,8 +479,9 @@ def slope_noise(
     strehl: float,
     core_fwhm_rad: float,
     halo_fwhm_rad: float,
-    window_response: tuple[float, float, float, float, float] | None = None,
-) -> tuple[_FloatArray, _FloatArray]: ...
+    window_response: tuple[float, float, float, float, float, float, float, float, float] | None = None,
+    per_axis: bool = False,
+) -> tuple[_FloatArray, ...]: ...
 def zernike_covariance_displaced(
     atm: Atmosphere, tel: Telescope, modes: list[int], displacements_m: list[tuple[float, float]]
 ) -> _FloatArray: ...
@@ -642,6 +644,7 @@ def window_response(
     seed: int,
     remove_tilt: bool = True,
     oversample: int | None = None,
+    calibration_screens: int | None = None,
 ) -> dict[str, Any]: ...
 @final
 class PixelSensor:

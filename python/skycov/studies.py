@@ -23,7 +23,7 @@ import numpy as np
 from . import _core, control
 from .system import System
 from .system.physics import star_arrays
-from .tomography import open_loop_error
+from .tomography import open_loop_error, slope_noise_rad2
 from .units import RAD_TO_ARCSEC, RAD_TO_MAS, one_axis_rms, tilt_mas_per_m
 from .wfs import slope_matrix
 
@@ -65,24 +65,38 @@ def _window(arrays, i):
 
 
 def _tilt_noise(system: System, arrays):
-    """Noise of each star's tip/tilt estimate, σ²_η (D/2)² (D_uᵀD_u)⁻¹ (m², the kernel's
-    model), for kernel star arrays at the system's first frame rate, each star with its own
-    photons and spot: (block-diagonal 2K × 2K matrix, list of the 2 × 2 blocks)."""
+    """Noise of each star's tip/tilt estimate (m², the kernel's model, core budget/sensor.rs), for
+    kernel star arrays at the system's first frame rate, each star with its own photons and spot:
+    E (Σ ⊗ I) Eᵀ with E the least-squares tip/tilt of the slopes and Σ the star's 2 × 2 slope
+    noise, its radial/tangential response rotated by its position angle (σ²_η (D/2)² (D_uᵀD_u)⁻¹
+    for the isotropic analytic spot): (block-diagonal 2K × 2K matrix, list of the 2 × 2 blocks)."""
     prep = system.prepared()
     w = system.lowfs
     rate = float(prep.frame_rates_hz[0])
-    # the core's least-squares tip/tilt noise per unit slope variance, (D/2)² (D_uᵀD_u)⁻¹
+    # the core's least-squares tip/tilt E (2 × n_slopes) and its noise per unit slope variance
     du = slope_matrix(system.telescope, w.n_subapertures, (2, 3), w.fill_threshold)
-    _, shape = _core.least_squares_tilt(np.ascontiguousarray(du), system.telescope.diameter_m)
+    extract, shape = _core.least_squares_tilt(np.ascontiguousarray(du), system.telescope.diameter_m)
+    e = np.asarray(extract, dtype=float).reshape(2, -1)
+    half = e.shape[1] // 2
     k = arrays[0].size
     noise = np.zeros((2 * k, 2 * k))
     blocks = []
     for i in range(k):
-        var, _ = _core.slope_noise(w.centroider, int(w.window_px), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
-                                   w.excess_noise, prep.aliasing_var, arrays[2][i:i + 1] / (rate * prep.n_valid),
-                                   prep.background_e_per_s / rate, float(arrays[3][i]), float(arrays[4][i]),
-                                   float(arrays[5][i]), window_response=_window(arrays, i))
-        blk = var[0] * shape
+        var_r, var_t, _ = _core.slope_noise(
+            w.centroider, int(w.window_px), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e, w.excess_noise,
+            prep.aliasing_var, arrays[2][i:i + 1] / (rate * prep.n_valid), prep.background_e_per_s / rate,
+            float(arrays[3][i]), float(arrays[4][i]), float(arrays[5][i]), window_response=_window(arrays, i),
+            per_axis=True)
+        vr, vt = float(var_r[0]), float(var_t[0])
+        if vr == vt:
+            blk = vr * np.asarray(shape)
+        else:
+            # R(φ) diag(σ_r², σ_t²) R(φ)ᵀ per sub-aperture, φ the star's position angle
+            phi = math.atan2(float(arrays[1][i]), float(arrays[0][i]))
+            c, s = math.cos(phi), math.sin(phi)
+            sxx, syy, sxy = vr * c * c + vt * s * s, vr * s * s + vt * c * c, (vr - vt) * s * c
+            ex, ey = e[:, :half], e[:, half:]
+            blk = sxx * ex @ ex.T + syy * ey @ ey.T + sxy * (ex @ ey.T + ey @ ex.T)
         noise[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blk
         blocks.append(blk)
     return noise, blocks
@@ -149,7 +163,13 @@ def tomography_vs_modes(system: System | None = None, n_subapertures=(1, 2, 4, 1
                         n_modes=(3, 6, 10, 15, 21, 28), off_axis_arcsec=(0.0, 30.0, 60.0), pde: float = 1e4) -> dict:
     """Seed Fig. 8: open-loop error (tomography + noise, mas one-axis) of one star, the pupil's
     ``pde`` photo-electrons per frame shared by the valid sub-apertures, versus the number of
-    Zernike modes estimated (Noll 2 … n) for N×N sensors, at each off-axis distance."""
+    Zernike modes estimated (Noll 2 … n) for N×N sensors, at each off-axis distance.
+
+    One noise model for every N: the analytic (Gaussian core + halo) spot's, the pixels rescaled
+    to Nyquist-sample each sub-aperture (:func:`skycov.tomography.slope_noise_rad2`); the
+    physical window response is measured for the system's own sensor only, so using it for its
+    N and the analytic model for the others would mix two models in one figure (the result says
+    which under "noise_model")."""
     system = system or System.harmoni_ltao()
     from .wfs import valid_subapertures
 
@@ -158,10 +178,12 @@ def tomography_vs_modes(system: System | None = None, n_subapertures=(1, 2, 4, 1
         for i, n in enumerate(n_subapertures):
             nv = len(valid_subapertures(system.telescope, n, system.lowfs.fill_threshold))
             for k, nz in enumerate(n_modes):
+                sn = float(slope_noise_rad2(system, pde / nv, th, n, noise_model="analytic")[0][0])
                 err[a, i, k] = open_loop_error(system, [(th, 0.0)], n_subapertures=n, n_modes=nz,
-                                               photons=pde / nv).total_mas
+                                               slope_noise=[sn]).total_mas
     return {"n_subapertures": np.asarray(n_subapertures), "n_modes": np.asarray(n_modes),
-            "off_axis_arcsec": np.asarray(off_axis_arcsec), "error_mas": err, "pde": pde}
+            "off_axis_arcsec": np.asarray(off_axis_arcsec), "error_mas": err, "pde": pde,
+            "noise_model": "analytic"}
 
 
 def reconstructors_vs_distance(system: System | None = None, distances=(0.0, 10.0, 20.0, 30.0, 45.0, 60.0),

@@ -36,12 +36,15 @@ class OpenLoopError:
                             self.tomography_mas2[1] + self.noise_mas2[1])
 
 
-def slope_noise_rad2(system, photons, distance_arcsec, n_subapertures: int | None = None):
+def slope_noise_rad2(system, photons, distance_arcsec, n_subapertures: int | None = None,
+                     noise_model: str | None = None):
     """Per-slope noise variance (rad²) of one sub-aperture receiving ``photons`` photo-electrons
     per frame, for a star ``distance_arcsec`` off axis, with the system's detector, spot and
     background (at its first candidate frame rate); also the SNR. For another lenslet count
     than the system's, the pixels are rescaled to Nyquist-sample the sub-aperture's
-    diffraction (λ/2d) with the same window in pixels."""
+    diffraction (λ/2d) with the same window in pixels. ``noise_model``: None for the system's
+    own (its measured window response for its own sensor with ``noise_model = "physical"``: the
+    mean of the radial and tangential axes), "analytic" for the Gaussian spot's."""
     w = system.lowfs
     n = w.n_subapertures if n_subapertures is None else int(n_subapertures)
     sub = system.telescope.diameter_m / n
@@ -55,7 +58,9 @@ def slope_noise_rad2(system, photons, distance_arcsec, n_subapertures: int | Non
 
     # the kernel's noise model: the measured window response for the system's own sensor
     window = None
-    if n == w.n_subapertures and physics.noise_model(system) == "physical":
+    if noise_model not in (None, "analytic"):
+        raise ValueError(f"invalid noise_model = {noise_model!r}: None (the system's) or 'analytic'")
+    if noise_model is None and n == w.n_subapertures and physics.noise_model(system) == "physical":
         row = tuple(float(v) for v in physics.window_response_at(system, [distance_arcsec],
                                                                   _zero_colour_mags(system))[0])
         window = None if any(math.isnan(v) for v in row) else row

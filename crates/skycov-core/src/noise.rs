@@ -42,8 +42,9 @@
 //! the photon moment Σ w_i² ⟨I_i⟩/N and P = Σ w_i² the pixel moment over the window (CoG:
 //! w_i = x_i, V as above, P = p² N_w²(N_w² − 1)/12; quad cell: w_i = ±1, V = M/N, P = 4), plus
 //! the floor of the response (the aliasing floor for the Gaussian spot). The same fields can
-//! instead come from the physical-optics images ([`WindowResponse`], physical_wfs::response):
-//! the budget then evaluates the simulation-calibrated noise with the same formula.
+//! instead come from the physical-optics images ([`WindowResponse`], physical_wfs::response),
+//! per axis of the star's frame (radial, tangential): the budget then evaluates the
+//! simulation-calibrated noise with the same formula, once per axis.
 
 use crate::error::{positive, Error, Result};
 
@@ -203,27 +204,35 @@ impl Detector {
     }
 
     /// The response of [`Detector::response`] with the window's noise fields replaced by those
-    /// measured on the physical-optics images (`measured`); the SNR's fields (Strehl, halo per
-    /// pixel) stay the Gaussian spot's, so the usability threshold keeps the model's definition.
+    /// measured on the physical-optics images (`measured`) for axis `axis` of the star's frame
+    /// (0: radial, 1: tangential); the SNR's fields (Strehl, halo per pixel) stay the Gaussian
+    /// spot's, so the usability threshold keeps the model's definition.
     #[inline]
-    pub fn response_measured(&self, spot: &Spot, measured: &WindowResponse) -> SpotResponse {
+    pub fn response_measured(&self, spot: &Spot, measured: &WindowResponse, axis: usize) -> SpotResponse {
         SpotResponse {
             in_window: measured.in_window,
-            gain: measured.gain,
-            moment: measured.moment,
-            pixel_moment: measured.pixel_moment,
-            floor: measured.floor,
+            gain: measured.gain[axis],
+            moment: measured.moment[axis],
+            pixel_moment: measured.pixel_moment[axis],
+            floor: measured.floor[axis],
             normalised: true,
             ..self.response(spot)
         }
     }
 
-    /// The response of a star: measured when it carries one, else the Gaussian spot's.
+    /// The (radial, tangential) responses of a star: measured when it carries one, else the
+    /// Gaussian spot's on both axes (isotropic).
     #[inline]
-    pub fn response_of(&self, spot: &Spot, measured: Option<&WindowResponse>) -> SpotResponse {
+    pub fn responses_of(&self, spot: &Spot, measured: Option<&WindowResponse>) -> [SpotResponse; 2] {
         match measured {
-            Some(m) => self.response_measured(spot, m),
-            None => self.response(spot),
+            Some(m) => [
+                self.response_measured(spot, m, 0),
+                self.response_measured(spot, m, 1),
+            ],
+            None => {
+                let r = self.response(spot);
+                [r, r]
+            }
         }
     }
 
@@ -299,26 +308,33 @@ pub struct SpotResponse {
 /// The noise fields of a [`SpotResponse`] measured on the physical-optics images of the star's
 /// sensor at its field position and band (physical_wfs::response documents the mapping), per
 /// photon of the star; linear in the photons, so a wide band is their photon-weighted mean.
+/// Per axis in the star's own frame, measured for a star at (d, 0): index 0 the radial axis
+/// (towards the star from the axis), 1 the tangential one. Off axis the LTAO halo is elongated
+/// radially, so the two differ (docs/validation.md "physical response"); the window's flux
+/// `in_window` is shared. The budget rotates the pair to x/y by the star's position angle
+/// (budget/star.rs).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WindowResponse {
     pub in_window: f64,
-    pub gain: f64,
-    pub moment: f64,
-    pub pixel_moment: f64,
-    pub floor: f64,
+    pub gain: [f64; 2],
+    pub moment: [f64; 2],
+    pub pixel_moment: [f64; 2],
+    pub floor: [f64; 2],
 }
 
 impl WindowResponse {
-    /// Finite, window fraction in (0, 1], gain > 0, moments ≥ 0 and the floor ≥ 0; `name` is
+    /// Finite, window fraction in (0, 1], gains > 0, moments ≥ 0 and the floors ≥ 0; `name` is
     /// the field the error names.
     pub fn check(&self, name: &str) -> Result<()> {
         let ok = self.in_window.is_finite()
             && self.in_window > 0.0
             && self.in_window <= 1.0 + 1e-9
-            && self.gain.is_finite()
-            && self.gain > 0.0
-            && [self.moment, self.pixel_moment, self.floor]
+            && self.gain.iter().all(|g| g.is_finite() && *g > 0.0)
+            && self
+                .moment
                 .iter()
+                .chain(&self.pixel_moment)
+                .chain(&self.floor)
                 .all(|v| v.is_finite() && *v >= 0.0);
         if ok {
             Ok(())
@@ -326,7 +342,7 @@ impl WindowResponse {
             Err(Error::invalid(
                 name,
                 format!("{self:?}"),
-                "a measured window response: in_window in (0, 1], gain > 0, moments and floor finite and ≥ 0",
+                "a measured window response: in_window in (0, 1], gains > 0, moments and floors finite and ≥ 0 (per axis: radial, tangential)",
             ))
         }
     }

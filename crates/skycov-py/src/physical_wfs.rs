@@ -49,9 +49,9 @@ fn spec(
     Ok(s)
 }
 
-/// The inputs a simulated run shares (`noise_curve`, `window_response`): the phase PSD on its
-/// grid, the sub-aperture's spec (`oversample` None: automatic, ≥ 4 sub-samples per λ/d), the
-/// frame count and the seed.
+/// The inputs a simulated run shares (`noise_curve`, `window_response`, `PixelSensor`): the
+/// phase PSD on its grid, the sub-aperture's spec (`oversample` None: automatic, ≥ 4
+/// sub-samples per λ/d), the frame count (0 when None: the single-frame sensor) and the seed.
 struct Run {
     grid: core::psf::FrequencyGrid,
     psd: Vec<f64>,
@@ -73,7 +73,7 @@ fn run(
     [background_e, read_noise_e, excess_variance, threshold]: [f64; 4],
     remove_tilt: bool,
     oversample: Option<Bound<'_, PyAny>>,
-    frames: &Bound<'_, PyAny>,
+    frames: Option<&Bound<'_, PyAny>>,
     seed: &Bound<'_, PyAny>,
 ) -> Result<Run> {
     let (grid, psd) = psd_grid(psd_nm2m2, dk)?;
@@ -99,7 +99,10 @@ fn run(
         grid,
         psd,
         spec,
-        frames: count("frames", frames, pw::MAX_FRAMES)?,
+        frames: match frames {
+            Some(f) => count("frames", f, pw::MAX_FRAMES)?,
+            None => 0,
+        },
         seed: seed_u64(seed)?,
     })
 }
@@ -142,7 +145,7 @@ fn noise_curve<'py>(
         [background_e, read_noise_e, excess_variance, threshold],
         remove_tilt,
         oversample,
-        &frames,
+        Some(&frames),
         &seed,
     )?;
     let ph = photons.as_slice()?.to_vec();
@@ -173,10 +176,12 @@ fn noise_curve<'py>(
 /// short-exposure images (core physical_wfs::response): a dict of the noise.rs fields per
 /// photon of the star (in_window, gain, moment, pixel_moment, floor) and the delta-method
 /// coefficients behind them (window, calibrated_gain, photon, pixel, their standard errors
-/// photon_se, pixel_se, floor_se, frames). The detector does not enter (the coefficients are
-/// per photon and per unit pixel variance).
+/// photon_se, pixel_se, floor_se, frames), each per axis (_r: x, _t: y, the radial and
+/// tangential axes of a star at (d, 0)) but the window. The detector does not enter (the
+/// coefficients are per photon and per unit pixel variance). `calibration_screens`: the gain
+/// calibration's screens (default: the noise curves' 32).
 #[pyfunction]
-#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, frames, seed, remove_tilt=true, oversample=None))]
+#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, frames, seed, remove_tilt=true, oversample=None, calibration_screens=None))]
 #[allow(clippy::too_many_arguments)]
 fn window_response<'py>(
     py: Python<'py>,
@@ -192,7 +197,12 @@ fn window_response<'py>(
     seed: Bound<'py, PyAny>,
     remove_tilt: bool,
     oversample: Option<Bound<'py, PyAny>>,
+    calibration_screens: Option<Bound<'py, PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
+    let screens = match calibration_screens {
+        Some(c) => count("calibration_screens", &c, pw::curves::MAX_CALIBRATION_SCREENS)?,
+        None => pw::curves::CALIBRATION_SCREENS,
+    };
     // the detector does not enter: a noiseless one
     let run = run(
         &psd_nm2m2,
@@ -206,27 +216,33 @@ fn window_response<'py>(
         [0.0, 0.0, 1.0, 0.0],
         remove_tilt,
         oversample,
-        &frames,
+        Some(&frames),
         &seed,
     )?;
     let r = interruptible(py, |cancel| {
-        let sim = pw::Simulator::new(run.spec, &run.psd, run.grid, run.seed)?;
+        let sim = pw::Simulator::with_calibration(run.spec, &run.psd, run.grid, run.seed, screens)?;
         pw::response(&sim, run.frames, run.seed, cancel)
     })?;
     let w = r.window_response();
     let d = PyDict::new(py);
     d.set_item("in_window", w.in_window)?;
-    d.set_item("gain", w.gain)?;
-    d.set_item("moment", w.moment)?;
-    d.set_item("pixel_moment", w.pixel_moment)?;
-    d.set_item("floor", w.floor)?;
+    // per axis of the image: a star at (d, 0) has x radial (_r), y tangential (_t)
+    for (name, v) in [
+        ("gain", w.gain),
+        ("moment", w.moment),
+        ("pixel_moment", w.pixel_moment),
+        ("floor", w.floor),
+        ("calibrated_gain", r.gain),
+        ("photon", r.photon),
+        ("pixel", r.pixel),
+        ("photon_se", r.photon_se),
+        ("pixel_se", r.pixel_se),
+        ("floor_se", r.floor_se),
+    ] {
+        d.set_item(format!("{name}_r"), v[0])?;
+        d.set_item(format!("{name}_t"), v[1])?;
+    }
     d.set_item("window", r.window)?;
-    d.set_item("calibrated_gain", r.gain)?;
-    d.set_item("photon", r.photon)?;
-    d.set_item("pixel", r.pixel)?;
-    d.set_item("photon_se", r.photon_se)?;
-    d.set_item("pixel_se", r.pixel_se)?;
-    d.set_item("floor_se", r.floor_se)?;
     d.set_item("frames", r.frames)?;
     Ok(d)
 }
@@ -261,22 +277,28 @@ impl PyPixelSensor {
         threshold: f64,
         remove_tilt: bool,
     ) -> Result<Self> {
-        let (grid, psd) = psd_grid(&psd_nm2m2, dk)?;
-        let spec = spec(
+        // the automatic oversampling and no frame count (a single-frame sensor)
+        let Run {
+            grid,
+            psd,
+            spec,
+            seed,
+            ..
+        } = run(
+            &psd_nm2m2,
+            dk,
             telescope,
             &n_sub,
             wavelength_m,
             pixel_scale_rad,
             &window_px,
             centroider,
-            background_e,
-            read_noise_e,
-            excess_variance,
-            threshold,
+            [background_e, read_noise_e, excess_variance, threshold],
             remove_tilt,
-            0,
+            None,
+            None,
+            &seed,
         )?;
-        let seed = seed_u64(&seed)?;
         let inner = py.detach(|| pw::PixelSensor::new(spec, &psd, grid, seed))?;
         Ok(PyPixelSensor {
             inner,

@@ -30,17 +30,51 @@ pub(crate) struct PyPreparedSystem {
     pub(crate) spec: Arc<PrepareSpec>,
     /// The pick-off arms' smallest separation (rad): the default of `search_fields`.
     min_separation_rad: f64,
+    /// Whether the system's centroid noise is the measured window response (`[lowfs]
+    /// noise_model = "physical"`): its star arrays must then carry the responses.
+    physical_noise: bool,
+}
+
+impl PyPreparedSystem {
+    /// The kernel's stars from `a`, refusing the six arrays of the analytic noise for a
+    /// physical-noise system (they would silently book the Gaussian spot's noise).
+    fn stars(&self, a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> {
+        if self.physical_noise && a.len() != 7 {
+            return Err(invalid(
+                "stars",
+                format!("a tuple of {} arrays", a.len()),
+                format!(
+                    "7 arrays for a system with noise_model = \"physical\": x, y, flux, strehl, core_fwhm, halo_fwhm and the measured window responses (n × {}, skycov.system.physics.star_arrays)",
+                    WINDOW_COLUMNS.len()
+                ),
+            ));
+        }
+        stars_from(a)
+    }
 }
 
 /// Star columns: x, y (rad), flux (e⁻/s), strehl, core and halo FWHM (rad), and optionally
-/// a seventh, the window responses measured on the physical-optics images (n × 5: in_window,
-/// gain, moment, pixel_moment, floor per photon of the star, core noise::WindowResponse;
-/// `[lowfs] noise_model = "physical"`; a row whose in_window is NaN — no measured response at
-/// the star's position — keeps the analytic response). The one reader of the kernel's star arrays.
+/// a seventh, the window responses measured on the physical-optics images (n × 9:
+/// in_window, then gain, moment, pixel_moment, floor per photon of the star each radial and
+/// tangential, core noise::WindowResponse; `[lowfs] noise_model = "physical"`; a row whose
+/// in_window is NaN — no measured response at the star's position — keeps the analytic
+/// response). The one reader of the kernel's star arrays.
 pub(crate) type StarArrays<'py> = Bound<'py, PyTuple>;
 
 /// Column names of the star arrays (for the errors).
 const STAR_COLUMNS: [&str; 6] = ["x", "y", "flux", "strehl", "core_fwhm", "halo_fwhm"];
+/// Columns of the window responses (skycov.system.physics.WINDOW_RESPONSE_FIELDS).
+pub(crate) const WINDOW_COLUMNS: [&str; 9] = [
+    "in_window",
+    "gain_r",
+    "gain_t",
+    "moment_r",
+    "moment_t",
+    "pixel_moment_r",
+    "pixel_moment_t",
+    "floor_r",
+    "floor_t",
+];
 
 pub(crate) fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> {
     let k = a.len();
@@ -48,7 +82,7 @@ pub(crate) fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> 
         return Err(invalid(
             "stars",
             format!("a tuple of {k} arrays"),
-            "6 arrays (x, y, flux, strehl, core_fwhm, halo_fwhm) or 7 (and the measured window responses, n × 5)",
+            format!("6 arrays (x, y, flux, strehl, core_fwhm, halo_fwhm) or 7 (and the measured window responses, n × {})", WINDOW_COLUMNS.len()),
         ));
     }
     let mut cols: Vec<PyReadonlyArray1<'_, f64>> = Vec::with_capacity(6);
@@ -82,7 +116,7 @@ pub(crate) fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> 
             invalid(
                 "window_response",
                 item.get_type().name().map(|t| t.to_string()).unwrap_or_default(),
-                "a 2-D float64 array (n × 5)",
+                format!("a 2-D float64 array (n × {})", WINDOW_COLUMNS.len()),
             )
         })?)
     } else {
@@ -91,11 +125,15 @@ pub(crate) fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> 
     let window = match &window {
         Some(w) => {
             let shape = w.shape();
-            if shape != [n, 5] {
+            if shape != [n, WINDOW_COLUMNS.len()] {
                 return Err(invalid(
                     "window_response",
                     format!("shape {shape:?}"),
-                    format!("({n}, 5): in_window, gain, moment, pixel_moment, floor per star"),
+                    format!(
+                        "({n}, {}): {} per star",
+                        WINDOW_COLUMNS.len(),
+                        WINDOW_COLUMNS.join(", ")
+                    ),
                 ));
             }
             Some(w.as_array())
@@ -117,10 +155,10 @@ pub(crate) fn stars_from(a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> 
                 .filter(|w| !w[[i, 0]].is_nan())
                 .map(|w| core::noise::WindowResponse {
                     in_window: w[[i, 0]],
-                    gain: w[[i, 1]],
-                    moment: w[[i, 2]],
-                    pixel_moment: w[[i, 3]],
-                    floor: w[[i, 4]],
+                    gain: [w[[i, 1]], w[[i, 2]]],
+                    moment: [w[[i, 3]], w[[i, 4]]],
+                    pixel_moment: [w[[i, 5]], w[[i, 6]]],
+                    floor: [w[[i, 7]], w[[i, 8]]],
                 }),
         })
         .collect())
@@ -217,7 +255,7 @@ impl PyPreparedSystem {
     /// `disturbance`: per axis the [atmosphere, wind shake, vibrations] PSDs (mas²/Hz) on
     /// `f_hz`; `open_loop`: the variance reported for invalid asterisms, split alike.
     #[new]
-    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false, tomography="horizon"))]
+    #[pyo3(signature = (atmosphere, telescope, modes, max_separation_rad, sensor, reconstructor, loop_spec, controllers, f_hz, disturbance, open_loop, horizon=true, predict=false, tomography="horizon", noise_model="analytic"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -235,7 +273,19 @@ impl PyPreparedSystem {
         horizon: bool,
         predict: bool,
         tomography: &str,
+        noise_model: &str,
     ) -> Result<Self> {
+        let physical_noise = match noise_model {
+            "analytic" => false,
+            "physical" => true,
+            other => {
+                return Err(invalid(
+                    "noise_model",
+                    format!("{other:?}"),
+                    "\"analytic\" or \"physical\" (the star arrays then carry the window responses)",
+                ))
+            }
+        };
         let spec = prepare_spec(
             atmosphere,
             telescope,
@@ -257,6 +307,7 @@ impl PyPreparedSystem {
             inner,
             spec: Arc::new(spec),
             min_separation_rad: 0.0,
+            physical_noise,
         })
     }
     /// A copy with the telescope jitter of the residual floor (mas² per axis): `residual`
@@ -302,6 +353,7 @@ impl PyPreparedSystem {
             inner,
             spec: Arc::clone(&self.spec),
             min_separation_rad: self.min_separation_rad,
+            physical_noise: self.physical_noise,
         })
     }
     /// A copy whose `search_fields` refuses asterisms with two stars closer than
@@ -318,6 +370,7 @@ impl PyPreparedSystem {
             inner: self.inner.clone(),
             spec: Arc::clone(&self.spec),
             min_separation_rad,
+            physical_noise: self.physical_noise,
         })
     }
     /// The telescope jitter of the residual floor: (residual, open_loop) mas² per axis and
@@ -384,7 +437,7 @@ impl PyPreparedSystem {
         stars: StarArrays<'py>,
         science: (f64, f64),
     ) -> Result<(Bound<'py, PyDict>, StarReport)> {
-        let st = stars_from(&stars)?;
+        let st = self.stars(&stars)?;
         let mut reports = Vec::new();
         let b = py.detach(|| {
             let mut sc = core::budget::Scratch::default();
@@ -409,7 +462,7 @@ impl PyPreparedSystem {
         science_x: PyReadonlyArray1<'py, f64>,
         science_y: PyReadonlyArray1<'py, f64>,
     ) -> Result<Bound<'py, PyDict>> {
-        let st = stars_from(&stars)?;
+        let st = self.stars(&stars)?;
         let idx = indices.as_slice()?;
         if let Some(bad) = idx.iter().find(|&&v| v < 0 || v > u32::MAX as i64) {
             return Err(invalid("indices", bad, "values must be in [0, 2³²)"));
@@ -459,7 +512,7 @@ impl PyPreparedSystem {
         max_ngs: Bound<'py, PyAny>,
         min_separation_rad: Option<f64>,
     ) -> Result<Bound<'py, PyDict>> {
-        let st = stars_from(&stars)?;
+        let st = self.stars(&stars)?;
         let off = self::offsets(offsets.as_slice()?, st.len(), "the number of stars")?;
         let cfg = core::search::SearchConfig {
             keepout: keepout_rad,

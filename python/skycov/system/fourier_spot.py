@@ -33,6 +33,11 @@ MAX_DISTANCES = 25
 RESPONSE_FRAMES = 64
 #: the response's fixed seed (node i of band j uses RESPONSE_SEED + 100 j + i: independent nodes)
 RESPONSE_SEED = 2016
+#: screens of the response's gain calibration (the RTC's mean image; the noise curves use 32):
+#: at 30″ on the HARMONI preset the gains scatter from seed to seed by 6.9 % (radial) and 2.6 %
+#: (tangential) instead of 11 % and 7.2 % with 32, the 64-frame floor by 18 % instead of 26 %
+#: (10 seeds), for +0.4 CPU-s per node and band (docs/validation.md "physical response")
+RESPONSE_CALIBRATION_SCREENS = 128
 #: the response images the central RESPONSE_CROP_N² frequencies of the PSD (same dk; on the
 #: default 512² grid at 0.0125/m the crop keeps |f| ≤ 1.6/m, the whole DM-corrected band and the
 #: first fitting octave); the light of the frequencies dropped is scattered far outside a LO
@@ -69,10 +74,12 @@ def _crop(w: np.ndarray, crop_n: int | None) -> tuple[np.ndarray, np.ndarray]:
 
 
 def window_response(system, psd: np.ndarray, dk: float, band: str, *, frames: int = RESPONSE_FRAMES,
-                    seed: int = RESPONSE_SEED, crop_n: int | None = RESPONSE_CROP_N) -> dict:
+                    seed: int = RESPONSE_SEED, crop_n: int | None = RESPONSE_CROP_N,
+                    calibration_screens: int = RESPONSE_CALIBRATION_SCREENS) -> dict:
     """The budget's window response of the system's low-order sensor in ``band`` on one residual
     PSD (``_core.window_response``: the delta-method coefficients of ``frames`` noise-free
-    short exposures, core physical_wfs/response.rs), the PSD cropped to ``crop_n``.
+    short exposures, core physical_wfs/response.rs), the PSD cropped to ``crop_n``; per axis of the
+    image (``_r``: x, ``_t``: y), the radial and tangential axes of a star at (d, 0).
 
     The cropped frequencies (variance σ²_c of phase) scatter their light to angles beyond
     λ·(crop_n/2)·dk (0.5″ in H), far outside the window: the image in the window is the cropped
@@ -89,9 +96,10 @@ def window_response(system, psd: np.ndarray, dk: float, band: str, *, frames: in
     lam = photometry.band_wavelength_m(band)
     sigma2 = float(dropped.sum()) * dk * dk * (2 * math.pi / (lam * 1e9)) ** 2  # nm² → rad² of phase
     out = dict(_core.window_response(kept, dk, system.telescope._core, w.n_subapertures, lam,
-                                     w.pixel_scale_mas / RAD_TO_MAS, w.window_px, w.centroider, frames, seed))
+                                     w.pixel_scale_mas / RAD_TO_MAS, w.window_px, w.centroider, frames, seed,
+                                     calibration_screens=calibration_screens))
     f = math.exp(-sigma2)
-    for k in ("in_window", "gain", "moment"):
+    for k in ("in_window", "gain_r", "gain_t", "moment_r", "moment_t"):
         out[k] *= f
     out["cropped_phase_var_rad2"] = sigma2
     return out

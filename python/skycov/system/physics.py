@@ -106,8 +106,11 @@ def spot_at(system, distance_arcsec, mags=None):
 
 
 #: the measured window response's fields per photon of the star (core noise::WindowResponse), the
-#: columns of the kernel's seventh star array and of the Fourier spot table's rows
-WINDOW_RESPONSE_FIELDS = ("in_window", "gain", "moment", "pixel_moment", "floor")
+#: columns of the kernel's seventh star array and of the Fourier spot table's rows: the window's
+#: flux, then each field along the star's radial (_r) and tangential (_t) axis (measured at
+#: (d, 0); the kernel rotates them by the star's position angle, core budget/star.rs)
+WINDOW_RESPONSE_FIELDS = ("in_window", "gain_r", "gain_t", "moment_r", "moment_t", "pixel_moment_r",
+                          "pixel_moment_t", "floor_r", "floor_t")
 
 
 def noise_model(system) -> str:
@@ -126,7 +129,7 @@ def noise_model(system) -> str:
 
 
 def window_response_at(system, distance_arcsec, mags=None) -> np.ndarray:
-    """The measured window responses (n × 5, :data:`WINDOW_RESPONSE_FIELDS`) at off-axis
+    """The measured window responses (n × 9, :data:`WINDOW_RESPONSE_FIELDS`) at off-axis
     distances from the Fourier spot table: linear in distance between its nodes (clamped at the
     ends, like the Strehl), photon-weighted over the bands of the wide band (every field is per
     photon of the star, core physical_wfs/response.rs). A star next to a node without a
@@ -220,7 +223,7 @@ def telescope_jitter(system, f_hz):
 
 def star_arrays(system, x_arcsec, y_arcsec, flux, mags) -> tuple[np.ndarray, ...]:
     """The kernel's per-star arrays (x rad, y rad, e⁻/s over the pupil, Strehl, core FWHM rad,
-    halo FWHM rad, and with ``noise_model = "physical"`` the measured window responses n × 5)
+    halo FWHM rad, and with ``noise_model = "physical"`` the measured window responses n × 9)
     for stars at (x, y) arcsec with ``flux`` e⁻/s and magnitudes ``mags`` (the wide band weights
     its spot and response with them): the one builder used by the coverage, the asterism
     evaluation and the studies."""

@@ -149,7 +149,9 @@ class PreparedSystem:
             f, tuple(tuple(np.ascontiguousarray(c, dtype=float) for c in dist[a]) for a in ("x", "y")),
             [list(map(float, r)) for r in self.open_loop])
         self.core_kwargs = {"horizon": True, "predict": bool(s.reconstruction.prediction),
-                            "tomography": s.reconstruction.tomography}
+                            "tomography": s.reconstruction.tomography,
+                            # the kernel then refuses star arrays without the window responses
+                            "noise_model": physics.noise_model(s)}
         self.core = _core.PreparedSystem(*self.core_args, **self.core_kwargs)
         tx, ty = self.core.tables
         self.tables = {"x": _table(tx, templates["x"], w.delay_frames, mir),

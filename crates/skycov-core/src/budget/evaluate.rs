@@ -169,8 +169,13 @@ pub struct LoopDesign {
     pub rate_hz: f64,
     /// Indices (into the asterism) of the stars used at the chosen rate.
     pub used: Vec<usize>,
-    /// Slope-noise variance (rad²) per star of the asterism at the chosen rate.
+    /// Slope-noise variance (rad², the mean of the axes) per star of the asterism at the chosen
+    /// rate ...
     pub slope_var: Vec<f64>,
+    /// ... and its x/y block [σ_xx, σ_xy, σ_xy, σ_yy] (the star's radial/tangential response
+    /// rotated by its position angle, budget/star.rs; σ_xx = σ_yy = slope_var for the analytic
+    /// spot).
+    pub slope_block: Vec<[f64; 4]>,
     /// Reconstructor, 2 × nm row-major (nm = rows per star × used stars).
     pub reconstructor: Vec<f64>,
 }
@@ -203,7 +208,8 @@ impl PreparedSystem {
             budget: b,
             rate_hz: self.frame_rates_hz()[b.rate],
             used,
-            slope_var: sc.rate.slope.iter().map(|s| s.0).collect(),
+            slope_var: sc.rate.slope.iter().map(|s| s.mean).collect(),
+            slope_block: sc.rate.slope.iter().map(|s| s.block()).collect(),
             reconstructor: sc.r.clone(),
         }))
     }

@@ -60,6 +60,8 @@ pub use system::PreparedSystem;
 pub use terms::Budget;
 
 #[cfg(test)]
+mod axes_tests;
+#[cfg(test)]
 pub(crate) mod fixture;
 #[cfg(test)]
 mod tests;

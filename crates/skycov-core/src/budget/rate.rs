@@ -14,7 +14,7 @@
 use super::covariances::AsterismCovariances;
 use super::horizon::horizon_cyx;
 use super::sensor::MeasurementModel;
-use super::star::Star;
+use super::star::{Star, StarNoise};
 use super::terms::Budget;
 use super::PreparedSystem;
 use crate::error::Result;
@@ -23,8 +23,8 @@ use crate::tomography::{ErrorTerms, Problem, Workspace};
 /// Per-rate buffers: the stars' noise, the used stars and their estimation problem.
 #[derive(Default, Clone, Debug)]
 pub(super) struct RateBuffers {
-    /// (slope-noise variance rad², SNR) per star of the asterism.
-    pub(super) slope: Vec<(f64, f64)>,
+    /// The slope noise (x/y block rad², SNR) per star of the asterism.
+    pub(super) slope: Vec<StarNoise>,
     used: Vec<usize>,
     /// Σ_xx, Σ_yx of the used stars; measurement noise (open loop, loop-filtered); H.
     cxx: Vec<f64>,
@@ -137,7 +137,7 @@ impl PreparedSystem {
     fn star_estimates(
         &self,
         ac: &AsterismCovariances,
-        slope: &[(f64, f64)],
+        slope: &[StarNoise],
         used: &[usize],
         cxx: &mut Vec<f64>,
         cyx: &mut Vec<f64>,
@@ -167,20 +167,39 @@ impl PreparedSystem {
                 let (dst, src) = (r * n + nmod * a, r * nx + nmod * i);
                 cyx[dst..dst + nmod].copy_from_slice(&ac.cyx[src..src + nmod]);
             }
-            // star i's estimate noise: σ² (D/2)² (D_uᵀD_u)⁻¹ (modal) or σ² I (slopes)
-            let var = slope[i].0;
+            // star i's estimate noise: σ² (D/2)² (D_uᵀD_u)⁻¹ (modal) or σ² I (slopes), plus
+            // for an anisotropic star the split of sensor.rs (modal) or the x/y block per
+            // sub-aperture (slopes): the MMSE couples x and y through the off-diagonal
+            let sn = &slope[i];
+            let var = sn.mean;
+            let aniso = sn.diff != 0.0 || sn.cross != 0.0;
             match &self.sensor.model {
                 MeasurementModel::Modal { shape } => {
+                    let split = &self.sensor.split;
                     for (r, sh) in shape.chunks_exact(nmod).enumerate() {
                         let dst = (nmod * a + r) * nm + nmod * a;
                         for (o, &v) in noise[dst..dst + nmod].iter_mut().zip(sh) {
                             *o = var * v;
                         }
+                        if aniso {
+                            let (d, c) = (&split.diff[r * nmod..], &split.cross[r * nmod..]);
+                            for (k, o) in noise[dst..dst + nmod].iter_mut().enumerate() {
+                                *o += sn.diff * d[k] + sn.cross * c[k];
+                            }
+                        }
                     }
                 }
                 MeasurementModel::Slopes { .. } => {
-                    for r in 0..rows {
-                        noise[(rows * a + r) * nm + rows * a + r] = var;
+                    let [xx, xy, _, yy] = sn.block();
+                    let h = rows / 2;
+                    for r in 0..h {
+                        let (rx, ry) = (rows * a + r, rows * a + h + r);
+                        noise[rx * nm + rx] = xx;
+                        noise[ry * nm + ry] = yy;
+                        if aniso {
+                            noise[rx * nm + ry] = xy;
+                            noise[ry * nm + rx] = xy;
+                        }
                     }
                 }
             }

@@ -5,15 +5,15 @@
 //! the ground layer's tilt alone makes exact).
 
 use super::sensor::MeasurementModel;
-use super::star::Star;
+use super::star::{Star, StarNoise};
 use super::PreparedSystem;
 use crate::error::Result;
 use crate::tomography::{tilt_reconstructor, ErrorTerms, Problem, Reconstructor, StarTilt, Workspace};
 
 impl PreparedSystem {
     /// Reconstructor of the configured kind into `r`; returns its error terms on `p`.
-    /// `slope[i].0` is star i's slope-noise variance (for the tip/tilt noise of the GLAO and
-    /// virtual-DM weights).
+    /// `slope[i]` is star i's slope noise (for the tip/tilt noise of the GLAO and virtual-DM
+    /// weights: its 2×2 x/y block through the sensor's tilt extraction).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn reconstruct(
         &self,
@@ -23,7 +23,7 @@ impl PreparedSystem {
         science: (f64, f64),
         ws: &mut Workspace,
         r: &mut Vec<f64>,
-        slope: &[(f64, f64)],
+        slope: &[StarNoise],
     ) -> Result<ErrorTerms> {
         match self.reconstructor {
             Reconstructor::Mmse => {
@@ -34,29 +34,32 @@ impl PreparedSystem {
                 Ok(t)
             }
             kind => {
-                let sh = self.tilt.tilt_shape;
                 // loop-filtered runs scale the noise: read the scale off the problem's noise
                 let rows = self.tilt.extract.len() / 2;
                 let tilts: Vec<StarTilt> = used
                     .iter()
                     .enumerate()
                     .map(|(a, &i)| {
-                        let v = slope[i].0;
+                        let sn = &slope[i];
                         let d0 = p.noise[(rows * a) * p.nm + rows * a];
+                        // the loop's scale of the star's first row (x: its xx element)
                         let base = match &self.sensor.model {
-                            MeasurementModel::Modal { shape } => v * shape[0],
-                            MeasurementModel::Slopes { .. } => v,
+                            MeasurementModel::Modal { shape } => {
+                                let sp = &self.sensor.split;
+                                if sp.diff.is_empty() {
+                                    sn.mean * shape[0]
+                                } else {
+                                    sn.mean * shape[0] + sn.diff * sp.diff[0] + sn.cross * sp.cross[0]
+                                }
+                            }
+                            MeasurementModel::Slopes { .. } => sn.mean + sn.diff,
                         };
                         let scale = if base > 0.0 { d0 / base } else { 1.0 };
+                        let tn = self.tilt.tilt_noise(sn);
                         StarTilt {
                             dir: (stars[i].x, stars[i].y),
                             extract: &self.tilt.extract,
-                            tilt_noise: [
-                                v * sh[0] * scale,
-                                v * sh[1] * scale,
-                                v * sh[2] * scale,
-                                v * sh[3] * scale,
-                            ],
+                            tilt_noise: tn.map(|v| v * scale),
                         }
                     })
                     .collect();

@@ -2,6 +2,12 @@
 //! [seed §4.3]. With tip/tilt (or more modes) resolved by the sensor (D_u of full column rank)
 //! the star's least-squares modal estimate is a sufficient statistic with noise
 //! σ² (D/2)² (D_uᵀD_u)⁻¹; otherwise the slopes s = (2/D) D_u a + η enter directly.
+//!
+//! An anisotropic star (slope noise Σ = [σ_xx, σ_xy; σ_xy, σ_yy] in every sub-aperture,
+//! budget/star.rs) has slope covariance Σ ⊗ I (rows x-slopes then y-slopes), so an estimate
+//! E s of its slopes has noise E (Σ ⊗ I) Eᵀ = m E Eᵀ + d (E_x E_xᵀ − E_y E_yᵀ) + σ_xy (E_x E_yᵀ
+//! + E_y E_xᵀ) with m = (σ_xx + σ_yy)/2, d = (σ_xx − σ_yy)/2 and E_x, E_y its x- and y-slope
+//! columns: the isotropic shape plus two fixed [`NoiseSplit`] matrices.
 
 use crate::error::{Error, Result};
 use crate::noise::Detector;
@@ -26,6 +32,37 @@ pub struct Sensor {
     pub snr_min_per_rate: Vec<f64>,
     /// How a star's measurement enters the estimator ([`Sensor::new`]).
     pub model: MeasurementModel,
+    /// The modal estimate's anisotropic noise parts (n_modes × n_modes; empty for the slopes
+    /// model, whose noise is the slopes' own Σ ⊗ I).
+    pub split: NoiseSplit,
+}
+
+/// The anisotropic parts of an estimate's noise per unit (σ_xx − σ_yy)/2 (`diff`) and per unit
+/// σ_xy (`cross`) (module comment).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct NoiseSplit {
+    pub diff: Vec<f64>,
+    pub cross: Vec<f64>,
+}
+
+impl NoiseSplit {
+    /// For the estimate E s (`e`: n_out × n_slopes, row-major, x-slopes then y-slopes).
+    fn of(e: &[f64], n_out: usize) -> Self {
+        let ns = e.len() / n_out;
+        let h = ns / 2;
+        let mut diff = vec![0.0; n_out * n_out];
+        let mut cross = vec![0.0; n_out * n_out];
+        for i in 0..n_out {
+            let (ex_i, ey_i) = e[i * ns..(i + 1) * ns].split_at(h);
+            for j in 0..n_out {
+                let (ex_j, ey_j) = e[j * ns..(j + 1) * ns].split_at(h);
+                let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(u, v)| u * v).sum::<f64>();
+                diff[i * n_out + j] = dot(ex_i, ex_j) - dot(ey_i, ey_j);
+                cross[i * n_out + j] = dot(ex_i, ey_j) + dot(ey_i, ex_j);
+            }
+        }
+        NoiseSplit { diff, cross }
+    }
 }
 
 /// Per-star measurement model, per unit slope-noise variance σ² (rad²).
@@ -62,19 +99,38 @@ impl Sensor {
         let ns = d_u.len() / n_modes;
         let n_valid = ns / 2;
         let k = 0.5 * diameter_m;
-        let model = match spd_inverse(&gram(d_u, n_modes), n_modes, PIVOT_TOL) {
-            Some(inv) => MeasurementModel::Modal {
-                shape: inv.iter().map(|v| v * k * k).collect(),
-            },
-            None => MeasurementModel::Slopes {
-                h: d_u.iter().map(|v| v / k).collect(),
-                n_slopes: ns,
-            },
+        let (model, split) = match spd_inverse(&gram(d_u, n_modes), n_modes, PIVOT_TOL) {
+            Some(inv) => {
+                // the modal estimate E s, E = (D/2) (D_uᵀD_u)⁻¹ D_uᵀ
+                let mut e = vec![0.0; n_modes * ns];
+                for i in 0..n_modes {
+                    for r in 0..ns {
+                        e[i * ns + r] = k
+                            * (0..n_modes)
+                                .map(|j| inv[i * n_modes + j] * d_u[r * n_modes + j])
+                                .sum::<f64>();
+                    }
+                }
+                (
+                    MeasurementModel::Modal {
+                        shape: inv.iter().map(|v| v * k * k).collect(),
+                    },
+                    NoiseSplit::of(&e, n_modes),
+                )
+            }
+            None => (
+                MeasurementModel::Slopes {
+                    h: d_u.iter().map(|v| v / k).collect(),
+                    n_slopes: ns,
+                },
+                NoiseSplit::default(),
+            ),
         };
         // tip/tilt of a star's own measurement (GLAO average, virtual DM): with the modal
         // model the estimate's first two modes; otherwise the least-squares tilt of the slopes
         // (also the check that the sensor sees tip and tilt)
         let (lsq_extract, lsq_shape) = least_squares_tilt(d_u, n_modes, diameter_m)?;
+        let tt = |m: &[f64]| [m[0], m[1], m[n_modes], m[n_modes + 1]];
         let extraction = match &model {
             MeasurementModel::Modal { shape } => {
                 let mut e = vec![0.0; 2 * n_modes];
@@ -82,13 +138,21 @@ impl Sensor {
                 e[n_modes + 1] = 1.0;
                 TiltExtraction {
                     extract: e,
-                    tilt_shape: [shape[0], shape[1], shape[n_modes], shape[n_modes + 1]],
+                    tilt_shape: tt(shape),
+                    tilt_split: [tt(&split.diff), tt(&split.cross)],
                 }
             }
-            MeasurementModel::Slopes { .. } => TiltExtraction {
-                extract: lsq_extract,
-                tilt_shape: lsq_shape,
-            },
+            MeasurementModel::Slopes { .. } => {
+                let s = NoiseSplit::of(&lsq_extract, 2);
+                TiltExtraction {
+                    extract: lsq_extract,
+                    tilt_shape: lsq_shape,
+                    tilt_split: [
+                        [s.diff[0], s.diff[1], s.diff[2], s.diff[3]],
+                        [s.cross[0], s.cross[1], s.cross[2], s.cross[3]],
+                    ],
+                }
+            }
         };
         Ok((
             Sensor {
@@ -98,6 +162,7 @@ impl Sensor {
                 snr_min,
                 snr_min_per_rate,
                 model,
+                split,
             },
             extraction,
         ))
@@ -159,11 +224,29 @@ impl Sensor {
 }
 
 /// The operator taking a star's measurement to its tip/tilt estimate (2 × rows) and that
-/// estimate's noise covariance per unit σ².
+/// estimate's noise covariance per unit σ² (the isotropic shape) and per unit of the
+/// anisotropic parts ([`NoiseSplit`]: diff, cross).
 #[derive(Clone, Debug)]
 pub struct TiltExtraction {
     pub extract: Vec<f64>,
     pub tilt_shape: [f64; 4],
+    pub tilt_split: [[f64; 4]; 2],
+}
+
+impl TiltExtraction {
+    /// The tip/tilt noise (2 × 2, row-major) of a star with slope noise `n`; exactly m ×
+    /// `tilt_shape` when the star is isotropic.
+    #[inline]
+    pub fn tilt_noise(&self, n: &super::star::StarNoise) -> [f64; 4] {
+        let [d, c] = &self.tilt_split;
+        let mut out = self.tilt_shape.map(|v| n.mean * v);
+        if n.diff != 0.0 || n.cross != 0.0 {
+            for k in 0..4 {
+                out[k] += n.diff * d[k] + n.cross * c[k];
+            }
+        }
+        out
+    }
 }
 
 /// Normal matrix D_uᵀ D_u of `d_u` (rows × n_modes, row-major).

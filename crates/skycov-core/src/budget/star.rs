@@ -1,14 +1,74 @@
 //! Guide stars as the kernel sees them, and the first step of the budget at a frame rate:
 //! each star's photo-electrons per sub-aperture per frame, slope noise and SNR
 //! ([`crate::noise`]); a star below the rate's SNR threshold is not used at that rate.
+//!
+//! The slope noise of a star is a 2×2 block in x/y: the response is per axis of the star's own
+//! frame (radial, tangential; noise.rs [`WindowResponse`]), so a star at position angle
+//! φ = atan2(y, x) has Σ = R(φ) diag(σ_r², σ_t²) R(φ)ᵀ, i.e. with m = (σ_r² + σ_t²)/2 and
+//! h = (σ_r² − σ_t²)/2: σ_xx = m + h cos 2φ, σ_yy = m − h cos 2φ, σ_xy = h sin 2φ. The analytic
+//! (Gaussian) spot is isotropic: h = 0, and the block is m I exactly.
 
 use super::PreparedSystem;
 use crate::error::{Error, Result};
 use crate::noise::{Detector, Spot, SpotResponse, WindowResponse};
 use std::cell::RefCell;
 
-/// One cached star: the detector and the star's spot and measured response it was built for.
-type CachedResponse = (Detector, Spot, Option<WindowResponse>, SpotResponse);
+/// One cached star: the detector and the star's spot and measured response it was built for,
+/// and its (radial, tangential) responses.
+type CachedResponse = (Detector, Spot, Option<WindowResponse>, [SpotResponse; 2]);
+
+/// A star's slope noise at one frame rate: its 2×2 block in x/y (rad², per sub-aperture) as
+/// the mean of the axes, the half difference and the cross term (module comment), and its SNR.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StarNoise {
+    /// m = (σ_xx + σ_yy)/2 = (σ_r² + σ_t²)/2.
+    pub mean: f64,
+    /// (σ_xx − σ_yy)/2 = h cos 2φ.
+    pub diff: f64,
+    /// σ_xy = h sin 2φ.
+    pub cross: f64,
+    /// (σ_r², σ_t²) in the star's frame.
+    pub axes: [f64; 2],
+    pub snr: f64,
+}
+
+impl StarNoise {
+    /// The block of (σ_r², σ_t²) for a star at (x, y): cos 2φ = (x² − y²)/r², sin 2φ = 2xy/r²
+    /// (no trigonometry; on axis φ = 0, where σ_r = σ_t by symmetry).
+    #[inline]
+    pub fn rotated(axes: [f64; 2], snr: f64, x: f64, y: f64) -> Self {
+        let mean = 0.5 * (axes[0] + axes[1]);
+        let h = 0.5 * (axes[0] - axes[1]);
+        let (diff, cross) = if h == 0.0 {
+            (0.0, 0.0)
+        } else {
+            let r2 = x * x + y * y;
+            if r2 > 0.0 {
+                (h * (x * x - y * y) / r2, h * 2.0 * x * y / r2)
+            } else {
+                (h, 0.0)
+            }
+        };
+        StarNoise {
+            mean,
+            diff,
+            cross,
+            axes,
+            snr,
+        }
+    }
+
+    /// The x/y block [σ_xx, σ_xy, σ_xy, σ_yy] (row-major).
+    #[inline]
+    pub fn block(&self) -> [f64; 4] {
+        [
+            self.mean + self.diff,
+            self.cross,
+            self.cross,
+            self.mean - self.diff,
+        ]
+    }
+}
 
 thread_local! {
     /// The stars' flux-independent noise responses of the last asterism on this thread: the
@@ -37,8 +97,10 @@ pub struct Star {
 pub struct StarReport {
     pub photons_per_subap_frame: f64,
     pub snr: f64,
-    /// Slope noise rms per axis per sub-aperture (rad).
+    /// Slope noise rms per axis per sub-aperture (rad): √((σ_r² + σ_t²)/2), the axes' mean.
     pub sigma_rad: f64,
+    /// (σ_r, σ_t): the rms along the star's radial and tangential axes (rad).
+    pub sigma_axes_rad: [f64; 2],
     pub usable: bool,
 }
 
@@ -87,9 +149,9 @@ impl PreparedSystem {
         star.flux_e_per_s / (rate_hz * self.sensor.n_valid as f64)
     }
 
-    /// Slope noise (variance rad², SNR) of every star at frame rate `rate_hz`.
+    /// Slope noise (the x/y block, SNR) of every star at frame rate `rate_hz`.
     #[inline]
-    pub(super) fn star_noise(&self, stars: &[Star], rate_hz: f64, out: &mut Vec<(f64, f64)>) {
+    pub(super) fn star_noise(&self, stars: &[Star], rate_hz: f64, out: &mut Vec<StarNoise>) {
         out.clear();
         let s = &self.sensor;
         let det = &s.detector;
@@ -101,7 +163,7 @@ impl PreparedSystem {
                 let r = match cache.get(i) {
                     Some((d, sp, w, r)) if d == det && *sp == st.spot && *w == st.window => *r,
                     _ => {
-                        let r = det.response_of(&st.spot, st.window.as_ref());
+                        let r = det.responses_of(&st.spot, st.window.as_ref());
                         let entry = (*det, st.spot, st.window, r);
                         if i < cache.len() {
                             cache[i] = entry;
@@ -111,8 +173,20 @@ impl PreparedSystem {
                         r
                     }
                 };
-                let n = det.slope_noise_with(&r, self.photons_per_subap_frame(st, rate_hz), bg);
-                out.push((n.var, n.snr));
+                let n_ph = self.photons_per_subap_frame(st, rate_hz);
+                let radial = det.slope_noise_with(&r[0], n_ph, bg);
+                // the analytic spot is isotropic: one evaluation (the batch kernel's rate)
+                let tangential = if st.window.is_some() {
+                    det.slope_noise_with(&r[1], n_ph, bg).var
+                } else {
+                    radial.var
+                };
+                out.push(StarNoise::rotated(
+                    [radial.var, tangential],
+                    radial.snr,
+                    st.x,
+                    st.y,
+                ));
             }
         });
     }
@@ -120,10 +194,10 @@ impl PreparedSystem {
     /// Indices of the stars usable at frame-rate index `ri`, from their
     /// [`PreparedSystem::star_noise`] at that rate.
     #[inline]
-    pub(super) fn used_stars(&self, slope: &[(f64, f64)], ri: usize, used: &mut Vec<usize>) {
+    pub(super) fn used_stars(&self, slope: &[StarNoise], ri: usize, used: &mut Vec<usize>) {
         used.clear();
-        for (i, &(_, snr)) in slope.iter().enumerate() {
-            if self.sensor.usable(snr, ri) {
+        for (i, n) in slope.iter().enumerate() {
+            if self.sensor.usable(n.snr, ri) {
                 used.push(i);
             }
         }
@@ -150,18 +224,19 @@ impl PreparedSystem {
         &self,
         stars: &[Star],
         ri: usize,
-        slope: &mut Vec<(f64, f64)>,
+        slope: &mut Vec<StarNoise>,
         out: &mut Vec<StarReport>,
     ) {
         let rate_hz = self.frame_rates_hz()[ri];
         self.star_noise(stars, rate_hz, slope);
         out.clear();
-        for (st, &(var, snr)) in stars.iter().zip(slope.iter()) {
+        for (st, n) in stars.iter().zip(slope.iter()) {
             out.push(StarReport {
                 photons_per_subap_frame: self.photons_per_subap_frame(st, rate_hz),
-                snr,
-                sigma_rad: var.sqrt(),
-                usable: self.sensor.usable(snr, ri),
+                snr: n.snr,
+                sigma_rad: n.mean.sqrt(),
+                sigma_axes_rad: n.axes.map(f64::sqrt),
+                usable: self.sensor.usable(n.snr, ri),
             });
         }
     }

@@ -28,8 +28,11 @@ use rayon::prelude::*;
 
 /// Largest flux grid.
 pub const MAX_FLUXES: usize = 1000;
-/// Screens averaged into the calibration's mean image.
+/// Screens averaged into the calibration's mean image (noise curves, the pixel sensor).
 pub const CALIBRATION_SCREENS: usize = 32;
+/// Largest calibration (the budget's response uses `RESPONSE_CALIBRATION_SCREENS` of
+/// skycov.system.fourier_spot).
+pub const MAX_CALIBRATION_SCREENS: usize = 100_000;
 /// Frames per chunk (parallel inside, summed in order).
 const CHUNK_PAIRS: usize = 256;
 
@@ -64,6 +67,25 @@ pub struct Simulator {
 
 impl Simulator {
     pub fn new(spec: SensorSpec, psd_nm2m2: &[f64], grid: FrequencyGrid, seed: u64) -> Result<Self> {
+        Self::with_calibration(spec, psd_nm2m2, grid, seed, CALIBRATION_SCREENS)
+    }
+
+    /// [`Simulator::new`] with the gain calibrated on `calibration_screens` screens (even,
+    /// 2 … [`MAX_CALIBRATION_SCREENS`]).
+    pub fn with_calibration(
+        spec: SensorSpec,
+        psd_nm2m2: &[f64],
+        grid: FrequencyGrid,
+        seed: u64,
+        calibration_screens: usize,
+    ) -> Result<Self> {
+        if !(2..=MAX_CALIBRATION_SCREENS).contains(&calibration_screens) || calibration_screens % 2 != 0 {
+            return Err(Error::invalid(
+                "calibration_screens",
+                calibration_screens,
+                format!("an even number of screens, 2 … {MAX_CALIBRATION_SCREENS}"),
+            ));
+        }
         spec.detector.check()?;
         let screens = ScreenGenerator::new(psd_nm2m2, grid)?;
         let pupil = SubaperturePupil::new(&spec.telescope, spec.n_sub, grid)?;
@@ -85,7 +107,7 @@ impl Simulator {
             screens,
             gain: [1.0; 2],
         };
-        sim.gain = sim.calibrate(seed)?;
+        sim.gain = sim.calibrate(seed, calibration_screens)?;
         Ok(sim)
     }
 
@@ -124,11 +146,11 @@ impl Simulator {
     }
 
     /// RTC calibration: tilts ±δ (δ = 0.1 λ/d) on the mean noise-free image of
-    /// [`CALIBRATION_SCREENS`] screens (stream 2), per axis.
-    fn calibrate(&self, seed: u64) -> Result<[f64; 2]> {
+    /// `screens` screens (stream 2), per axis.
+    fn calibrate(&self, seed: u64, screens: usize) -> Result<[f64; 2]> {
         let delta = 0.1 * self.spec.wavelength_m / self.pupil.side_m;
         let tilts = [[delta, 0.0], [-delta, 0.0], [0.0, delta], [0.0, -delta]];
-        let sums: Vec<Vec<Vec<f64>>> = (0..CALIBRATION_SCREENS / 2)
+        let sums: Vec<Vec<Vec<f64>>> = (0..screens / 2)
             .into_par_iter()
             .map(|p| {
                 let (a, b) = self.screens.draw_pair(&mut frame_rng(seed, 2, p as u64));

@@ -15,6 +15,11 @@
 //! (the noise-free images' error: the aliasing of the seed's Fig. 2 roll-off, the speckle's
 //! motion of the window flux and the centroid).
 //!
+//! Everything is per axis a of the image (x, y; a star at (d, 0) has x radial, y tangential):
+//! A, B, g and the floor of axis a book that axis's σ², each axis with its own gain (averaging
+//! the gains before squaring biased the booked photon term low by up to 1.2 off axis, where the
+//! radially elongated halo gives g_r < g_t; docs/validation.md "physical response").
+//!
 //! Mapping onto noise.rs (σ² = (F² V N + (σ_r² + F² b) P)/K², K = gain·N): with
 //!   in_window = ⟨W⟩, gain = g ⟨W⟩, moment V = ⟨A⟩ ⟨W⟩², pixel_moment P = ⟨B⟩ ⟨W⟩²,
 //! F² V N/K² = F² ⟨A⟩/(g² N) and (σ_r² + F² b) P/K² = (σ_r² + F² b) ⟨B⟩/(g² N²), exactly the
@@ -31,7 +36,7 @@
 //! rate, reduced by the loop like the photon noise (as the seed's Fig. 2 curves carry it into the
 //! noise); the HO residual's speckle decorrelates in ~D/v ≈ 4 ms for the ELT, a few frames.
 //!
-//! Frames: pair p of `frame_rng(seed, 0, p)` as in curves.rs; per axis the average of x and y.
+//! Frames: pair p of `frame_rng(seed, 0, p)` as in curves.rs.
 
 use super::centroid::Centroid;
 use super::curves::Simulator;
@@ -94,68 +99,79 @@ pub fn frame_coefficients(
     }
 }
 
-/// The frame averages of the coefficients and their standard errors (per axis averaged).
+/// The frame averages of the coefficients and their standard errors, per axis of the image
+/// (0: x, 1: y; for a star at (d, 0) the radial and tangential axes).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ResponseCoefficients {
     pub frames: usize,
-    /// ⟨W⟩, the calibrated gain g (mean of the axes), ⟨A⟩, ⟨B⟩ and the floor (rad²).
+    /// ⟨W⟩ (shared by the axes), and per axis the calibrated gain g, ⟨A⟩, ⟨B⟩ and the floor
+    /// (rad²).
     pub window: f64,
-    pub gain: f64,
-    pub photon: f64,
-    pub pixel: f64,
-    pub floor: f64,
-    /// Standard errors of ⟨A⟩, ⟨B⟩ (sd/√M of the axis-mean per frame) and of the floor
-    /// (√((m₄ − m₂²)/M), averaged over the axes).
-    pub photon_se: f64,
-    pub pixel_se: f64,
-    pub floor_se: f64,
+    pub gain: [f64; 2],
+    pub photon: [f64; 2],
+    pub pixel: [f64; 2],
+    pub floor: [f64; 2],
+    /// Standard errors of ⟨A⟩, ⟨B⟩ (sd/√M over the frames) and of the floor (√((m₄ − m₂²)/M)).
+    pub photon_se: [f64; 2],
+    pub pixel_se: [f64; 2],
+    pub floor_se: [f64; 2],
 }
 
 impl ResponseCoefficients {
-    /// The noise fields of noise.rs's response (the mapping of the module comment).
+    /// The noise fields of noise.rs's response (the mapping of the module comment), per axis:
+    /// each axis with its own gain (A_a/g_a², no mean of the gains before squaring).
     pub fn window_response(&self) -> WindowResponse {
         let w = self.window;
         WindowResponse {
             in_window: w,
-            gain: self.gain * w,
-            moment: self.photon * w * w,
-            pixel_moment: self.pixel * w * w,
+            gain: self.gain.map(|g| g * w),
+            moment: self.photon.map(|a| a * w * w),
+            pixel_moment: self.pixel.map(|b| b * w * w),
             floor: self.floor,
         }
     }
 
-    /// First-order σ² (rad² per axis) at `photons` per sub-aperture per frame, background
+    /// First-order σ² (rad², axis `axis`) at `photons` per sub-aperture per frame, background
     /// `background_e` per pixel, read noise σ_r, excess variance F²: floor + [F² ⟨A⟩/N +
     /// (σ_r² + F² b) ⟨B⟩/N²]/g², without the normalising-flux factor and the clamp (those are
     /// noise.rs's; this is the bare delta method, for the tests and the standard error).
     pub fn first_order_var(
         &self,
+        axis: usize,
         photons: f64,
         background_e: f64,
         read_noise_e: f64,
         excess_var: f64,
     ) -> f64 {
         let pv = read_noise_e * read_noise_e + excess_var * background_e;
-        let g2 = self.gain * self.gain;
-        self.floor + (excess_var * self.photon / photons + pv * self.pixel / (photons * photons)) / g2
+        let g2 = self.gain[axis] * self.gain[axis];
+        self.floor[axis]
+            + (excess_var * self.photon[axis] / photons + pv * self.pixel[axis] / (photons * photons)) / g2
     }
 
     /// Standard error of [`ResponseCoefficients::first_order_var`] (the three terms' SEs
     /// combined as independent; the gain is the simulator's, not re-estimated).
-    pub fn first_order_se(&self, photons: f64, background_e: f64, read_noise_e: f64, excess_var: f64) -> f64 {
+    pub fn first_order_se(
+        &self,
+        axis: usize,
+        photons: f64,
+        background_e: f64,
+        read_noise_e: f64,
+        excess_var: f64,
+    ) -> f64 {
         let pv = read_noise_e * read_noise_e + excess_var * background_e;
-        let g2 = self.gain * self.gain;
-        let a = excess_var * self.photon_se / photons / g2;
-        let b = pv * self.pixel_se / (photons * photons) / g2;
-        (a * a + b * b + self.floor_se * self.floor_se).sqrt()
+        let g2 = self.gain[axis] * self.gain[axis];
+        let a = excess_var * self.photon_se[axis] / photons / g2;
+        let b = pv * self.pixel_se[axis] / (photons * photons) / g2;
+        (a * a + b * b + self.floor_se[axis] * self.floor_se[axis]).sqrt()
     }
 }
 
-/// Per frame: axis-mean A and B, per-axis W-weighted parts and the floor's errors.
+/// Per frame: the window flux and per axis A, B and the floor's error.
 struct Frame {
     window: f64,
-    photon: f64,
-    pixel: f64,
+    photon: [f64; 2],
+    pixel: [f64; 2],
     error: [f64; 2],
 }
 
@@ -198,8 +214,8 @@ pub fn response(
                     let cy = frame_coefficients(centroid, &img, nw, p, 1);
                     out.push(Frame {
                         window: cx.window,
-                        photon: 0.5 * (cx.photon + cy.photon),
-                        pixel: 0.5 * (cx.pixel + cy.pixel),
+                        photon: [cx.photon, cy.photon],
+                        pixel: [cx.pixel, cy.pixel],
                         error: [cx.estimate / sim.gain[0] - t[0], cy.estimate / sim.gain[1] - t[1]],
                     });
                 }
@@ -216,20 +232,21 @@ pub fn response(
         (mu, (var / m).sqrt())
     };
     let (window, _) = mean_se(&|f| f.window);
-    let (photon, photon_se) = mean_se(&|f| f.photon);
-    let (pixel, pixel_se) = mean_se(&|f| f.pixel);
-    let (mut floor, mut floor_se) = (0.0, 0.0);
+    let (mut photon, mut photon_se, mut pixel, mut pixel_se) = ([0.0; 2], [0.0; 2], [0.0; 2], [0.0; 2]);
+    let (mut floor, mut floor_se) = ([0.0; 2], [0.0; 2]);
     for a in 0..2 {
+        (photon[a], photon_se[a]) = mean_se(&|f| f.photon[a]);
+        (pixel[a], pixel_se[a]) = mean_se(&|f| f.pixel[a]);
         let mu = all.iter().map(|f| f.error[a]).sum::<f64>() / m;
         let m2 = all.iter().map(|f| (f.error[a] - mu).powi(2)).sum::<f64>() / m;
         let m4 = all.iter().map(|f| (f.error[a] - mu).powi(4)).sum::<f64>() / m;
-        floor += 0.5 * m2 * m / (m - 1.0);
-        floor_se += 0.5 * ((m4 - m2 * m2).max(0.0) / m).sqrt();
+        floor[a] = m2 * m / (m - 1.0);
+        floor_se[a] = ((m4 - m2 * m2).max(0.0) / m).sqrt();
     }
     let out = ResponseCoefficients {
         frames: all.len(),
         window,
-        gain: 0.5 * (sim.gain[0] + sim.gain[1]),
+        gain: sim.gain,
         photon,
         pixel,
         floor,
@@ -237,7 +254,7 @@ pub fn response(
         pixel_se,
         floor_se,
     };
-    if !(window > 0.0 && photon.is_finite() && pixel.is_finite()) {
+    if !(window > 0.0 && photon.iter().chain(&pixel).all(|v| v.is_finite())) {
         return Err(Error::invalid(
             "window response",
             format!("{out:?}"),

@@ -82,15 +82,15 @@ fn measured_response_matches_analytic_gaussian() {
         let coeffs = super::response::ResponseCoefficients {
             frames: 1,
             window: f.window,
-            gain: g,
-            photon: f.photon,
-            pixel: f.pixel,
-            floor: 0.0,
-            photon_se: 0.0,
-            pixel_se: 0.0,
-            floor_se: 0.0,
+            gain: [g; 2],
+            photon: [f.photon; 2],
+            pixel: [f.pixel; 2],
+            floor: [0.0; 2],
+            photon_se: [0.0; 2],
+            pixel_se: [0.0; 2],
+            floor_se: [0.0; 2],
         };
-        let measured = det.response_measured(&spot, &coeffs.window_response());
+        let measured = det.response_measured(&spot, &coeffs.window_response(), 0);
         let analytic = det.response(&spot);
         for n in [30.0, 300.0, 1e4] {
             let a = det.slope_noise_with(&analytic, n, 0.7);
@@ -135,7 +135,8 @@ fn measured_response_matches_analytic_gaussian() {
 /// on the small 8 m test system (tests.rs `small_spec`, 64² screens): 1×1 and 2×2 sensors, CoG
 /// (8×8 pixels of 20 mas) and quad cell (2×2 of 40 mas), σ_r = 1 e⁻, b = 0.5 e⁻, F² = 1.3, at
 /// fluxes of window SNR N⟨W⟩/√(F² N⟨W⟩ + n_pix(σ_r² + F² b)) ≥ 3. Tolerance 10 % + 3 combined
-/// standard errors (2000 simulated frames, 1000 response frames).
+/// standard errors (2000 simulated frames, 1000 response frames), each axis's response against
+/// that axis's simulated variance.
 #[test]
 fn prediction_matches_full_simulation() {
     let fluxes = [30.0, 100.0, 300.0, 1e3, 1e4];
@@ -171,22 +172,28 @@ fn prediction_matches_full_simulation() {
             core_fwhm: 42.0 * MAS,
             halo_fwhm: 0.5 / 206_264.806,
         };
-        let resp = det.response_measured(&spot, &r.window_response());
+        let resp = det.responses_of(&spot, Some(&r.window_response()));
         let npix = det.n_pixels();
-        for (pt, &n) in curve.points.iter().zip(&fluxes) {
+        for ((pt, &n), axis) in curve
+            .points
+            .iter()
+            .zip(&fluxes)
+            .flat_map(|p| [(p, 0usize), (p, 1)])
+        {
             let nw = n * r.window;
             let snr = nw / (1.3 * nw + npix * (1.0 + 1.3 * 0.5)).sqrt();
             if snr < 3.0 {
                 continue;
             }
-            let sim_var = 0.5 * (pt.var[0] + pt.var[1]);
-            let sim_se = 0.5 * pt.var_se[0].hypot(pt.var_se[1]);
-            let pred = det.slope_noise_with(&resp, n, 0.5).var;
-            let se = sim_se.hypot(r.first_order_se(n, 0.5, 1.0, 1.3));
+            // per axis: each axis's response against that axis's simulated variance
+            let sim_var = pt.var[axis];
+            let sim_se = pt.var_se[axis];
+            let pred = det.slope_noise_with(&resp[axis], n, 0.5).var;
+            let se = sim_se.hypot(r.first_order_se(axis, n, 0.5, 1.0, 1.3));
             let ratio = pred / sim_var;
             worst = worst.max((ratio - 1.0).abs());
             eprintln!(
-                "{centroid:?} {n_sub}x{n_sub} N {n}: snr {snr:.1} pred {:.4} sim {:.4} ± {:.4} mas² ratio {ratio:.3}",
+                "{centroid:?} {n_sub}x{n_sub} axis {axis} N {n}: snr {snr:.1} pred {:.4} sim {:.4} ± {:.4} mas² ratio {ratio:.3}",
                 pred / MAS / MAS,
                 sim_var / MAS / MAS,
                 se / MAS / MAS
@@ -201,11 +208,13 @@ fn prediction_matches_full_simulation() {
             // pinned (seed 22, 1000 frames): the window holds 88.4 % of the light; the floor is
             // 0.74 mas rms (G-tilt − Z-tilt of the 8 m test pupil through the 8×8 window)
             assert!((r.window - 0.8836).abs() < 1e-3, "{r:?}");
-            assert!(((r.floor.sqrt() / MAS) - 0.744).abs() < 0.01, "{r:?}");
+            let floor = 0.5 * (r.floor[0] + r.floor[1]);
+            assert!(((floor.sqrt() / MAS) - 0.744).abs() < 0.01, "{r:?}");
         }
     }
-    // pinned: the largest deviation over the 18 points is 12 % (quad cell 1×1 at window SNR
-    // 3.9, 1.0 SE-combined σ from 10 %), all others ≤ 4.3 %
-    assert!(worst < 0.125, "worst {worst}");
+    // pinned: per axis (36 points, each with one axis's SE, √2 that of the old axis mean), the
+    // largest deviation is 14.4 % (quad cell 1×1, x, at window SNR 3.9, the second-order regime:
+    // 1.2 SE-combined σ beyond 10 %), all others ≤ 9.0 % (CoG 1×1, x, at 10⁴: 2.0 σ)
+    assert!(worst < 0.15, "worst {worst}");
     eprintln!("worst |ratio − 1| = {worst}");
 }
