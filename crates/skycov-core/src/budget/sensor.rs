@@ -5,8 +5,8 @@
 //!
 //! An anisotropic star (slope noise Σ = [σ_xx, σ_xy; σ_xy, σ_yy] in every sub-aperture,
 //! budget/star.rs) has slope covariance Σ ⊗ I (rows x-slopes then y-slopes), so an estimate
-//! E s of its slopes has noise E (Σ ⊗ I) Eᵀ = m E Eᵀ + d (E_x E_xᵀ − E_y E_yᵀ) + σ_xy (E_x E_yᵀ
-//! + E_y E_xᵀ) with m = (σ_xx + σ_yy)/2, d = (σ_xx − σ_yy)/2 and E_x, E_y its x- and y-slope
+//! E s of its slopes has noise E (Σ ⊗ I) Eᵀ = m E Eᵀ + d (E_x E_xᵀ − E_y E_yᵀ) + σ_xy (E_x E_yᵀ +
+//! E_y E_xᵀ) with m = (σ_xx + σ_yy)/2, d = (σ_xx − σ_yy)/2 and E_x, E_y its x- and y-slope
 //! columns: the isotropic shape plus two fixed [`NoiseSplit`] matrices.
 
 use crate::error::{Error, Result};
