@@ -62,10 +62,10 @@ def test_per_axis_response_against_the_simulation(harmoni, at30):
     (x) ≈ 2.5 × tangential (y)."""
     c, r = at30
     vr, vt, _ = _budget_var(harmoni, _fields(r), PHOTONS)
-    for axis, pred in (("x", vr), ("y", vt)):
+    for axis, ax, pred in (("x", "r", vr), ("y", "t", vt)):
         sim = np.asarray(c[f"var_{axis}"])
-        g = r[f"calibrated_gain_{'r' if axis == 'x' else 't'}"]
-        se = np.hypot(np.asarray(c[f"var_se_{axis}"]), r[f"photon_se_{'r' if axis == 'x' else 't'}"] / (g * g * PHOTONS))
+        g = r[f"calibrated_gain_{ax}"]
+        se = np.hypot(np.asarray(c[f"var_se_{axis}"]), r[f"photon_se_{ax}"] / (g * g * PHOTONS))
         assert np.all(np.abs(pred - sim) < 0.03 * sim + 3 * se), (axis, pred / sim, se / sim)
     ratio = np.asarray(c["var_y"]) / np.asarray(c["var_x"])
     assert np.all(ratio < 0.5), ratio
