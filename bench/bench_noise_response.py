@@ -41,7 +41,8 @@ def main() -> None:
             cells = "  ".join(f"{ph[k]:.0e}: {np.sqrt(var[k] / v[k]):.2f} ({np.sqrt(va[k] / v[k]):.2f}) [{snr[k]:.2g}] "
                               f"{np.sqrt(v[k]) * 206264806.2:.3g}±{se[k] / (2 * np.sqrt(v[k])) * 206264806.2:.2g}"
                               for k in range(ph.size))
-            print(f"  {d:>4.0f}″ {n}x{n}: {cells}  floor {np.sqrt(r['floor']) * 206264806.2:.3g} mas "
+            floor = 0.5 * (r["floor_r"] + r["floor_t"])
+            print(f"  {d:>4.0f}″ {n}x{n}: {cells}  floor {np.sqrt(floor) * 206264806.2:.3g} mas "
                   f"(sim {np.sqrt(0.5 * sum(sim['floor_var'])) * 206264806.2:.3g})")
     print(f"{time.perf_counter() - t0:.1f} s")
 

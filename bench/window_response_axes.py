@@ -39,15 +39,21 @@ def per_axis(system, d: float, frames: int, photons: np.ndarray, seed: int = RES
             w.window_px, w.centroider)
     # same seed as the budget's response: the same gain calibration (stream 2) and first frames
     c = _core.noise_curve(*args, 0.0, 0.0, 1.0, photons, frames, seed)
-    r = _core.window_response(*args, RESPONSE_FRAMES, seed)
+    # the noise curves' 32-screen calibration: the same gains as the simulation
+    r = _core.window_response(*args, RESPONSE_FRAMES, seed, calibration_screens=32)
     m2 = RAD_TO_MAS ** 2
+
+    def iso(x):
+        """The old axis-averaged booking of a per-axis response: ⟨A⟩/ḡ², the floors' mean, ḡ."""
+        g = 0.5 * (x["calibrated_gain_r"] + x["calibrated_gain_t"])
+        return 0.5 * (x["photon_r"] + x["photon_t"]) / g ** 2 * m2, 0.5 * (x["floor_r"] + x["floor_t"]) * m2, g
+
     out = {"gain": c["gain"], "floor": tuple(v * m2 for v in c["floor_var"]),
            "floor_se": tuple(v * m2 for v in c["floor_var_se"]),
-           "iso_photon": r["photon"] / r["calibrated_gain"] ** 2 * m2, "iso_floor": r["floor"] * m2,
-           "iso_gain": r["calibrated_gain"], "true_tilt": tuple(v * m2 for v in c["true_tilt_var"])}
-    conv = _core.window_response(*args, frames, seed)
-    out["iso_photon_conv"] = conv["photon"] / conv["calibrated_gain"] ** 2 * m2
-    out["iso_floor_conv"] = conv["floor"] * m2
+           "true_tilt": tuple(v * m2 for v in c["true_tilt_var"])}
+    out["iso_photon"], out["iso_floor"], out["iso_gain"] = iso(r)
+    conv = _core.window_response(*args, frames, seed, calibration_screens=32)
+    out["iso_photon_conv"], out["iso_floor_conv"], _ = iso(conv)
     for k, ax in enumerate(("x", "y")):
         v = np.asarray(c[f"var_{ax}"]) * m2
         # SE of σ²(N) − floor over M frames (same frames: the floor's spread cancels): the noise
