@@ -98,8 +98,8 @@ def analytic_curve(system, photons, distance_arcsec: float, frame_rate_hz: float
 
 def physical_curve(system, psd: np.ndarray, dk: float, photons, frame_rate_hz: float, *, frames: int | None = None,
                    seed: int | None = None, crop_n: int | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(σ² rad² per axis, SNR, response) of the budget's physical noise model (``[lowfs]
-    noise_model = "physical"``) at ``photons`` per sub-aperture per frame: the window response of
+    """(σ² rad², the mean of the radial and tangential axes, SNR, response) of the budget's physical
+    noise model (``[lowfs] noise_model = "physical"``) at ``photons`` per sub-aperture per frame: the window response of
     the system's sensor measured on ``psd`` (:func:`skycov.system.fourier_spot.window_response`,
     its frames, seed and crop by default) through ``_core.slope_noise``, the budget's evaluator;
     the SNR stays the analytic spot's (the usability criterion) at distance 0."""
