@@ -100,15 +100,14 @@ def test_slope_noise_names_a_bad_response():
 
 def test_kernel_reads_a_nan_response_as_the_analytic_one(harmoni):
     """A star whose response row is NaN (no tilt response at its node) is evaluated with the
-    analytic response: the budget equals the six-array evaluation of the analytic system (the
-    same preparation; the physical one refuses six arrays) bit for bit; a response array of the
+    analytic response: the budget equals the six-array evaluation of the same preparation read as
+    analytic (the physical one refuses six arrays) bit for bit; a response array of the
     wrong shape is refused naming window_response."""
     prep = harmoni.prepared()
     a = physics.star_arrays(harmoni, [10.0], [0.0], [2e5], {"H": np.array([15.0])})
     nan = a[:6] + (np.full((1, len(physics.WINDOW_RESPONSE_FIELDS)), np.nan),)
     b7, _ = prep.core.evaluate(nan, (0.0, 0.0))
-    analytic = _core.PreparedSystem(*prep.core_args, **{**prep.core_kwargs, "noise_model": "analytic"})
-    b6, _ = analytic.evaluate(a[:6], (0.0, 0.0))
+    b6, _ = prep.core.with_noise_model("analytic").evaluate(a[:6], (0.0, 0.0))
     for k in b6:
         np.testing.assert_array_equal(b7[k], b6[k])
     bp, _ = prep.core.evaluate(a, (0.0, 0.0))

@@ -35,6 +35,19 @@ pub(crate) struct PyPreparedSystem {
     physical_noise: bool,
 }
 
+/// Whether `noise_model` ("analytic" or "physical") makes the star arrays carry the responses.
+fn physical_noise(noise_model: &str) -> Result<bool> {
+    match noise_model {
+        "analytic" => Ok(false),
+        "physical" => Ok(true),
+        other => Err(invalid(
+            "noise_model",
+            format!("{other:?}"),
+            "\"analytic\" or \"physical\" (the star arrays then carry the window responses)",
+        )),
+    }
+}
+
 impl PyPreparedSystem {
     /// The kernel's stars from `a`, refusing the six arrays of the analytic noise for a
     /// physical-noise system (they would silently book the Gaussian spot's noise).
@@ -275,17 +288,7 @@ impl PyPreparedSystem {
         tomography: &str,
         noise_model: &str,
     ) -> Result<Self> {
-        let physical_noise = match noise_model {
-            "analytic" => false,
-            "physical" => true,
-            other => {
-                return Err(invalid(
-                    "noise_model",
-                    format!("{other:?}"),
-                    "\"analytic\" or \"physical\" (the star arrays then carry the window responses)",
-                ))
-            }
-        };
+        let physical_noise = physical_noise(noise_model)?;
         let spec = prepare_spec(
             atmosphere,
             telescope,
@@ -371,6 +374,16 @@ impl PyPreparedSystem {
             spec: Arc::clone(&self.spec),
             min_separation_rad,
             physical_noise: self.physical_noise,
+        })
+    }
+    /// A copy that reads its star arrays for `noise_model` ("analytic": six arrays accepted;
+    /// "physical": the seventh, the window responses, required).
+    fn with_noise_model(&self, noise_model: &str) -> Result<Self> {
+        Ok(PyPreparedSystem {
+            inner: self.inner.clone(),
+            spec: Arc::clone(&self.spec),
+            min_separation_rad: self.min_separation_rad,
+            physical_noise: physical_noise(noise_model)?,
         })
     }
     /// The telescope jitter of the residual floor: (residual, open_loop) mas² per axis and
