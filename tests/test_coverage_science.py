@@ -314,6 +314,7 @@ def test_detail_table_uses_the_window_response_of_a_physical_system(harmoni):
     assert len(arrays) == 7
     offsets = np.concatenate([[0], np.cumsum([len(a) for a in asts])]).astype(np.int64)
     idx = np.array([i for a in asts for i in a], dtype=np.int64)
-    b6 = harmoni.prepared().core.evaluate_batch(arrays[:6], offsets, idx, np.zeros(1), np.zeros(1))
+    analytic_core = harmoni.prepared().core.with_noise_model("analytic")  # six arrays: analytic
+    b6 = analytic_core.evaluate_batch(arrays[:6], offsets, idx, np.zeros(1), np.zeros(1))
     analytic = 0.5 * (b6["noise_x"] + b6["noise_y"])
     assert np.all(np.abs(d["var_noise"].to_numpy() / analytic - 1.0) > 0.05)

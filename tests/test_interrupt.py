@@ -100,7 +100,8 @@ stars = (x, y, np.full(n, 2e4), np.full(n, 0.3), np.full(n, 1e-7), np.full(n, 2.
 offsets = np.arange(0, n + 1, per, dtype=np.int64)
 print("ready", flush=True)
 try:
-    prep.core.search_fields(stars, offsets, (0.0, 0.0), 1e-5, 6, 3)
+    # synthetic six-array stars: the analytic noise (the physical core refuses six arrays)
+    prep.core.with_noise_model("analytic").search_fields(stars, offsets, (0.0, 0.0), 1e-5, 6, 3)
 except KeyboardInterrupt:
     print("interrupted", flush=True)
     sys.exit(42)

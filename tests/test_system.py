@@ -224,7 +224,7 @@ def test_budget_columns_name_the_temporal_term():
                                    loop=skycov.LoopConfig(controller="integrator", n_noise=4))
     prep = s.prepared()
     faint = tuple(np.array([v]) for v in (1e-5, 0.0, 1e-6, 0.3, 1e-7, 2.5e-6))
-    b, _ = prep.core.evaluate(faint, (0.0, 0.0))
+    b, _ = prep.core.with_noise_model("analytic").evaluate(faint, (0.0, 0.0))  # six arrays: analytic
     assert "temporal_x" in b and "atmosphere_x" not in b
     assert not b["valid"][0]
     assert [b["temporal_x"][0], b["windshake_x"][0], b["vibration_x"][0]] == prep.open_loop[0]
