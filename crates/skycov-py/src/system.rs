@@ -50,9 +50,11 @@ fn physical_noise(noise_model: &str) -> Result<bool> {
 
 impl PyPreparedSystem {
     /// The kernel's stars from `a`, refusing the six arrays of the analytic noise for a
-    /// physical-noise system (they would silently book the Gaussian spot's noise).
+    /// physical-noise system (they would silently book the Gaussian spot's noise; no star, no
+    /// noise booked: six empty arrays pass).
     fn stars(&self, a: &StarArrays<'_>) -> Result<Vec<core::budget::Star>> {
-        if self.physical_noise && a.len() != 7 {
+        let st = stars_from(a)?;
+        if self.physical_noise && a.len() != 7 && !st.is_empty() {
             return Err(invalid(
                 "stars",
                 format!("a tuple of {} arrays", a.len()),
@@ -62,7 +64,7 @@ impl PyPreparedSystem {
                 ),
             ));
         }
-        stars_from(a)
+        Ok(st)
     }
 }
 
