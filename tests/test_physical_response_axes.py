@@ -112,7 +112,8 @@ def test_jensen_bias_of_the_axis_averaged_booking(harmoni, at30):
 
 def test_physical_system_refuses_star_arrays_without_responses(harmoni):
     """The kernel of a physical-noise system called with the six analytic arrays is refused naming
-    the argument and the seventh array expected (it used to book the Gaussian spot's noise)."""
+    the argument and the seventh array expected (it used to book the Gaussian spot's noise); six
+    empty arrays (no star) pass."""
     assert physics.noise_model(harmoni) == "physical"
     a = physics.star_arrays(harmoni, [30.0], [0.0], [1e5], {"H": np.array([15.0])})
     assert len(a) == 7 and a[6].shape == (1, 9)
@@ -120,6 +121,9 @@ def test_physical_system_refuses_star_arrays_without_responses(harmoni):
     core.evaluate(a, (0.0, 0.0))
     with pytest.raises(ValueError, match=r"stars.*6 arrays.*physical.*window responses"):
         core.evaluate(a[:6], (0.0, 0.0))
+    # no star, nothing booked: six empty arrays pass (the coverage's empty chunks)
+    empty = tuple(np.zeros(0) for _ in range(6))
+    assert len(core.search_fields(empty, np.zeros(1, np.int64), (0.0, 0.0), 0.0, 8, 2)["valid"]) == 0
 
 
 def test_tomography_vs_modes_uses_one_noise_model(harmoni):
