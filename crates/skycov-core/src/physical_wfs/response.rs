@@ -134,36 +134,26 @@ impl ResponseCoefficients {
     /// First-order σ² (rad², axis `axis`) at `photons` per sub-aperture per frame, background
     /// `background_e` per pixel, read noise σ_r, excess variance F²: floor + [F² ⟨A⟩/N +
     /// (σ_r² + F² b) ⟨B⟩/N²]/g², without the normalising-flux factor and the clamp (those are
-    /// noise.rs's; this is the bare delta method, for the tests and the standard error).
-    pub fn first_order_var(
+    /// noise.rs's; this is the bare delta method, for the tests), and its standard error (the
+    /// three terms' SEs combined as independent; the gain is the simulator's, not re-estimated).
+    pub fn first_order(
         &self,
         axis: usize,
         photons: f64,
         background_e: f64,
         read_noise_e: f64,
         excess_var: f64,
-    ) -> f64 {
+    ) -> (f64, f64) {
         let pv = read_noise_e * read_noise_e + excess_var * background_e;
         let g2 = self.gain[axis] * self.gain[axis];
-        self.floor[axis]
-            + (excess_var * self.photon[axis] / photons + pv * self.pixel[axis] / (photons * photons)) / g2
-    }
-
-    /// Standard error of [`ResponseCoefficients::first_order_var`] (the three terms' SEs
-    /// combined as independent; the gain is the simulator's, not re-estimated).
-    pub fn first_order_se(
-        &self,
-        axis: usize,
-        photons: f64,
-        background_e: f64,
-        read_noise_e: f64,
-        excess_var: f64,
-    ) -> f64 {
-        let pv = read_noise_e * read_noise_e + excess_var * background_e;
-        let g2 = self.gain[axis] * self.gain[axis];
+        let var = self.floor[axis]
+            + (excess_var * self.photon[axis] / photons + pv * self.pixel[axis] / (photons * photons)) / g2;
         let a = excess_var * self.photon_se[axis] / photons / g2;
         let b = pv * self.pixel_se[axis] / (photons * photons) / g2;
-        (a * a + b * b + self.floor_se[axis] * self.floor_se[axis]).sqrt()
+        (
+            var,
+            (a * a + b * b + self.floor_se[axis] * self.floor_se[axis]).sqrt(),
+        )
     }
 }
 

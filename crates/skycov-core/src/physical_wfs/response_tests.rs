@@ -189,7 +189,7 @@ fn prediction_matches_full_simulation() {
             let sim_var = pt.var[axis];
             let sim_se = pt.var_se[axis];
             let pred = det.slope_noise_with(&resp[axis], n, 0.5).var;
-            let se = sim_se.hypot(r.first_order_se(axis, n, 0.5, 1.0, 1.3));
+            let se = sim_se.hypot(r.first_order(axis, n, 0.5, 1.0, 1.3).1);
             let ratio = pred / sim_var;
             worst = worst.max((ratio - 1.0).abs());
             eprintln!(
