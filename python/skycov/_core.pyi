@@ -395,6 +395,7 @@ class PreparedSystem:
         horizon: bool = True,
         predict: bool = False,
         tomography: str = "horizon",
+        noise_model: str = "analytic",
     ) -> PreparedSystem: ...
     @property
     def tables(self) -> tuple[ControllerTable, ControllerTable]: ...
@@ -444,6 +445,7 @@ class PreparedSystem:
         delay_frames: float = 1.0,
         mirrors: Mirrors | None = None,
     ) -> PreparedSystem: ...
+    def with_noise_model(self, noise_model: str) -> PreparedSystem: ...
     def with_min_separation(self, min_separation_rad: float) -> PreparedSystem: ...
     @property
     def telescope_jitter(self) -> tuple[list[float], list[float], bool]: ...
@@ -478,8 +480,9 @@ def slope_noise(
     strehl: float,
     core_fwhm_rad: float,
     halo_fwhm_rad: float,
-    window_response: tuple[float, float, float, float, float] | None = None,
-) -> tuple[_FloatArray, _FloatArray]: ...
+    window_response: tuple[float, float, float, float, float, float, float, float, float] | None = None,
+    per_axis: bool = False,
+) -> tuple[_FloatArray, ...]: ...
 def zernike_covariance_displaced(
     atm: Atmosphere, tel: Telescope, modes: list[int], displacements_m: list[tuple[float, float]]
 ) -> _FloatArray: ...
@@ -642,6 +645,7 @@ def window_response(
     seed: int,
     remove_tilt: bool = True,
     oversample: int | None = None,
+    calibration_screens: int | None = None,
 ) -> dict[str, Any]: ...
 @final
 class PixelSensor:
