@@ -23,7 +23,12 @@ PHOTONS = np.array([1e3, 3e3, 1e4])
 
 @pytest.fixture(scope="module")
 def harmoni():
-    return skycov.System.harmoni_ltao()
+    """The preset with the 6 × 6 window of the diagnosis (bench/window_response_axes.py, whose
+    independent 2000-frame run gives the pins below): the anisotropy is largest there (the preset's
+    4 × 4 window truncates the radially elongated halo: t/r 0.67–0.80 at 30″ in 600 frames,
+    against < 0.5 at 6 px), and the sensitivity study steps the window to 6 px."""
+    preset = skycov.System.harmoni_ltao()
+    return skycov.System.harmoni_ltao(lowfs=dataclasses.replace(preset.lowfs, window_px=6))
 
 
 @pytest.fixture(scope="module")
