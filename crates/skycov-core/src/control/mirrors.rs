@@ -182,16 +182,23 @@ impl PlantFactors {
                     (one - (-s * t).exp()) / (s * t)
                 };
                 let lag = (-s * ((delay_frames - 1.0) * t)).exp();
-                PlantFactors {
-                    z,
-                    wfs: zoh,
-                    hl: zoh * lag,
-                    m4: m.m4(s),
-                    m5: m.m5(s),
-                    low: one / (one + s / (2.0 * PI * m.low_pass_hz)),
-                    disc: None,
-                }
+                PlantFactors::hybrid(z, s, zoh, lag, m)
             }
+        }
+    }
+
+    /// The hybrid loop's factors at s = i2πf from its ZOH h_wfs and lag (h_dac h_lag = ZOH × lag);
+    /// `z` is the controllers' (f's, shared by its images).
+    fn hybrid(z: c64, s: c64, zoh: c64, lag: c64, m: Mirrors) -> Self {
+        let one = c64::new(1.0, 0.0);
+        PlantFactors {
+            z,
+            wfs: zoh,
+            hl: zoh * lag,
+            m4: m.m4(s),
+            m5: m.m5(s),
+            low: one / (one + s / (2.0 * PI * m.low_pass_hz)),
+            disc: None,
         }
     }
 
@@ -223,15 +230,7 @@ impl PlantFactors {
                 } else {
                     num / (s * t)
                 };
-                out.push(PlantFactors {
-                    z: self.z,
-                    wfs: zoh,
-                    hl: zoh * lag,
-                    m4: m.m4(s),
-                    m5: m.m5(s),
-                    low: one / (one + s / (2.0 * PI * m.low_pass_hz)),
-                    disc: None,
-                });
+                out.push(PlantFactors::hybrid(self.z, s, zoh, lag, m));
             }
         }
         out
