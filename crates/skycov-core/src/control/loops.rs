@@ -366,17 +366,11 @@ impl Loop {
     /// [`ToneGrid`]'s); the caller checks the PSD, the loop's stability and `cap`.
     pub fn horizon_of(&self, f_hz: &[f64], psd: &[f64], t: &[ToneResponse], cap: f64) -> (f64, f64) {
         let mut buf = vec![0.0; f_hz.len()];
-        let mut cost = |tau: f64| self.advanced_integral(f_hz, psd, t, tau, &mut buf);
         // coarse scan (¼ frame), then golden-section refinement around the best node
         let n = (4.0 * 2.0 * cap).ceil().max(1.0) as usize;
         let grid: Vec<f64> = (0..=n).map(|i| -cap + 2.0 * cap * i as f64 / n as f64).collect();
-        let (mut ib, mut cb) = (0, f64::INFINITY);
-        for (i, &g) in grid.iter().enumerate() {
-            let c = cost(g);
-            if c < cb {
-                (ib, cb) = (i, c);
-            }
-        }
+        let (ib, cb) = self.coarse_minimum(f_hz, psd, t, &grid, &mut buf);
+        let mut cost = |tau: f64| self.advanced_integral(f_hz, psd, t, tau, &mut buf);
         let (mut a, mut b) = (grid[ib.saturating_sub(1)], grid[(ib + 1).min(n)]);
         let r = 0.5 * (5f64.sqrt() - 1.0);
         let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
@@ -401,7 +395,82 @@ impl Loop {
             (grid[ib], cb)
         }
     }
+
+    /// The first grid node of least cost, and that cost, exactly as a scan of
+    /// [`Loop::advanced_integral`] at every node finds them, for a fraction of its sines and
+    /// cosines: the phases e^{i2πν τ_j/f_s} of the equispaced nodes are rotated from node to
+    /// node (angle addition; re-seeded exactly every [`RESEED`] nodes, so the rounding drift
+    /// stays ≤ ~RESEED·ε), and the nodes within [`SCAN_SLACK`] of the rotated minimum are
+    /// costed again exactly — the node chosen and its cost are those of the exact scan
+    /// (tested bit for bit).
+    fn coarse_minimum(
+        &self,
+        f_hz: &[f64],
+        psd: &[f64],
+        t: &[ToneResponse],
+        grid: &[f64],
+        buf: &mut [f64],
+    ) -> (usize, f64) {
+        let approx = self.rotated_costs(f_hz, psd, t, grid, buf);
+        let least = approx.iter().copied().fold(f64::INFINITY, f64::min);
+        let slack = SCAN_SLACK * least.abs();
+        let (mut ib, mut cb) = (0, f64::INFINITY);
+        for (j, &a) in approx.iter().enumerate() {
+            // every node outside the slack costs more than the exact minimum (the drift is far
+            // below it); a non-finite scan is costed exactly everywhere
+            if least.is_finite() && a > least + slack {
+                continue;
+            }
+            let c = self.advanced_integral(f_hz, psd, t, grid[j], buf);
+            if c < cb {
+                (ib, cb) = (j, c);
+            }
+        }
+        (ib, cb)
+    }
+
+    /// [`Loop::advanced_integral`] at the equispaced `grid`'s nodes by phase rotation
+    /// ([`Loop::coarse_minimum`]).
+    fn rotated_costs(
+        &self,
+        f_hz: &[f64],
+        psd: &[f64],
+        t: &[ToneResponse],
+        grid: &[f64],
+        buf: &mut [f64],
+    ) -> Vec<f64> {
+        let h = if grid.len() > 1 { grid[1] - grid[0] } else { 0.0 };
+        let w_step = 2.0 * PI * h / self.frame_rate_hz;
+        let rot: Vec<c64> = f_hz.iter().map(|&f| c64::new(0.0, w_step * f).exp()).collect();
+        let mut phase = vec![c64::new(1.0, 0.0); f_hz.len()];
+        let mut approx = Vec::with_capacity(grid.len());
+        for (j, &tau) in grid.iter().enumerate() {
+            if j % RESEED == 0 {
+                // the exact phase, formed as advanced_integral forms it
+                let w = 2.0 * PI * tau / self.frame_rate_hz;
+                for (p, &f) in phase.iter_mut().zip(f_hz) {
+                    *p = c64::new(0.0, w * f).exp();
+                }
+            } else {
+                for (p, r) in phase.iter_mut().zip(&rot) {
+                    *p *= r;
+                }
+            }
+            for (b, ((&p, ti), ph)) in buf.iter_mut().zip(psd.iter().zip(t).zip(&phase)) {
+                *b = p * ti.advanced(*ph);
+            }
+            approx.push(crate::psd::integrate(f_hz, buf));
+        }
+        approx
+    }
 }
+
+/// Nodes between exact phases in [`Loop::coarse_minimum`]'s rotation.
+const RESEED: usize = 16;
+/// Relative slack of [`Loop::coarse_minimum`]'s exact re-costing: > 100 times the worst rotation
+/// drift measured (6e-12 of the least cost, where |1 − φA_0| nearly cancels), so the exact scan's
+/// node is always among those re-costed.
+const SCAN_SLACK: f64 = 1e-9;
 
 #[cfg(test)]
 mod tests {
@@ -496,5 +565,140 @@ mod tests {
         assert!(integrator(1.99, 1.0).is_stable().unwrap());
         assert!(!integrator(2.01, 1.0).is_stable().unwrap());
         assert!(integrator(1.5, 2.0).noise_propagation().is_err());
+    }
+}
+
+#[cfg(test)]
+mod horizon_scan_tests {
+    use super::*;
+
+    /// The horizon search before the phase rotation: every coarse node costed by
+    /// `advanced_integral` (its own sines and cosines), then the same golden section.
+    fn horizon_by_exact_scan(lp: &Loop, f: &[f64], psd: &[f64], t: &[ToneResponse], cap: f64) -> (f64, f64) {
+        let mut buf = vec![0.0; f.len()];
+        let mut cost = |tau: f64| lp.advanced_integral(f, psd, t, tau, &mut buf);
+        let n = (4.0 * 2.0 * cap).ceil().max(1.0) as usize;
+        let grid: Vec<f64> = (0..=n).map(|i| -cap + 2.0 * cap * i as f64 / n as f64).collect();
+        let (mut ib, mut cb) = (0, f64::INFINITY);
+        for (i, &g) in grid.iter().enumerate() {
+            let c = cost(g);
+            if c < cb {
+                (ib, cb) = (i, c);
+            }
+        }
+        let (mut a, mut b) = (grid[ib.saturating_sub(1)], grid[(ib + 1).min(n)]);
+        let r = 0.5 * (5f64.sqrt() - 1.0);
+        let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
+        let (mut f1, mut f2) = (cost(x1), cost(x2));
+        for _ in 0..40 {
+            if f1 < f2 {
+                b = x2;
+                (x2, f2) = (x1, f1);
+                x1 = b - r * (b - a);
+                f1 = cost(x1);
+            } else {
+                a = x1;
+                (x1, f1) = (x2, f2);
+                x2 = a + r * (b - a);
+                f2 = cost(x2);
+            }
+        }
+        let (x, fx) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
+        if fx < cb {
+            (x, fx)
+        } else {
+            (grid[ib], cb)
+        }
+    }
+
+    #[test]
+    fn the_rotated_scan_finds_the_exact_scans_horizon_bit_for_bit() {
+        // The coarse scan by phase rotation against the exact scan above, on loops with and
+        // without the ELT mirrors (integrators tight and loose, a double stage, a cascaded
+        // handover; 100 to 1000 Hz; delays 1 to 3.5) and three spectra (tilt-like, a 40 Hz
+        // vibration peak on it, white): the horizon and its residual are equal bit for bit,
+        // at the search's cap of 10 frames and at 3.3 and 0. The rotated costs themselves drift
+        // from the exact ones by ≤ 1e-10 of the least cost (measured 6e-12, printed), so
+        // SCAN_SLACK = 1e-9 keeps the exact node among those re-costed.
+        let f: Vec<f64> = (1..3000).map(|i| i as f64 * 0.17).collect();
+        let tilt: Vec<f64> = f.iter().map(|&x| (1.0 + x * x).powf(-17.0 / 6.0)).collect();
+        let peak: Vec<f64> = f
+            .iter()
+            .zip(&tilt)
+            .map(|(&x, &p)| p + 1e-3 * (-((x - 40.0) / 0.5).powi(2)).exp())
+            .collect();
+        let white = vec![1e-4; f.len()];
+        let integ = |g| Controller::Integrator { gain: g, leak: 0.0 };
+        let mut loops = vec![];
+        for (fs, d) in [(100.0, 2.0), (500.0, 2.5), (1000.0, 3.5)] {
+            for c in [
+                integ(0.05),
+                integ(0.5),
+                Controller::DoubleStage { g4: 0.5, g5: 0.1 },
+            ] {
+                if let Ok(lp) = Loop::new(c, fs, d, Some(Mirrors::elt(10.0))) {
+                    loops.push(lp);
+                }
+            }
+            loops.push(
+                Loop::new(
+                    Controller::Cascaded {
+                        variant: 1,
+                        gamma: 0.5,
+                        instrument: Box::new(integ(0.4)),
+                        g4: 0.3,
+                        g5: 0.1,
+                    },
+                    fs,
+                    d,
+                    Some(Mirrors::elt(10.0)),
+                )
+                .unwrap(),
+            );
+        }
+        for (g, d) in [(0.3, 1.0), (0.6, 2.0), (0.02, 3.0)] {
+            loops.push(Loop::new(integ(g), 500.0, d, None).unwrap());
+        }
+        let (mut worst, mut n_cases) = (0.0f64, 0);
+        for lp in loops.iter().filter(|l| l.require_stable().is_ok()) {
+            let grid = ToneGrid::new(&f, lp.frame_rate_hz, lp.delay_frames, lp.mirrors);
+            let t = lp.tone_responses(&grid).unwrap();
+            for psd in [&tilt, &peak, &white] {
+                for cap in [10.0, 3.3, 0.0] {
+                    let got = lp.horizon_of(&f, psd, &t, cap);
+                    let want = horizon_by_exact_scan(lp, &f, psd, &t, cap);
+                    assert_eq!(
+                        got.0.to_bits(),
+                        want.0.to_bits(),
+                        "{:?} cap {cap}: {got:?} vs {want:?}",
+                        lp.controller
+                    );
+                    assert_eq!(
+                        got.1.to_bits(),
+                        want.1.to_bits(),
+                        "{:?} cap {cap}: {got:?} vs {want:?}",
+                        lp.controller
+                    );
+                    n_cases += 1;
+                }
+                let n = 80;
+                let nodes: Vec<f64> = (0..=n).map(|i| -10.0 + 20.0 * i as f64 / n as f64).collect();
+                let mut buf = vec![0.0; f.len()];
+                let rotated = lp.rotated_costs(&f, psd, &t, &nodes, &mut buf);
+                let exact: Vec<f64> = nodes
+                    .iter()
+                    .map(|&tau| lp.advanced_integral(&f, psd, &t, tau, &mut buf))
+                    .collect();
+                let least = exact.iter().copied().fold(f64::INFINITY, f64::min);
+                for (r, e) in rotated.iter().zip(&exact) {
+                    worst = worst.max((r - e).abs() / least);
+                }
+            }
+        }
+        eprintln!(
+            "rotated scan: {n_cases} searches equal bit for bit; cost drift ≤ {worst:e} of the least cost"
+        );
+        assert!(n_cases >= 100, "{n_cases}");
+        assert!(worst < 1e-10, "{worst:e}");
     }
 }
