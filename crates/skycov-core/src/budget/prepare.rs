@@ -12,6 +12,9 @@
 //!    star–star separation of the field [seed §4.1];
 //! 4. with loop horizons, the frozen-flow science–star table over the tables' horizons, from
 //!    each profile layer's wind ([`layer_wind_mps`], the one home of the wind vector).
+//!
+//! Independent steps run side by side on rayon (the two axes' tables and step 3; then step 4
+//! and the common modes); each is deterministic, so the result is the serial one.
 
 use super::common_mode::{leak_integrals, CommonModes};
 use super::loop_filtered::{self, LoopFiltered, TomographyBooking};
@@ -122,36 +125,22 @@ impl PreparedSystem {
             spec.sensor.snr_min_per_rate.clone(),
         )?;
         sensor.check_thresholds(spec.control.frame_rates_hz.len())?;
-        let tables = [axis_table(spec, 0, cancel)?, axis_table(spec, 1, cancel)?];
-        let covariance = covariance_table(spec, cancel)?;
-        // the exact bookkeeping: the nodes' impulse responses, whose lags the table must cover
-        // built only when some evaluation books exactly ("exact", "exact_chosen")
-        let responses = match (spec.horizon, spec.tomography.needs_exact_tables()) {
-            (true, true) => Some(loop_filtered::node_responses(
-                &tables,
-                spec.control.delay_frames,
-                spec.control.mirrors,
-                cancel,
-            )?),
-            _ => None,
-        };
-        let lags = responses.as_ref().map(loop_filtered::lag_range_s);
-        let horizon = if spec.horizon {
-            Some(horizon_table(
-                &spec.atmosphere,
-                &covariance,
-                &tables,
-                lags,
-                cancel,
-            )?)
-        } else {
-            None
-        };
-        let loop_filtered = match (&responses, &horizon) {
-            (Some(r), Some(tab)) => Some(LoopFiltered::new(r, tab)?),
-            _ => None,
-        };
-        let common = common_modes(spec, &sensor, &tables, cancel)?;
+        // the two axes' tables and the covariance table are independent: built side by side
+        // (each is deterministic, so the result does not depend on the thread count; errors
+        // are reported in the serial order: tip's table, tilt's, the covariance)
+        let ((tx, ty), covariance) = rayon::join(
+            || rayon::join(|| axis_table(spec, 0, cancel), || axis_table(spec, 1, cancel)),
+            || covariance_table(spec, cancel),
+        );
+        let tables = [tx?, ty?];
+        let covariance = covariance?;
+        // so are the frozen-flow tables and the common modes, which need the controller tables
+        let (frozen, common) = rayon::join(
+            || frozen_flow_tables(spec, &covariance, &tables, cancel),
+            || common_modes(spec, &sensor, &tables, cancel),
+        );
+        let (horizon, loop_filtered) = frozen?;
+        let common = common?;
         let mut sys = PreparedSystem {
             diameter_m: spec.telescope.diameter_m,
             covariance,
@@ -171,6 +160,33 @@ impl PreparedSystem {
         sys.check()?;
         Ok(sys)
     }
+}
+
+/// Steps 4 and 4b: with loop horizons, the frozen-flow table and (when some evaluation books
+/// exactly: "exact", "exact_chosen") the exact bookkeeping from the nodes' impulse responses,
+/// whose lags the table must then cover.
+fn frozen_flow_tables(
+    spec: &PrepareSpec,
+    covariance: &CovarianceTable,
+    tables: &[ControllerTable; 2],
+    cancel: Cancel<'_>,
+) -> Result<(Option<PredictedCrossTable>, Option<LoopFiltered>)> {
+    if !spec.horizon {
+        return Ok((None, None));
+    }
+    let responses = match spec.tomography.needs_exact_tables() {
+        true => Some(loop_filtered::node_responses(
+            tables,
+            spec.control.delay_frames,
+            spec.control.mirrors,
+            cancel,
+        )?),
+        false => None,
+    };
+    let lags = responses.as_ref().map(loop_filtered::lag_range_s);
+    let tab = horizon_table(&spec.atmosphere, covariance, tables, lags, cancel)?;
+    let exact = responses.map(|r| LoopFiltered::new(&r, &tab)).transpose()?;
+    Ok((Some(tab), exact))
 }
 
 /// Step 2b: the wind shake and vibrations as common-mode disturbances ([`super::common_mode`]):
