@@ -7,6 +7,7 @@ import pyarrow as pa
 import pytest
 
 import skycov
+from conftest import with_shared_tables
 from skycov.asterism import kernel_stars, stars_from
 from skycov.coverage.evaluate import TERMS
 
@@ -30,8 +31,9 @@ def _search(system, arrays, off):
 
 @pytest.fixture(scope="module")
 def systems():
+    # the three differ in the reconstruction only: one Fourier spot table for all (conftest)
     base = skycov.System.harmoni_ltao()
-    return {t: base.with_(reconstruction=skycov.Reconstruction(tomography=t))
+    return {t: with_shared_tables(base, reconstruction=skycov.Reconstruction(tomography=t))
             for t in ("horizon", "exact_chosen", "exact")}
 
 
