@@ -369,31 +369,10 @@ impl Loop {
         // coarse scan (¼ frame), then golden-section refinement around the best node
         let n = (4.0 * 2.0 * cap).ceil().max(1.0) as usize;
         let grid: Vec<f64> = (0..=n).map(|i| -cap + 2.0 * cap * i as f64 / n as f64).collect();
-        let (ib, cb) = self.coarse_minimum(f_hz, psd, t, &grid, &mut buf);
-        let mut cost = |tau: f64| self.advanced_integral(f_hz, psd, t, tau, &mut buf);
-        let (mut a, mut b) = (grid[ib.saturating_sub(1)], grid[(ib + 1).min(n)]);
-        let r = 0.5 * (5f64.sqrt() - 1.0);
-        let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
-        let (mut f1, mut f2) = (cost(x1), cost(x2));
-        for _ in 0..40 {
-            if f1 < f2 {
-                b = x2;
-                (x2, f2) = (x1, f1);
-                x1 = b - r * (b - a);
-                f1 = cost(x1);
-            } else {
-                a = x1;
-                (x1, f1) = (x2, f2);
-                x2 = a + r * (b - a);
-                f2 = cost(x2);
-            }
-        }
-        let (x, fx) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
-        if fx < cb {
-            (x, fx)
-        } else {
-            (grid[ib], cb)
-        }
+        let best = self.coarse_minimum(f_hz, psd, t, &grid, &mut buf);
+        golden_refinement(&grid, best, |tau| {
+            self.advanced_integral(f_hz, psd, t, tau, &mut buf)
+        })
     }
 
     /// The first grid node of least cost, and that cost, exactly as a scan of
@@ -411,7 +390,7 @@ impl Loop {
         grid: &[f64],
         buf: &mut [f64],
     ) -> (usize, f64) {
-        let approx = self.rotated_costs(f_hz, psd, t, grid, buf);
+        let approx = self.rotated_costs(f_hz, psd, t, grid);
         let least = approx.iter().copied().fold(f64::INFINITY, f64::min);
         let slack = SCAN_SLACK * least.abs();
         let (mut ib, mut cb) = (0, f64::INFINITY);
@@ -431,14 +410,8 @@ impl Loop {
 
     /// [`Loop::advanced_integral`] at the equispaced `grid`'s nodes by phase rotation
     /// ([`Loop::coarse_minimum`]).
-    fn rotated_costs(
-        &self,
-        f_hz: &[f64],
-        psd: &[f64],
-        t: &[ToneResponse],
-        grid: &[f64],
-        buf: &mut [f64],
-    ) -> Vec<f64> {
+    fn rotated_costs(&self, f_hz: &[f64], psd: &[f64], t: &[ToneResponse], grid: &[f64]) -> Vec<f64> {
+        let mut buf = vec![0.0; f_hz.len()];
         let h = if grid.len() > 1 { grid[1] - grid[0] } else { 0.0 };
         let w_step = 2.0 * PI * h / self.frame_rate_hz;
         let rot: Vec<c64> = f_hz.iter().map(|&f| c64::new(0.0, w_step * f).exp()).collect();
@@ -459,9 +432,38 @@ impl Loop {
             for (b, ((&p, ti), ph)) in buf.iter_mut().zip(psd.iter().zip(t).zip(&phase)) {
                 *b = p * ti.advanced(*ph);
             }
-            approx.push(crate::psd::integrate(f_hz, buf));
+            approx.push(crate::psd::integrate(f_hz, &buf));
         }
         approx
+    }
+}
+
+/// Golden-section refinement of the coarse `grid`'s best node `(ib, cb)` over its two
+/// neighbouring intervals (40 steps); the refined (τ, cost), or the node where it is no better.
+fn golden_refinement(grid: &[f64], (ib, cb): (usize, f64), mut cost: impl FnMut(f64) -> f64) -> (f64, f64) {
+    let n = grid.len() - 1;
+    let (mut a, mut b) = (grid[ib.saturating_sub(1)], grid[(ib + 1).min(n)]);
+    let r = 0.5 * (5f64.sqrt() - 1.0);
+    let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
+    let (mut f1, mut f2) = (cost(x1), cost(x2));
+    for _ in 0..40 {
+        if f1 < f2 {
+            b = x2;
+            (x2, f2) = (x1, f1);
+            x1 = b - r * (b - a);
+            f1 = cost(x1);
+        } else {
+            a = x1;
+            (x1, f1) = (x2, f2);
+            x2 = a + r * (b - a);
+            f2 = cost(x2);
+        }
+    }
+    let (x, fx) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
+    if fx < cb {
+        (x, fx)
+    } else {
+        (grid[ib], cb)
     }
 }
 
@@ -573,7 +575,7 @@ mod horizon_scan_tests {
     use super::*;
 
     /// The horizon search before the phase rotation: every coarse node costed by
-    /// `advanced_integral` (its own sines and cosines), then the same golden section.
+    /// `advanced_integral` (its own sines and cosines), then the same `golden_refinement`.
     fn horizon_by_exact_scan(lp: &Loop, f: &[f64], psd: &[f64], t: &[ToneResponse], cap: f64) -> (f64, f64) {
         let mut buf = vec![0.0; f.len()];
         let mut cost = |tau: f64| lp.advanced_integral(f, psd, t, tau, &mut buf);
@@ -586,29 +588,7 @@ mod horizon_scan_tests {
                 (ib, cb) = (i, c);
             }
         }
-        let (mut a, mut b) = (grid[ib.saturating_sub(1)], grid[(ib + 1).min(n)]);
-        let r = 0.5 * (5f64.sqrt() - 1.0);
-        let (mut x1, mut x2) = (b - r * (b - a), a + r * (b - a));
-        let (mut f1, mut f2) = (cost(x1), cost(x2));
-        for _ in 0..40 {
-            if f1 < f2 {
-                b = x2;
-                (x2, f2) = (x1, f1);
-                x1 = b - r * (b - a);
-                f1 = cost(x1);
-            } else {
-                a = x1;
-                (x1, f1) = (x2, f2);
-                x2 = a + r * (b - a);
-                f2 = cost(x2);
-            }
-        }
-        let (x, fx) = if f1 < f2 { (x1, f1) } else { (x2, f2) };
-        if fx < cb {
-            (x, fx)
-        } else {
-            (grid[ib], cb)
-        }
+        golden_refinement(&grid, (ib, cb), cost)
     }
 
     #[test]
@@ -684,7 +664,7 @@ mod horizon_scan_tests {
                 let n = 80;
                 let nodes: Vec<f64> = (0..=n).map(|i| -10.0 + 20.0 * i as f64 / n as f64).collect();
                 let mut buf = vec![0.0; f.len()];
-                let rotated = lp.rotated_costs(&f, psd, &t, &nodes, &mut buf);
+                let rotated = lp.rotated_costs(&f, psd, &t, &nodes);
                 let exact: Vec<f64> = nodes
                     .iter()
                     .map(|&tau| lp.advanced_integral(&f, psd, &t, tau, &mut buf))
