@@ -309,20 +309,30 @@ mod tests {
 
     /// Orthonormality over the unit disk by Gauss–Legendre in ρ (exact for polynomials) and
     /// the trapezoid rule in θ (exact for trigonometric polynomials of degree < number of points).
+    /// Each mode is evaluated once on the 24 × 64 nodes, the pairs summed from those values (the
+    /// same products in the same order as evaluating per pair).
     #[test]
     fn orthonormal_on_disk_up_to_j66() {
         let (xg, wg) = crate::special::gauss_legendre(24);
         let nt = 64;
         let modes: Vec<Mode> = (1..=66).map(|j| Mode::from_noll(j).unwrap()).collect();
-        for a in &modes {
-            for b in &modes {
+        let nodes: Vec<(f64, f64, f64)> = xg
+            .iter()
+            .zip(&wg)
+            .flat_map(|(x, &w)| {
+                let rho = 0.5 * (x + 1.0);
+                (0..nt).map(move |k| (w, rho, 2.0 * std::f64::consts::PI * k as f64 / nt as f64))
+            })
+            .collect();
+        let values: Vec<Vec<f64>> = modes
+            .iter()
+            .map(|m| nodes.iter().map(|&(_, rho, th)| m.eval_polar(rho, th)).collect())
+            .collect();
+        for (a, va) in modes.iter().zip(&values) {
+            for (b, vb) in modes.iter().zip(&values) {
                 let mut s = 0.0;
-                for (x, w) in xg.iter().zip(&wg) {
-                    let rho = 0.5 * (x + 1.0);
-                    for k in 0..nt {
-                        let th = 2.0 * std::f64::consts::PI * k as f64 / nt as f64;
-                        s += 0.5 * w * rho * a.eval_polar(rho, th) * b.eval_polar(rho, th);
-                    }
+                for (&(w, rho, _), (za, zb)) in nodes.iter().zip(va.iter().zip(vb)) {
+                    s += 0.5 * w * rho * za * zb;
                 }
                 s *= 2.0 * std::f64::consts::PI / nt as f64 / std::f64::consts::PI;
                 let expect = if a.j == b.j { 1.0 } else { 0.0 };
