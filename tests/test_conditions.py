@@ -106,7 +106,10 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
 
 
 PINNED_Q1 = [0.0, 0.615333, 0.778]  # LO window 6 → 4 px (2026-12-22): was [0.0, 0.414, 0.697333]
-PINNED_Q4 = [0.0, 0.028, 0.044]  # LO window 6 → 4 px (2026-12-22): was [0.0, 0.016, 0.038]
+PINNED_Q4 = [0.0, 0.028, 0.052]  # LO window 6 → 4 px (2026-12-22): was [0.0, 0.016, 0.038]; 5 mas
+# 0.044 → 0.052 with the per-axis window response (same day): each axis's own gain and the
+# tangential axis's lower noise booked in the star's 2×2 block instead of the axes' mean (the
+# MMSE weights the quieter axis; docs/validation.md "Per-axis physical response")
 
 
 def test_cell_interval_is_wilson_as_scipy_computes_it(small_sweep):

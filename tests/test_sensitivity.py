@@ -132,7 +132,8 @@ def test_pinned_numbers_of_the_photon_steps(photon_steps):
     assert res.row("throughput", "×0.8")["delta_2mas"] == pytest.approx(PINNED_DOWN_2MAS, abs=0.004)
 
 
-PINNED_BASE_2MAS = 0.424  # LO window 6 → 4 px (2026-12-22): was 0.283333
+PINNED_BASE_2MAS = 0.428667  # LO window 6 → 4 px (2026-12-22): was 0.283333; 0.424 → 0.428667
+# with the per-axis window response (same day: each axis's own gain, the 2×2 block per star)
 PINNED_DOWN_2MAS = -0.034667  # LO window 6 → 4 px (2026-12-22): was -0.017333
 
 
@@ -177,10 +178,14 @@ def test_a_narrower_window_lowers_the_speckle_floor_at_30_arcsec(system):
     from skycov.units import RAD_TO_MAS
 
     (st,) = [s for s in sens.default_steps(system) if s.name == "window"]
-    j = physics.WINDOW_RESPONSE_FIELDS.index("floor")
+    # the floor per axis since the per-axis response (2026-12-22); the pins are the mean of the
+    # radial and tangential floors, which is what the isotropic response booked (its floor was
+    # exactly the axes' mean) — with the 128-screen calibration 1.15 / 2.98 mas at 4 / 6 px
+    jr, jt = (physics.WINDOW_RESPONSE_FIELDS.index(k) for k in ("floor_r", "floor_t"))
 
     def floor_mas(s):
-        return math.sqrt(physics.window_response_at(s, [30.0])[0, j]) * RAD_TO_MAS
+        row = physics.window_response_at(s, [30.0])[0]
+        return math.sqrt(0.5 * (row[jr] + row[jt])) * RAD_TO_MAS
 
     assert system.lowfs.window_px == 4
     f3, f6 = (floor_mas(v.system(system)) for v in st.variants)
