@@ -14,41 +14,6 @@ use crate::atmosphere::PyTelescope;
 use crate::convert::{count, interruptible, seed_u64};
 use crate::error::{invalid, Result};
 
-#[allow(clippy::too_many_arguments)]
-fn spec(
-    telescope: &PyTelescope,
-    n_sub: &Bound<'_, PyAny>,
-    wavelength_m: f64,
-    pixel_scale_rad: f64,
-    window_px: &Bound<'_, PyAny>,
-    centroider: &str,
-    background_e: f64,
-    read_noise_e: f64,
-    excess_variance: f64,
-    threshold: f64,
-    remove_tilt: bool,
-    oversample: usize,
-) -> Result<SensorSpec> {
-    let s = SensorSpec {
-        telescope: telescope.inner,
-        n_sub: count("n_sub", n_sub, core::psf::subaperture::MAX_SUBAPERTURES)?,
-        wavelength_m,
-        pixel_scale_rad,
-        window_px: count("window_px", window_px, pw::image::MAX_WINDOW_PX)?,
-        centroid: Centroid::parse(centroider)?,
-        detector: DetectorNoise {
-            background_e,
-            read_noise_e,
-            excess_var: excess_variance,
-            threshold,
-        },
-        remove_tilt,
-        oversample,
-    };
-    s.detector.check()?;
-    Ok(s)
-}
-
 /// The inputs a simulated run shares (`noise_curve`, `window_response`, `PixelSensor`): the
 /// phase PSD on its grid, the sub-aperture's spec (`oversample` None: automatic, ≥ 4
 /// sub-samples per λ/d), the frame count (0 when None: the single-frame sensor) and the seed.
@@ -81,20 +46,23 @@ fn run(
         None => 0,
         Some(o) => count("oversample", &o, pw::image::MAX_OVERSAMPLE)?,
     };
-    let spec = spec(
-        telescope,
-        n_sub,
+    let spec = SensorSpec {
+        telescope: telescope.inner,
+        n_sub: count("n_sub", n_sub, core::psf::subaperture::MAX_SUBAPERTURES)?,
         wavelength_m,
         pixel_scale_rad,
-        window_px,
-        centroider,
-        background_e,
-        read_noise_e,
-        excess_variance,
-        threshold,
+        window_px: count("window_px", window_px, pw::image::MAX_WINDOW_PX)?,
+        centroid: Centroid::parse(centroider)?,
+        detector: DetectorNoise {
+            background_e,
+            read_noise_e,
+            excess_var: excess_variance,
+            threshold,
+        },
         remove_tilt,
-        q,
-    )?;
+        oversample: q,
+    };
+    spec.detector.check()?;
     Ok(Run {
         grid,
         psd,
