@@ -38,7 +38,13 @@ def sweep_figure(result, path: str | Path) -> Path:
             if k == 0:
                 ax.set_ylabel("coverage [%]")
             ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(fontsize=7)
+            if not np.any(c[lat == b] > 0):
+                # a threshold no cell reaches (e.g. below the residual floor): say so, else the
+                # panel shows only the Wilson upper bounds of zero
+                ax.text(0.5, 0.5, f"no field ≤ {th:g} mas in any cell\n(95 % upper bound "
+                        f"{100 * float(np.max(hi[lat == b])):.2g} %)", transform=ax.transAxes, ha="center",
+                        va="center", fontsize=8, bbox={"facecolor": "white", "edgecolor": "none"})
+    axes[-1, 0].legend(fontsize=7, loc="lower left")  # the lines fall to the right: this corner is free
     fig.suptitle(f"Sky coverage vs conditions (L0 = {cfg['L0_m']:g} m, {cfg['n_fields']:,} fields per cell)")
     return _save(plt, fig, path)
 
