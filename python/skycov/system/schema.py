@@ -25,7 +25,7 @@ from .._validate import bad, number
 from ..atmosphere import Atmosphere
 from ..telescope import Telescope
 from ..wfs import slope_matrix
-from . import physics, toml_io
+from . import physics, table_cache, toml_io
 from .pickoff import Pickoff
 from .prepared import Prepared
 from .science import ScienceConfig
@@ -274,27 +274,26 @@ class System:
     def spot_table(self) -> list[dict]:
         """The Fourier NGS spot (``spot.model = "fourier"``): rows {distance_arcsec, band,
         strehl, fwhm_mas} over the field and the sensed bands, computed once
-        (:func:`skycov.system.fourier_spot.tabulate`)."""
+        (:func:`skycov.system.fourier_spot.tabulate`) for every system of the same inputs
+        (:mod:`skycov.system.table_cache`: a copy made by :meth:`with_` that leaves them alone
+        shares it)."""
         if self.spot.model != "fourier":
             raise bad("spot.model", self.spot.model, "'fourier' for a tabulated Fourier spot")
         if self._spot_table is None:
-            from . import fourier_spot
-
-            self._spot_table = fourier_spot.tabulate(self)
+            self._spot_table = table_cache.spot_table(self)  # shared by the systems of equal inputs
         return self._spot_table
 
     def science_table(self, direction=(0.0, 0.0)) -> dict:
         """{band: :class:`skycov.psf.JitterTable`} of the science PSF in ``direction`` (arcsec; the
         field centre by default, where a coverage run puts the target): the HO residual PSD with
         the tilt kept, tabulated over jitter ellipses once per direction
-        (:func:`skycov.system.science.tabulate`; part of :meth:`prepared` on axis)."""
+        (:func:`skycov.system.science.tabulate`; part of :meth:`prepared` on axis), shared by the
+        systems of the same inputs (:mod:`skycov.system.table_cache`; its arrays are read-only)."""
         key = (float(direction[0]), float(direction[1]))
         if key not in self._science_tables:
-            from . import science
-
             if len(self._science_tables) >= 8:  # ~2 MB a direction: keep the axis and the 7 latest
                 del self._science_tables[next(k for k in self._science_tables if k != (0.0, 0.0))]
-            self._science_tables[key] = science.tabulate(self, key)
+            self._science_tables[key] = table_cache.science_table(self, key)  # shared (read-only arrays)
         return self._science_tables[key]
 
     # -- Rust preparation ----------------------------------------------------------------------
