@@ -10,7 +10,6 @@ import pyarrow as pa
 import pytest
 
 import skycov
-from conftest import with_shared_tables
 from skycov import _core, tomography
 from skycov.system.pickoff import Pickoff
 from skycov.units import RAD_TO_ARCSEC, RAD_TO_MAS
@@ -179,7 +178,7 @@ def test_off_axis_tomography_matches_numpy_on_exact_covariances(harmoni_analytic
 def preset_analytic():
     """The HARMONI preset (its own search limits) with the analytic noise (ANALYTIC): the source of
     the spot and science tables of the tests below that change its loop or reconstruction only
-    (conftest.with_shared_tables: computed once)."""
+    (skycov.system.table_cache: computed once)."""
     return skycov.System.harmoni_ltao(lowfs=skycov.LowOrderWFS(noise_model=ANALYTIC))
 
 
@@ -194,8 +193,8 @@ def test_kernel_books_the_tomography_at_the_loop_horizon(controller, preset_anal
     stars = [(30.0, 0.0), (-20.0, 40.0)]
     res = {}
     for predict in (False, True):
-        s = with_shared_tables(preset_analytic, loop=skycov.LoopConfig(controller=controller),
-                               reconstruction=skycov.Reconstruction(prediction=predict))
+        s = preset_analytic.with_(loop=skycov.LoopConfig(controller=controller),
+                                  reconstruction=skycov.Reconstruction(prediction=predict))
         prep = s.prepared()
         r = skycov.evaluate_asterism(s, [(x, y, {"H": 9.0}) for x, y in stars])
         assert r.valid
@@ -221,7 +220,7 @@ def test_double_integrator_lead_budget_with_the_harmoni_rates(harmoni):
     frequency below Nyquist); its budget is valid and, a type-2 loop, books the tomography at
     a horizon of ~0 (|τ*| < 0.1 frame). The preset with its own pick-off, sharing the session
     preset's spot table (the loop and pick-off do not enter it)."""
-    s = with_shared_tables(harmoni, loop=skycov.LoopConfig(controller="di_lead", n_noise=4), pickoff=Pickoff())
+    s = harmoni.with_(loop=skycov.LoopConfig(controller="di_lead", n_noise=4), pickoff=Pickoff())
     r = skycov.evaluate_asterism(s, [(20.0, 0.0, {"H": 15.0})])
     assert r.valid and isinstance(r.controller["x"], skycov.control.DoubleIntegratorLead)
     assert all(abs(h) * 1e-3 * r.frame_rate_hz < 0.1 for h in r.horizon_ms.values())

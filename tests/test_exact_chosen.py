@@ -7,7 +7,6 @@ import pyarrow as pa
 import pytest
 
 import skycov
-from conftest import with_shared_tables
 from skycov.asterism import kernel_stars, stars_from
 from skycov.coverage.evaluate import TERMS
 
@@ -31,9 +30,10 @@ def _search(system, arrays, off):
 
 @pytest.fixture(scope="module")
 def systems():
-    # the three differ in the reconstruction only: one Fourier spot table for all (conftest)
+    # the three differ in the reconstruction only: one Fourier spot table for all
+    # (skycov.system.table_cache)
     base = skycov.System.harmoni_ltao()
-    return {t: with_shared_tables(base, reconstruction=skycov.Reconstruction(tomography=t))
+    return {t: base.with_(reconstruction=skycov.Reconstruction(tomography=t))
             for t in ("horizon", "exact_chosen", "exact")}
 
 

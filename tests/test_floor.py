@@ -11,7 +11,6 @@ import numpy as np
 import pytest
 
 import skycov
-from conftest import with_shared_tables
 from skycov import psd
 from skycov.control import Loop
 from skycov.simulate import simulate_asterism
@@ -116,9 +115,9 @@ def test_floor_none_is_the_budget_before_the_floor():
     # move), var_telescope_jitter 0 without the floor and σ² with it on valid fields (invalid
     # fields report the open loop as before, bit for bit).
     base = skycov.System.harmoni_ltao(pickoff=Pickoff.none())
-    # the floor changes [loop] only: the floor-less copy shares base's spot table (conftest)
-    no_floor = base.with_floor("none")
-    none = skycov.run_coverage(with_shared_tables(base, loop=no_floor.loop), n_fields=150, seed=3, max_ngs=3).fields
+    # the floor changes [loop] only: the floor-less copy shares base's spot table
+    # (skycov.system.table_cache)
+    none = skycov.run_coverage(base.with_floor("none"), n_fields=150, seed=3, max_ngs=3).fields
     floor = skycov.run_coverage(base, n_fields=150, seed=3, max_ngs=3).fields
     var = base.loop.telescope_jitter_var_mas2
     assert none["best_star_ids"].to_pylist() == floor["best_star_ids"].to_pylist()

@@ -118,8 +118,7 @@ def test_bad_inputs_are_refused_by_name(discrete):
 # --- the loop closed on simulated images (sensor="pixel", core end_to_end::pixel_sensor) ---
 
 
-@pytest.fixture(scope="module")
-def pixel_curve(discrete):
+def _pixel_curve(system):
     """The physical-optics noise curve at the flux the loop's sensor receives from the bright star
     on axis at 800 Hz (the star's e⁻/s over the pupil / rate, 1×1), the background at that rate
     and the loop's cropped PSD: skycov.noise_curves (core physical_wfs::noise_curve: its own
@@ -128,12 +127,27 @@ def pixel_curve(discrete):
     from skycov.simulate import PIXEL_PSD_N
 
     rate = 800.0
-    flux = float(discrete.star_flux({"H": np.array([12.0])})[0])
-    psd, dk = noise_curves.residual_psd(discrete, 0.0, crop_n=PIXEL_PSD_N)
-    c = noise_curves.simulate_size(discrete, psd, dk, photons=[flux / rate], frames=3000, seed=11, frame_rate_hz=rate)
+    flux = float(system.star_flux({"H": np.array([12.0])})[0])
+    psd, dk = noise_curves.residual_psd(system, 0.0, crop_n=PIXEL_PSD_N)
+    c = noise_curves.simulate_size(system, psd, dk, photons=[flux / rate], frames=3000, seed=11, frame_rate_hz=rate)
     k = RAD_TO_MAS**2  # the curve is in rad², the runs in mas²
     return {"var": (c["var_x"][0] * k, c["var_y"][0] * k), "var_se": (c["var_se_x"][0] * k, c["var_se_y"][0] * k),
             "floor": (c["floor_var"][0] * k, c["floor_var"][1] * k)}
+
+
+@pytest.fixture(scope="module")
+def pixel_curve(discrete):
+    """:func:`_pixel_curve` of the discrete loop (the preset's 4 px window)."""
+    return _pixel_curve(discrete)
+
+
+@pytest.fixture(scope="module")
+def discrete_6px(discrete):
+    """The discrete loop with the former 6 px (30 mas) LO window: a spot table of its own (the
+    window response reads the window), the HO PSDs and the science table shared with
+    ``discrete`` (skycov.system.table_cache), and its noise curve."""
+    s = discrete.with_(lowfs=dataclasses.replace(discrete.lowfs, window_px=6))
+    return s, _pixel_curve(s)
 
 
 def _integrator_response(g: float, n: int = 400) -> np.ndarray:
@@ -178,7 +192,8 @@ def test_pixel_noise_only_run_is_the_noise_curve_times_the_integrator_closed_for
           f"G {gxx:.4f} {gyy:.4f}; budget {r.budget_x['noise']:.4g} {r.budget_y['noise']:.4g}")
 
 
-def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(discrete, pixel_curve):
+@pytest.mark.parametrize("window_px", [4, 6])
+def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(window_px, request):
     # Independent bracket for the AR(1) screens (speckle_correlation_s = τ, ρ = e^{−1/(rate τ)}):
     # the error splits into the noise-free image's speckle (the curve's floor σ²_s, correlated)
     # and the photon/detector part σ²_po − σ²_s (white, fresh every frame). Through the loop's
@@ -186,18 +201,29 @@ def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(discrete, pixel_cur
     # of AR(1) screens has correlation ρ^|i−j| and gives F(ρ) = Σ t_i t_j ρ^|i−j|; the centroid is
     # not linear in the phase (0.7 rad rms at H), whose higher-order terms decorrelate faster, so
     # the speckle passes between NPC and F(ρ): the run must lie in
-    # [NPC σ²_po, NPC (σ²_po − σ²_s) + F(ρ) σ²_s] ± 2 SE (τ = 50 ms at 800 Hz: ρ = 0.9753,
-    # with the budget's gain per axis: y g = 0.5, F = 1.019 against NPC 0.6; x g = 0.431, F = 1.003
-    # against NPC 0.446), and its mean over the axes above the white case's by > 2 SE.
-    # Measured (seed 5, the preset's 4 px window since 2026-12-22): x 0.001965 ± 0.000063 in
-    # [0.001924, 0.002049], y 0.001844 ± 0.000081 in [0.001941, 0.002042] mas². The 20 mas window
-    # admits little speckle on axis (σ²_s ≈ 6 % of σ²_po), so the bracket is 1.2–2 SE wide and the
-    # correlation cannot be resolved in 4 s: the axes' mean above white is asserted only where the
-    # bracket is (> 4 SE wide). With the former 6 px window it was: x 0.0246 ± 0.0035 in
-    # [0.0138, 0.0262], y 0.0230 ± 0.0019 in [0.0173, 0.0261] mas², the mean 4.1 SE above white.
+    # [NPC σ²_po, NPC (σ²_po − σ²_s) + F(ρ) σ²_s] ± 2 SE (τ = 50 ms at 800 Hz: ρ = 0.9753, with
+    # the budget's gain per axis), and — where the bracket resolves it — its mean over the axes
+    # above the white case's by > 2 SE: the correlation is seen.
+    # The preset's 4 px (20 mas) window admits little speckle on axis (σ²_s ≈ 6 % of σ²_po), so
+    # its bracket is 1.2–2 SE wide in 4 s and the correlation cannot be resolved there: at 4 px
+    # the bracket alone is asserted. Measured (seed 5): x 0.001965 ± 0.000063 in
+    # [0.001924, 0.002049], y 0.001844 ± 0.000081 in [0.001941, 0.002042] mas². The 6 px (30 mas)
+    # window lets in the speckle halo (floor 3.4 against 1.2 mas per frame at 30″,
+    # tests/test_sensitivity.py), which makes the bracket several SE wide: there the correlation
+    # is asserted, and the bracket's width > 4 SE with it (what makes it resolvable). Measured
+    # (seed 5, 6 px, 2026-12-22): x 0.02405 ± 0.0021 in [0.01378, 0.02619] (g 0.431: NPC 0.446,
+    # F 1.003), y 0.02384 ± 0.0023 in [0.01733, 0.02606] mas² (g 0.5: NPC 0.6, F 1.019); the
+    # axes' mean 5.5 SE above white, the bracket 6.9 SE wide (4 px: −0.55 and 2.2 SE).
+    discrete = request.getfixturevalue("discrete")
+    if window_px == 4:
+        system, curve = discrete, request.getfixturevalue("pixel_curve")
+    else:
+        system, curve = request.getfixturevalue("discrete_6px")
+    assert system.lowfs.window_px == window_px
     tau = 0.05
-    r = simulate_asterism(discrete, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel",
+    r = simulate_asterism(system, BRIGHT, duration_s=4.0, seed=5, terms=("noise",), total=False, sensor="pixel",
                           speckle_correlation_s=tau)
+    assert r.frame_rate_hz == 800.0  # the curve's rate
     rho = np.exp(-1.0 / (r.frame_rate_hz * tau))
     m = r.terms["noise"]
     white, width = [], []
@@ -206,16 +232,19 @@ def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(discrete, pixel_cur
         lag = np.abs(np.subtract.outer(np.arange(t.size), np.arange(t.size)))
         f_rho = float(t @ (rho**lag) @ t)
         npc = float(np.sum(t**2))
-        v, s2 = pixel_curve["var"][a], pixel_curve["floor"][a]
+        v, s2 = curve["var"][a], curve["floor"][a]
         lo, hi = npc * v, npc * (v - s2) + f_rho * s2
-        print(f"AR(1) speckle axis {a}: MC {ms:.4g} ± {se:.2g}, white {lo:.4g}, linear AR(1) {hi:.4g} (F {f_rho:.3f})")
+        print(f"AR(1) speckle {window_px} px axis {a}: MC {ms:.4g} ± {se:.2g}, white {lo:.4g}, linear AR(1) "
+              f"{hi:.4g} (F {f_rho:.3f}, NPC {npc:.3f})")
         assert lo - 2 * se < ms < hi + 2 * se, (ms, se, lo, hi)
         white.append(lo)
         width.append(hi - lo)
-    # the correlation is seen where the bracket resolves it: the axes' mean above the white case's
     se_mean = 0.5 * np.hypot(m.se_x, m.se_y)
-    if 0.5 * sum(width) > 4 * se_mean:
-        assert 0.5 * (m.x + m.y - sum(white)) > 2 * se_mean
+    print(f"AR(1) speckle {window_px} px: mean above white {0.5 * (m.x + m.y - sum(white)) / se_mean:.2f} SE, "
+          f"bracket {0.5 * sum(width) / se_mean:.2f} SE wide")
+    if window_px == 6:
+        assert 0.5 * sum(width) > 4 * se_mean  # resolvable
+        assert 0.5 * (m.x + m.y - sum(white)) > 2 * se_mean  # the correlation is seen
 
 
 def test_pixel_sensor_refusals_name_the_field():
