@@ -1,7 +1,7 @@
 """The prepared tables shared by systems with the same inputs (issue #13): a process-wide cache of
 the Fourier NGS spot table (:func:`skycov.system.fourier_spot.tabulate`: the HO residual PSDs over
 the field, the sub-aperture images and the physical window response, ≈ 5 CPU-s for HARMONI) and
-of the science tables (:func:`skycov.system.science.tabulate`, ≈ 1 CPU-s a direction).
+of the science tables (:func:`skycov.system.science.tabulate`, ≈ 0.5 CPU-s a direction).
 
 Every :meth:`skycov.System.with_` copy is a new system; without this cache each recomputed both
 tables even when the change (a read noise, a controller, the pick-off arms...) leaves their inputs
@@ -28,7 +28,7 @@ input read by either ``tabulate`` must be added to its key here.
 
 Bounded LRU: :data:`MAX_SPOT_TABLES` spot tables (a list of ≤ 100 rows of floats: ≤ 0.1 MB each)
 and :data:`MAX_SCIENCE_TABLES` science tables (the n² PSD, 2 MB at n = 512, and 4 jitter grids of
-64² per band: ≈ 2.5 MB each for two bands, ≤ 20 MB in all). A caller never receives the cached
+64² per band: ≈ 2.4 MB each for two bands, ≤ 20 MB in all). A caller never receives the cached
 object: the spot rows are copied on every hand-out, the science tables' arrays are frozen
 (read-only) and their containers copied, so no system can alter another's table. Thread-safe:
 one lock over the entries; a table being computed is computed once, the other threads wait for
@@ -48,7 +48,7 @@ __all__ = ["MAX_SCIENCE_TABLES", "MAX_SPOT_TABLES", "clear", "info", "science_ke
 
 #: the spot tables kept (≤ 0.1 MB each)
 MAX_SPOT_TABLES = 16
-#: the science tables kept (≈ 2.5 MB each at psd_n = 512, two bands)
+#: the science tables kept (≈ 2.4 MB each at psd_n = 512, two bands)
 MAX_SCIENCE_TABLES = 8
 
 
