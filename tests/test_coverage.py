@@ -180,7 +180,9 @@ def test_chunking_resume_and_refusal(harmoni, tmp_path):
 
 def test_thread_count_does_not_change_the_result(tmp_path):
     """A run with one worker thread (separate process, RAYON_NUM_THREADS=1) writes the same
-    fields as one with all threads."""
+    fields as one with all threads. Each subprocess builds everything at its thread count — the
+    spot table with its window response, the science table, the core's tables: the shared tables
+    (skycov.system.table_cache) live in one process, so nothing is taken from this one."""
     code = ("import sys, skycov; from skycov import coverage; "
             "r = coverage.run_coverage(skycov.System.harmoni_ltao(), n_fields=2000, seed=8, chunk_size=1000, "
             "out_dir=sys.argv[1])")
