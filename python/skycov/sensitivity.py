@@ -126,8 +126,10 @@ def default_steps(system) -> list[Step]:
     l0 = 50.0 if system.atmosphere.L0_m != 50.0 else 25.0
     ctl = [c for c in ("integrator", "di_lead", "lqg_ar2") if c != system.loop.controller][:2]
     d = w.delay_frames
-    # the window and the pixel set the window response of the spot table (docs/system.md): each
-    # variant re-prepares its system, like every System → System step
+    # the window and the pixel set the window response of the spot table (docs/system.md): these
+    # variants compute their own spot table; the steps that leave its inputs alone share the
+    # baseline's spot and science tables (skycov.system.table_cache), every System → System step
+    # builds its own core preparation
     # window −1 / +2 px: 3 / 6 px around the preset's 4 (15 / 30 mas: the core of the H spot,
     # λ/D = 8.7 mas, and the window of the preset before issue #13's switch); −2 px would be 2 px,
     # a quad cell in all but name
