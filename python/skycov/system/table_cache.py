@@ -90,7 +90,7 @@ def spot_key(system) -> tuple:
            ("distances", _canon(fourier_spot.distances_arcsec(system.field_radius_arcsec))),
            ("n_subapertures", _canon(w.n_subapertures)), ("bands", _canon(w.sensed_bands)), ("noise_model", model)]
     if model == "physical":
-        response = {**fourier_spot.window_response.__kwdefaults__, "seed": fourier_spot.RESPONSE_SEED}
+        response = {**(fourier_spot.window_response.__kwdefaults__ or {}), "seed": fourier_spot.RESPONSE_SEED}
         key += [("pixel_scale_mas", _canon(w.pixel_scale_mas)), ("window_px", _canon(w.window_px)),
                 ("centroider", _canon(w.centroider)), ("response", _canon(response))]
     return tuple(key)
