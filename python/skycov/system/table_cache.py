@@ -32,7 +32,7 @@ and :data:`MAX_SCIENCE_TABLES` science tables (the n² PSD, 2 MB at n = 512, and
 object: the spot rows are copied on every hand-out, the science tables' arrays are frozen
 (read-only) and their containers copied, so no system can alter another's table. Thread-safe:
 one lock over the entries; a table being computed is computed once, the other threads wait for
-it (Dask's threads, the coverage's parallel chunks). :func:`clear` empties it (also
+it (Dask's threaded workers, a user's threads). :func:`clear` empties it (also
 ``skycov.system.clear_table_cache()``); :func:`info` counts hits and misses."""
 
 from __future__ import annotations
