@@ -144,8 +144,8 @@ def pixel_curve(discrete):
 @pytest.fixture(scope="module")
 def discrete_6px(discrete):
     """The discrete loop with the former 6 px (30 mas) LO window: a spot table of its own (the
-    window response reads the window), the HO PSDs and the science table shared with
-    ``discrete`` (skycov.system.table_cache), and its noise curve."""
+    window response reads the window; the field's PSDs in it are 0.8 of its 9 CPU-s), the science
+    table shared with ``discrete`` (skycov.system.table_cache), and its noise curve."""
     s = discrete.with_(lowfs=dataclasses.replace(discrete.lowfs, window_px=6))
     return s, _pixel_curve(s)
 
