@@ -1,8 +1,8 @@
 """The prepared tables shared by systems with the same inputs (issue #13): a process-wide cache of
 the Fourier NGS spot table (:func:`skycov.system.fourier_spot.tabulate`: the HO residual PSDs over
 the field, the sub-aperture images and the physical window response: 9.1 CPU-s for HARMONI at load
-≈ 5, the PSDs 0.8 of it) and
-of the science tables (:func:`skycov.system.science.tabulate`, ≈ 0.5 CPU-s a direction).
+≈ 5, the PSDs 0.8 of it) and of the science tables (:func:`skycov.system.science.tabulate`, ≈ 0.5
+CPU-s a direction).
 
 Every :meth:`skycov.System.with_` copy is a new system; without this cache each recomputed both
 tables even when the change (a read noise, a controller, the pick-off arms...) leaves their inputs
