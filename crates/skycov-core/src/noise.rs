@@ -209,15 +209,7 @@ impl Detector {
     /// spot's, so the usability threshold keeps the model's definition.
     #[inline]
     pub fn response_measured(&self, spot: &Spot, measured: &WindowResponse, axis: usize) -> SpotResponse {
-        SpotResponse {
-            in_window: measured.in_window,
-            gain: measured.gain[axis],
-            moment: measured.moment[axis],
-            pixel_moment: measured.pixel_moment[axis],
-            floor: measured.floor[axis],
-            normalised: true,
-            ..self.response(spot)
-        }
+        measured_on(self.response(spot), measured, axis)
     }
 
     /// The (radial, tangential) responses of a star: measured when it carries one, else the
@@ -225,10 +217,11 @@ impl Detector {
     #[inline]
     pub fn responses_of(&self, spot: &Spot, measured: Option<&WindowResponse>) -> [SpotResponse; 2] {
         match measured {
-            Some(m) => [
-                self.response_measured(spot, m, 0),
-                self.response_measured(spot, m, 1),
-            ],
+            Some(m) => {
+                // the Gaussian part (Strehl, halo: the SNR) once for both axes
+                let g = self.response(spot);
+                [measured_on(g, m, 0), measured_on(g, m, 1)]
+            }
             None => {
                 let r = self.response(spot);
                 [r, r]
@@ -274,6 +267,21 @@ impl Detector {
             var: sat + r.floor,
             snr,
         }
+    }
+}
+
+/// The Gaussian spot's response `g` with the window's measured fields of `axis` (0: radial,
+/// 1: tangential) in place of its own.
+#[inline]
+fn measured_on(g: SpotResponse, measured: &WindowResponse, axis: usize) -> SpotResponse {
+    SpotResponse {
+        in_window: measured.in_window,
+        gain: measured.gain[axis],
+        moment: measured.moment[axis],
+        pixel_moment: measured.pixel_moment[axis],
+        floor: measured.floor[axis],
+        normalised: true,
+        ..g
     }
 }
 

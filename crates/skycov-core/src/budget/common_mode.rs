@@ -71,9 +71,9 @@ pub struct CommonModes {
     pub signature: [Vec<f64>; 2],
     /// leak[axis][node][k], k over [`N_COMMON`].
     pub leak: [Vec<[LeakIntegrals; N_COMMON]>; 2],
-    /// Per rate: the most the common-mode booking can lower a budget below the tables'
-    /// components (≤ 0, summed over the axes).
-    pub bound_shift: Vec<f64>,
+    /// Per rate: the smallest σ²_x + σ²_y of the tables' nodes with the common-mode booking,
+    /// before the after-the-loop jitter ([`PreparedSystem::update_bound_shift`]).
+    pub rate_floor: Vec<f64>,
 }
 
 /// Per node of `table`: the integrals of every (own-axis PSD, other-axis PSD) pair of `pairs`
@@ -173,7 +173,7 @@ impl CommonModes {
             var_mas2,
             signature,
             leak,
-            bound_shift: Vec::new(),
+            rate_floor: Vec::new(),
         }
     }
 
@@ -206,27 +206,41 @@ impl CommonModes {
 }
 
 impl PreparedSystem {
-    /// The per-rate lower-bound shift of the common-mode booking from the tables' components
-    /// and the loop-filtered telescope jitter (call after either changes).
+    /// The per-rate floor of the budget (the rate pruning's lower bound before the jitter added
+    /// after the loop) from the tables' components, the leak integrals and the loop-filtered
+    /// telescope jitter (call after either changes). A budget at node n of axis a books
+    /// temporal(n) + Q_k(G) for each common disturbance k, and Q_k(G) ≥ min_g Q_k (the
+    /// quadratic of [`LeakIntegrals::residual`], c = 0: c² h ≥ 0), tomography and noise ≥ 0: so
+    /// min over the rate's feasible nodes of temporal + Σ_k min_g Q_k, per axis, is an exact lower
+    /// bound. Taking it per node, not the tables' smallest residual plus the largest
+    /// common-mode reduction of any node (two different nodes), keeps it tight: the reduction
+    /// (g > 1 undoes the under-correction of a noisy node's loop) is largest where the residual
+    /// is largest.
     pub(super) fn update_bound_shift(&mut self) {
         let nr = self.frame_rates_hz().len();
-        let mut shift = vec![0.0; nr];
+        let mut floor = vec![0.0; nr];
         for (a, t) in self.tables.iter().enumerate() {
-            for (ri, s) in shift.iter_mut().enumerate() {
-                let mut lo: f64 = 0.0;
+            for (ri, f) in floor.iter_mut().enumerate() {
+                let mut lo = f64::INFINITY;
                 for node in ri * t.n_noise..(ri + 1) * t.n_noise {
                     if t.node_controller(node).is_none() {
                         continue;
                     }
                     let l = &self.common.leak[a][node];
                     let r = self.common_components(a, node);
-                    let d: f64 = (0..N_COMMON).map(|k| l[k].min_residual(r[k]) - r[k]).sum();
-                    lo = lo.min(d);
+                    // temporal(n) = residual(n) − wind shake − vibrations (the table's
+                    // residual is the sum of its components; the jitter is not in it)
+                    let res = t.node(node).0;
+                    let booked =
+                        res - r[0] - r[1] + (0..N_COMMON).map(|k| l[k].min_residual(r[k])).sum::<f64>();
+                    // without components (NaN) the booking gives no finite budget at the node:
+                    // its table residual keeps the bound finite
+                    lo = lo.min(if booked.is_finite() { booked } else { res });
                 }
-                *s += lo;
+                *f += lo;
             }
         }
-        self.common.bound_shift = shift;
+        self.common.rate_floor = floor;
     }
 
     /// ∫|E|²S of the common disturbances at `node` of axis `a`: the table's wind-shake and

@@ -8,6 +8,7 @@ use super::star::{check_stars, Star, StarReport};
 use super::terms::Budget;
 use super::PreparedSystem;
 use crate::error::Result;
+use crate::noise::SpotResponse;
 use crate::tomography::Workspace;
 
 /// Per-thread buffers of the kernel.
@@ -18,6 +19,8 @@ pub struct Scratch {
     ws: Workspace,
     /// the reconstructor, 2 × nm
     r: Vec<f64>,
+    /// the stars' (radial, tangential) noise responses, shared by the rates
+    responses: Vec<[SpotResponse; 2]>,
 }
 
 /// At most this many candidate frame rates (checked by [`PreparedSystem::check`]).
@@ -103,6 +106,7 @@ impl PreparedSystem {
         self.asterism_covariances(stars, science, &mut sc.covariances, cols.is_none(), exact)?;
         // the horizon columns: the caller's, or those just read
         let hcols: &[f64] = cols.unwrap_or(&sc.covariances.hcols);
+        self.star_responses(stars, &mut sc.responses);
         let mut best: Option<Budget> = None;
         let mut best_total = bound;
         for &ri in order {
@@ -112,6 +116,7 @@ impl PreparedSystem {
             let budget = self.evaluate_rate(
                 ri,
                 stars,
+                &sc.responses,
                 science,
                 hcols,
                 &sc.covariances,
@@ -131,15 +136,18 @@ impl PreparedSystem {
         Ok(best)
     }
 
-    /// Smallest possible σ²_x + σ²_y at rate index `ri`: the controller tables' smallest
-    /// residuals, the most the common-mode booking can take off them (≤ 0), and the telescope
-    /// jitter added after the loop (a budget adds tomography and noise to them; the
-    /// loop-filtered jitter is ≥ 0).
+    /// Smallest possible σ²_x + σ²_y at rate index `ri`: the tables' nodes with the most the
+    /// common-mode booking can take off them ([`PreparedSystem::update_bound_shift`]; the
+    /// tables' smallest residuals before it is computed), and the telescope jitter added after
+    /// the loop (a budget adds tomography and noise to them; the loop-filtered jitter is ≥ 0).
     #[inline]
-    fn rate_lower_bound(&self, ri: usize) -> f64 {
+    pub(super) fn rate_lower_bound(&self, ri: usize) -> f64 {
         let r = self.telescope_jitter.residual;
-        let shift = self.common.bound_shift.get(ri).copied().unwrap_or(0.0);
-        self.tables[0].min_residual(ri) + self.tables[1].min_residual(ri) + shift + (r[0] + r[1])
+        let floor = match self.common.rate_floor.get(ri) {
+            Some(&f) => f,
+            None => self.tables[0].min_residual(ri) + self.tables[1].min_residual(ri),
+        };
+        floor + (r[0] + r[1])
     }
 
     /// Rate indices in order of their lower bound, so that a good budget is found early and
@@ -191,9 +199,11 @@ impl PreparedSystem {
         // the chosen rate again: its pass-2 reconstructor is left in sc.r
         self.asterism_covariances(stars, science, &mut sc.covariances, true, self.books_exact())?;
         let hcols = sc.covariances.hcols.clone();
+        self.star_responses(stars, &mut sc.responses);
         let again = self.evaluate_rate(
             b.rate,
             stars,
+            &sc.responses,
             science,
             &hcols,
             &sc.covariances,

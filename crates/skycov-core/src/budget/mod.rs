@@ -64,4 +64,6 @@ mod axes_tests;
 #[cfg(test)]
 pub(crate) mod fixture;
 #[cfg(test)]
+mod pruning_tests;
+#[cfg(test)]
 mod tests;

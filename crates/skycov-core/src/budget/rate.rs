@@ -18,6 +18,7 @@ use super::star::{Star, StarNoise};
 use super::terms::Budget;
 use super::PreparedSystem;
 use crate::error::Result;
+use crate::noise::SpotResponse;
 use crate::tomography::{ErrorTerms, Problem, Workspace};
 
 /// Per-rate buffers: the stars' noise, the used stars and their estimation problem.
@@ -36,6 +37,8 @@ pub(super) struct RateBuffers {
     /// bookkeeping).
     cyx_pred: Vec<f64>,
     cyx_h: Vec<f64>,
+    /// The axis (0: x, 1: y, 2: neither) of each of a star's measurement rows.
+    row_axis: Vec<usize>,
 }
 
 impl PreparedSystem {
@@ -48,6 +51,7 @@ impl PreparedSystem {
         &self,
         ri: usize,
         stars: &[Star],
+        responses: &[[SpotResponse; 2]],
         science: (f64, f64),
         hcols: &[f64],
         ac: &AsterismCovariances,
@@ -67,12 +71,13 @@ impl PreparedSystem {
             h,
             cyx_pred,
             cyx_h,
+            row_axis,
         } = buf;
         let rate = self.frame_rates_hz()[ri];
         let m2 = self.mas2_per_m2();
         let nmod = self.covariance.model().n_modes();
         // 1. per-star noise → used stars
-        self.star_noise(stars, rate, slope);
+        self.star_noise(stars, responses, rate, slope);
         self.used_stars(slope, ri, used);
         if used.is_empty() {
             return Ok(None);
@@ -90,12 +95,12 @@ impl PreparedSystem {
             noise,
         };
         // 3. pass 1: open-loop noise → controller choice → NPC per axis
-        let t1 = self.reconstruct(&p1, used, stars, science, ws, r, slope)?;
-        let Some((nodes1, npc)) = self.pass1_nodes(ri, &t1, m2) else {
+        self.reconstruct(&p1, used, stars, science, ws, r, slope)?;
+        let Some((nodes1, npc)) = self.pass1_nodes(ri, p1.noise_terms(r), m2) else {
             return Ok(None);
         };
         // 4. loop-filtered noise
-        self.loop_filtered_noise(npc, noise, nm, noise_cl);
+        self.loop_filtered_noise(npc, noise, nm, noise_cl, row_axis);
         // 5. pass 2
         let p2 = match (&self.horizon, self.predict) {
             (Some(tab), true) => {
@@ -220,12 +225,12 @@ impl PreparedSystem {
     /// Step 3: the controller node per axis for pass 1's σ²_n (mas²) and its NPC, or None when
     /// a node is infeasible.
     #[inline]
-    fn pass1_nodes(&self, ri: usize, t1: &ErrorTerms, m2: f64) -> Option<([usize; 2], [f64; 2])> {
+    fn pass1_nodes(&self, ri: usize, noise: [f64; 2], m2: f64) -> Option<([usize; 2], [f64; 2])> {
         let mut npc = [0.0; 2];
         let mut nodes = [0usize; 2];
         let mut feasible = true;
         for a in 0..2 {
-            let node = self.tables[a].select(ri, t1.noise[a] * m2);
+            let node = self.tables[a].select(ri, noise[a] * m2);
             let (res, p) = self.tables[a].node(node);
             feasible &= res.is_finite() && p.is_finite();
             npc[a] = p;
@@ -237,8 +242,18 @@ impl PreparedSystem {
     /// Step 4: the loop-filtered noise NPC·Σ_η into `out` (nm × nm): tip rows scaled by the
     /// x axis's NPC, tilt rows by the y axis's, rows of neither axis (higher modes) by the mean.
     #[inline]
-    fn loop_filtered_noise(&self, npc: [f64; 2], noise: &[f64], nm: usize, out: &mut Vec<f64>) {
+    fn loop_filtered_noise(
+        &self,
+        npc: [f64; 2],
+        noise: &[f64],
+        nm: usize,
+        out: &mut Vec<f64>,
+        row_axis: &mut Vec<usize>,
+    ) {
         let rows = self.sensor.rows(self.covariance.model().n_modes());
+        // once per row of a star, not per element
+        row_axis.clear();
+        row_axis.extend((0..rows).map(|r| self.sensor.axis_of(r).min(2)));
         let npc_axis = [npc[0], npc[1], 0.5 * (npc[0] + npc[1])];
         // √(NPC_row·NPC_col) per pair of axes: 9 square roots instead of nm², the same bits
         let mut scale = [[0.0; 3]; 3];
@@ -251,10 +266,10 @@ impl PreparedSystem {
         out.extend_from_slice(noise);
         // every element is scaled (zeros too: a NaN scale must reach them as before)
         for (row, out_row) in out.chunks_exact_mut(nm).take(nm).enumerate() {
-            let sr = &scale[self.sensor.axis_of(row % rows).min(2)];
+            let sr = &scale[row_axis[row % rows]];
             for star_cols in out_row.chunks_mut(rows) {
-                for (c, v) in star_cols.iter_mut().enumerate() {
-                    *v *= sr[self.sensor.axis_of(c).min(2)];
+                for (v, &ac) in star_cols.iter_mut().zip(row_axis.iter()) {
+                    *v *= sr[ac];
                 }
             }
         }

@@ -8,12 +8,13 @@ use super::sensor::MeasurementModel;
 use super::star::{Star, StarNoise};
 use super::PreparedSystem;
 use crate::error::Result;
-use crate::tomography::{tilt_reconstructor, ErrorTerms, Problem, Reconstructor, StarTilt, Workspace};
+use crate::tomography::{tilt_reconstructor, Problem, Reconstructor, StarTilt, Workspace};
 
 impl PreparedSystem {
-    /// Reconstructor of the configured kind into `r`; returns its error terms on `p`.
-    /// `slope[i]` is star i's slope noise (for the tip/tilt noise of the GLAO and virtual-DM
-    /// weights: its 2×2 x/y block through the sensor's tilt extraction).
+    /// Reconstructor of the configured kind into `r`, with `p`'s projection left in `ws` (for
+    /// [`Problem::terms_with_projection`], [`Problem::terms_against`]; its noise terms:
+    /// [`Problem::noise_terms`]). `slope[i]` is star i's slope noise (for the tip/tilt noise of
+    /// the GLAO and virtual-DM weights: its 2×2 x/y block through the sensor's tilt extraction).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn reconstruct(
         &self,
@@ -24,14 +25,14 @@ impl PreparedSystem {
         ws: &mut Workspace,
         r: &mut Vec<f64>,
         slope: &[StarNoise],
-    ) -> Result<ErrorTerms> {
+    ) -> Result<()> {
         match self.reconstructor {
             Reconstructor::Mmse => {
                 // the prior holds the telescope's common-mode shake (budget::common_mode)
-                let t = p.mmse_terms_with_common_mode(ws, &self.common.prior(self.mas2_per_m2()))?;
+                p.mmse_with_common_mode(ws, &self.common.prior(self.mas2_per_m2()))?;
                 r.clear();
                 r.extend_from_slice(&ws.r[..2 * p.nm]);
-                Ok(t)
+                Ok(())
             }
             kind => {
                 // loop-filtered runs scale the noise: read the scale off the problem's noise
@@ -64,7 +65,7 @@ impl PreparedSystem {
                     })
                     .collect();
                 tilt_reconstructor(kind, &tilts, science, 0.5 * self.diameter_m, r)?;
-                p.assess(r, ws)
+                p.project_into(ws)
             }
         }
     }

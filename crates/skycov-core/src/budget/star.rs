@@ -136,7 +136,10 @@ pub(super) fn check_stars(stars: &[Star]) -> Result<()> {
             ));
         }
         if let Some(w) = &st.window {
-            w.check(&format!("stars[{i}] window response"))?;
+            // the field's name formatted only for the error (this runs once per asterism)
+            if w.check("window").is_err() {
+                w.check(&format!("stars[{i}] window response"))?;
+            }
         }
     }
     Ok(())
@@ -149,13 +152,11 @@ impl PreparedSystem {
         star.flux_e_per_s / (rate_hz * self.sensor.n_valid as f64)
     }
 
-    /// Slope noise (the x/y block, SNR) of every star at frame rate `rate_hz`.
-    #[inline]
-    pub(super) fn star_noise(&self, stars: &[Star], rate_hz: f64, out: &mut Vec<StarNoise>) {
+    /// The flux-independent (radial, tangential) responses of every star into `out`, once per
+    /// asterism (the rates share them), through this thread's cache of the last asterism's.
+    pub(super) fn star_responses(&self, stars: &[Star], out: &mut Vec<[SpotResponse; 2]>) {
         out.clear();
-        let s = &self.sensor;
-        let det = &s.detector;
-        let bg = s.background_e_per_s / rate_hz;
+        let det = &self.sensor.detector;
         RESPONSES.with(|cell| {
             let mut cache = cell.borrow_mut();
             cache.truncate(stars.len());
@@ -173,22 +174,42 @@ impl PreparedSystem {
                         r
                     }
                 };
-                let n_ph = self.photons_per_subap_frame(st, rate_hz);
-                let radial = det.slope_noise_with(&r[0], n_ph, bg);
-                // the analytic spot is isotropic: one evaluation (the batch kernel's rate)
-                let tangential = if st.window.is_some() {
-                    det.slope_noise_with(&r[1], n_ph, bg).var
-                } else {
-                    radial.var
-                };
-                out.push(StarNoise::rotated(
-                    [radial.var, tangential],
-                    radial.snr,
-                    st.x,
-                    st.y,
-                ));
+                out.push(r);
             }
         });
+    }
+
+    /// Slope noise (the x/y block, SNR) of every star at frame rate `rate_hz` from their
+    /// [`PreparedSystem::star_responses`].
+    #[inline]
+    pub(super) fn star_noise(
+        &self,
+        stars: &[Star],
+        responses: &[[SpotResponse; 2]],
+        rate_hz: f64,
+        out: &mut Vec<StarNoise>,
+    ) {
+        out.clear();
+        let s = &self.sensor;
+        let det = &s.detector;
+        let bg = s.background_e_per_s / rate_hz;
+        for (st, r) in stars.iter().zip(responses) {
+            let n_ph = self.photons_per_subap_frame(st, rate_hz);
+            let radial = det.slope_noise_with(&r[0], n_ph, bg);
+            // the analytic spot is isotropic (and so is a measured one with equal axes): one
+            // evaluation
+            let tangential = if r[1] != r[0] {
+                det.slope_noise_with(&r[1], n_ph, bg).var
+            } else {
+                radial.var
+            };
+            out.push(StarNoise::rotated(
+                [radial.var, tangential],
+                radial.snr,
+                st.x,
+                st.y,
+            ));
+        }
     }
 
     /// Indices of the stars usable at frame-rate index `ri`, from their
@@ -228,7 +249,9 @@ impl PreparedSystem {
         out: &mut Vec<StarReport>,
     ) {
         let rate_hz = self.frame_rates_hz()[ri];
-        self.star_noise(stars, rate_hz, slope);
+        let mut responses = Vec::with_capacity(stars.len());
+        self.star_responses(stars, &mut responses);
+        self.star_noise(stars, &responses, rate_hz, slope);
         out.clear();
         for (st, n) in stars.iter().zip(slope.iter()) {
             out.push(StarReport {

@@ -29,8 +29,36 @@ pub fn cholesky(a: &mut [f64], n: usize) -> bool {
     true
 }
 
-/// Solve L Lᵀ X = B in place, B n × nrhs row-major.
+/// Solve L Lᵀ X = B in place, B n × nrhs row-major. The right-hand sides are solved side by
+/// side, each with its own sums in the order of a column-by-column solve.
 pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64], nrhs: usize) {
+    if nrhs == 2 {
+        // the kernel's case (the two science axes): the pairs in registers
+        let b = &mut b[..2 * n];
+        for i in 0..n {
+            let li = &l[i * n..i * n + i];
+            let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
+            for (k, &lik) in li.iter().enumerate() {
+                s0 -= lik * b[2 * k];
+                s1 -= lik * b[2 * k + 1];
+            }
+            let d = l[i * n + i];
+            b[2 * i] = s0 / d;
+            b[2 * i + 1] = s1 / d;
+        }
+        for i in (0..n).rev() {
+            let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
+            for k in i + 1..n {
+                let lki = l[k * n + i];
+                s0 -= lki * b[2 * k];
+                s1 -= lki * b[2 * k + 1];
+            }
+            let d = l[i * n + i];
+            b[2 * i] = s0 / d;
+            b[2 * i + 1] = s1 / d;
+        }
+        return;
+    }
     for c in 0..nrhs {
         for i in 0..n {
             let mut s = b[i * nrhs + c];
@@ -82,6 +110,45 @@ mod tests {
         cholesky_solve(&l, 3, &mut b, 1);
         for i in 0..3 {
             assert!((b[i] - x[i]).abs() < 1e-14);
+        }
+    }
+
+    #[test]
+    fn two_right_hand_sides_solve_as_two_single_ones() {
+        // The side-by-side path for nrhs = 2 (the kernel's) against the column-by-column one
+        // (nrhs = 1 on each column): the same sums in the same order, so bit for bit; n = 1…8
+        // on a diagonally dominant matrix with arbitrary off-diagonals.
+        for n in 1..=8 {
+            let mut a = vec![0.0; n * n];
+            for i in 0..n {
+                for j in 0..n {
+                    a[i * n + j] = if i == j {
+                        n as f64 + 1.0
+                    } else {
+                        0.3 / (1.0 + (i + 2 * j) as f64)
+                    };
+                }
+            }
+            for i in 0..n {
+                for j in 0..i {
+                    a[i * n + j] = a[j * n + i];
+                }
+            }
+            assert!(cholesky(&mut a, n));
+            let b: Vec<f64> = (0..2 * n).map(|k| (k as f64 * 0.7).sin() + 0.1).collect();
+            let mut both = b.clone();
+            cholesky_solve(&a, n, &mut both, 2);
+            for c in 0..2 {
+                let mut one: Vec<f64> = (0..n).map(|i| b[2 * i + c]).collect();
+                cholesky_solve(&a, n, &mut one, 1);
+                for i in 0..n {
+                    assert_eq!(
+                        both[2 * i + c].to_bits(),
+                        one[i].to_bits(),
+                        "n {n} column {c} row {i}"
+                    );
+                }
+            }
         }
     }
 

@@ -112,19 +112,19 @@ impl Problem<'_> {
         }
     }
 
-    /// ws.hc = H Σ_xx (nm × nx), ws.cys = Σ_yx Hᵀ (2 × nm), ws.css = H Σ_xx Hᵀ (nm × nm).
+    /// ws.cys = Σ_yx Hᵀ (2 × nm), ws.css = H Σ_xx Hᵀ (nm × nm) (and with H, ws.hc = H Σ_xx,
+    /// nm × nx, on the way).
     fn project(&self, ws: &mut Workspace) {
         let (nx, nm) = (self.nx, self.nm);
-        resize(&mut ws.hc, nm * nx);
         resize(&mut ws.cys, 2 * nm);
         resize(&mut ws.css, nm * nm);
         match self.h {
             None => {
-                ws.hc[..nm * nx].copy_from_slice(self.cxx);
                 ws.cys[..2 * nm].copy_from_slice(self.cyx);
                 ws.css[..nm * nm].copy_from_slice(self.cxx);
             }
             Some(h) => {
+                resize(&mut ws.hc, nm * nx);
                 for i in 0..nm {
                     for j in 0..nx {
                         let mut s = 0.0;
@@ -243,24 +243,34 @@ impl Problem<'_> {
         let mut t = ErrorTerms::default();
         for a in 0..2 {
             let ra = &r[a * nm..(a + 1) * nm];
+            let cys = &ws.cys[a * nm..(a + 1) * nm];
             let mut cross = 0.0;
-            let mut quad = 0.0;
-            let mut noise = 0.0;
             for i in 0..nm {
-                cross += ra[i] * ws.cys[a * nm + i];
-                let mut q = 0.0;
-                let mut n = 0.0;
-                for j in 0..nm {
-                    q += ws.css[i * nm + j] * ra[j];
-                    n += self.noise[i * nm + j] * ra[j];
-                }
-                quad += ra[i] * q;
-                noise += ra[i] * n;
+                cross += ra[i] * cys[i];
             }
-            t.aniso[a] = self.cyy[a * 2 + a] - 2.0 * cross + quad;
-            t.noise[a] = noise;
+            t.aniso[a] = self.cyy[a * 2 + a] - 2.0 * cross + quadratic_form(&ws.css[..nm * nm], ra);
+            t.noise[a] = quadratic_form(self.noise, ra);
         }
         t
+    }
+
+    /// The noise terms R Σ_η Rᵀ per axis of `r` (2 × nm) alone: [`ErrorTerms::noise`] of
+    /// [`Problem::assess`], the same sums, without the projection.
+    pub fn noise_terms(&self, r: &[f64]) -> [f64; 2] {
+        let nm = self.nm;
+        [
+            quadratic_form(self.noise, &r[..nm]),
+            quadratic_form(self.noise, &r[nm..2 * nm]),
+        ]
+    }
+
+    /// Check the problem and put its projection in `ws`, as [`Problem::assess`] does, for
+    /// [`Problem::terms_with_projection`] and [`Problem::terms_against`] of a reconstructor
+    /// built elsewhere.
+    pub fn project_into(&self, ws: &mut Workspace) -> Result<()> {
+        self.check()?;
+        self.project(ws);
+        Ok(())
     }
 
     /// Error terms of `r` against another target: the same unknowns, H and noise, but the
@@ -316,6 +326,22 @@ impl Problem<'_> {
         self.mmse(ws)?;
         Ok(self.terms_projected(&ws.r, ws))
     }
+}
+
+/// xᵀ M x for M n × n row-major (n = x.len()): Σ_i x_i (Σ_j M_ij x_j), summed in that order.
+#[inline]
+fn quadratic_form(m: &[f64], x: &[f64]) -> f64 {
+    let n = x.len();
+    let mut s = 0.0;
+    for (i, &xi) in x.iter().enumerate() {
+        let row = &m[i * n..(i + 1) * n];
+        let mut q = 0.0;
+        for j in 0..n {
+            q += row[j] * x[j];
+        }
+        s += xi * q;
+    }
+    s
 }
 
 #[cfg(test)]
@@ -440,6 +466,15 @@ mod tests {
                 assert!((t.noise[a] - nz).abs() <= 1e-12 * nz, "axis {a}");
             }
         }
+        // the noise terms alone are those of the full assessment, bit for bit
+        let cm = CommonMode {
+            var: [0.7, 1.1],
+            signature: [&sig[0], &sig[1]],
+        };
+        let t = p.mmse_terms_with_common_mode(&mut ws, &cm).unwrap();
+        let r = ws.r[..8].to_vec();
+        assert_eq!(p.noise_terms(&r), t.noise);
+        assert_eq!(p.assess(&r, &mut ws).unwrap(), t);
         let bad = CommonMode {
             var: [-1.0, 0.0],
             signature: [&sig[0], &sig[1]],
