@@ -130,7 +130,7 @@ impl Sensor {
         // model the estimate's first two modes; otherwise the least-squares tilt of the slopes
         // (also the check that the sensor sees tip and tilt)
         let (lsq_extract, lsq_shape) = least_squares_tilt(d_u, n_modes, diameter_m)?;
-        let tt = |m: &[f64]| [m[0], m[1], m[n_modes], m[n_modes + 1]];
+        let tt = |m: &[f64]| tip_tilt_block(m, n_modes);
         let extraction = match &model {
             MeasurementModel::Modal { shape } => {
                 let mut e = vec![0.0; 2 * n_modes];
@@ -147,10 +147,8 @@ impl Sensor {
                 TiltExtraction {
                     extract: lsq_extract,
                     tilt_shape: lsq_shape,
-                    tilt_split: [
-                        [s.diff[0], s.diff[1], s.diff[2], s.diff[3]],
-                        [s.cross[0], s.cross[1], s.cross[2], s.cross[3]],
-                    ],
+                    // NoiseSplit::of(_, 2) is 2 × 2: its block is the whole matrix
+                    tilt_split: [tip_tilt_block(&s.diff, 2), tip_tilt_block(&s.cross, 2)],
                 }
             }
         };
@@ -247,6 +245,12 @@ impl TiltExtraction {
         }
         out
     }
+}
+
+/// The tip/tilt block (row-major 2 × 2) of a matrix over `n` modes starting with tip, tilt
+/// (n × n, row-major).
+fn tip_tilt_block(m: &[f64], n: usize) -> [f64; 4] {
+    [m[0], m[1], m[n], m[n + 1]]
 }
 
 /// Normal matrix D_uᵀ D_u of `d_u` (rows × n_modes, row-major).
