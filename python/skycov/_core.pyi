@@ -416,6 +416,7 @@ class PreparedSystem:
     def evaluate(
         self, stars: _StarArrays, science: tuple[float, float]
     ) -> tuple[dict[str, npt.NDArray[Any]], tuple[list[float], list[float], list[float], list[bool]]]: ...
+    def tilt_noise_blocks(self, stars: _StarArrays, rate_index: int = 0) -> npt.NDArray[np.float64]: ...
     def evaluate_batch(
         self,
         stars: _StarArrays,

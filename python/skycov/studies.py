@@ -24,8 +24,7 @@ from . import _core, control
 from .system import System
 from .system.physics import star_arrays
 from .tomography import open_loop_error, slope_noise_rad2
-from .units import RAD_TO_ARCSEC, RAD_TO_MAS, one_axis_rms, tilt_mas_per_m
-from .wfs import slope_matrix
+from .units import RAD_TO_ARCSEC, one_axis_rms, tilt_mas_per_m
 
 PDE_GRID = (10.0, 30.0, 100.0, 300.0, 1e3, 3e3, 1e4, 1e5, 1e6)
 ANGLES = (0.0, 15.0, 30.0, 60.0)
@@ -55,51 +54,19 @@ def _kernel_arrays(system: System, positions, pde):
     return star_arrays(system, p[:, 0], p[:, 1], flux, zero)
 
 
-def _window(arrays, i):
-    """Star ``i``'s measured window response of the kernel arrays (the 7th array of the physical
-    noise model), None for the analytic one: the study's noise is the kernel's."""
-    if len(arrays) < 7:
-        return None
-    row = tuple(float(v) for v in arrays[6][i])
-    return None if any(math.isnan(v) for v in row) else row
-
-
 def _tilt_noise(system: System, arrays):
-    """Noise of each star's tip/tilt estimate (m², the kernel's model, core budget/sensor.rs), for
-    kernel star arrays at the system's first frame rate, each star with its own photons and spot:
-    E (Σ ⊗ I) Eᵀ with E the least-squares tip/tilt of the slopes and Σ the star's 2 × 2 slope
-    noise, its radial/tangential response rotated by its position angle (σ²_η (D/2)² (D_uᵀD_u)⁻¹
-    for the isotropic analytic spot): (block-diagonal 2K × 2K matrix, list of the 2 × 2 blocks)."""
-    prep = system.prepared()
-    w = system.lowfs
-    rate = float(prep.frame_rates_hz[0])
-    # the core's least-squares tip/tilt E (2 × n_slopes) and its noise per unit slope variance
-    du = slope_matrix(system.telescope, w.n_subapertures, (2, 3), w.fill_threshold)
-    extract, shape = _core.least_squares_tilt(np.ascontiguousarray(du), system.telescope.diameter_m)
-    e = np.asarray(extract, dtype=float).reshape(2, -1)
-    half = e.shape[1] // 2
-    k = arrays[0].size
+    """Noise of each star's tip/tilt estimate (m², the kernel's model), for kernel star arrays at
+    the system's first frame rate, each star with its own photons and spot: the core's
+    ``PreparedSystem.tilt_noise_blocks`` (budget/star.rs: the star's radial/tangential slope noise
+    rotated by its position angle, R(φ) diag(σ_r², σ_t²) R(φ)ᵀ, through the sensor's tip/tilt
+    extraction E (Σ ⊗ I) Eᵀ, budget/sensor.rs): (block-diagonal 2K × 2K matrix, list of the 2 × 2
+    blocks)."""
+    blocks = np.asarray(system.prepared().core.tilt_noise_blocks(arrays, 0))
+    k = blocks.shape[0]
     noise = np.zeros((2 * k, 2 * k))
-    blocks = []
     for i in range(k):
-        var_r, var_t, _ = _core.slope_noise(
-            w.centroider, int(w.window_px), w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e, w.excess_noise,
-            prep.aliasing_var, arrays[2][i:i + 1] / (rate * prep.n_valid), prep.background_e_per_s / rate,
-            float(arrays[3][i]), float(arrays[4][i]), float(arrays[5][i]), window_response=_window(arrays, i),
-            per_axis=True)
-        vr, vt = float(var_r[0]), float(var_t[0])
-        if vr == vt:
-            blk = vr * np.asarray(shape)
-        else:
-            # R(φ) diag(σ_r², σ_t²) R(φ)ᵀ per sub-aperture, φ the star's position angle
-            phi = math.atan2(float(arrays[1][i]), float(arrays[0][i]))
-            c, s = math.cos(phi), math.sin(phi)
-            sxx, syy, sxy = vr * c * c + vt * s * s, vr * s * s + vt * c * c, (vr - vt) * s * c
-            ex, ey = e[:, :half], e[:, half:]
-            blk = sxx * ex @ ex.T + syy * ey @ ey.T + sxy * (ex @ ey.T + ey @ ex.T)
-        noise[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blk
-        blocks.append(blk)
-    return noise, blocks
+        noise[2 * i:2 * i + 2, 2 * i:2 * i + 2] = blocks[i]
+    return noise, list(blocks)
 
 
 def _kernel_jitter(system: System, positions, pde, science=(0.0, 0.0)) -> dict:

@@ -466,6 +466,23 @@ impl PyPreparedSystem {
         );
         Ok((budget_dict(py, &[b])?, rep))
     }
+    /// Each star's tip/tilt-estimate noise block (n × 2 × 2, m² of Zernike coefficient) at
+    /// frame-rate index `rate_index`: the core's per-star slope noise (radial/tangential
+    /// response rotated by the position angle) through the sensor's tilt extraction.
+    #[pyo3(signature = (stars, rate_index=0))]
+    fn tilt_noise_blocks<'py>(
+        &self,
+        py: Python<'py>,
+        stars: StarArrays<'py>,
+        rate_index: usize,
+    ) -> Result<Bound<'py, numpy::PyArray3<f64>>> {
+        let st = self.stars(&stars)?;
+        let blocks = self.inner.tilt_noise_blocks(&st, rate_index)?;
+        let flat: Vec<f64> = blocks.iter().flatten().copied().collect();
+        let arr = numpy::ndarray::Array3::from_shape_vec((blocks.len(), 2, 2), flat)
+            .map_err(|e| invalid("stars", blocks.len(), e.to_string()))?;
+        Ok(arr.into_pyarray(py))
+    }
     /// Many asterisms (CSR: offsets, star indices), one science direction or one per asterism;
     /// evaluated in chunks of asterisms with the GIL released (Ctrl-C is seen between chunks).
     fn evaluate_batch<'py>(

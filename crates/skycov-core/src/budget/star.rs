@@ -239,6 +239,27 @@ impl PreparedSystem {
         s.usable(snr, ri)
     }
 
+    /// Each star's tip/tilt-estimate noise (2 × 2 row-major, m² of Zernike coefficient) at
+    /// frame-rate index `ri`: its slope-noise block R(φ) diag(σ_r², σ_t²) R(φ)ᵀ through the
+    /// sensor's tilt extraction ([`super::TiltExtraction::tilt_noise`]), as the GLAO and
+    /// virtual-DM weights see it.
+    pub fn tilt_noise_blocks(&self, stars: &[Star], ri: usize) -> Result<Vec<[f64; 4]>> {
+        check_stars(stars)?;
+        let n_rates = self.frame_rates_hz().len();
+        if ri >= n_rates {
+            return Err(Error::invalid(
+                "rate_index",
+                ri,
+                format!("an index of the {n_rates} candidate frame rates"),
+            ));
+        }
+        let mut responses = Vec::with_capacity(stars.len());
+        self.star_responses(stars, &mut responses);
+        let mut noise = Vec::with_capacity(stars.len());
+        self.star_noise(stars, &responses, self.frame_rates_hz()[ri], &mut noise);
+        Ok(noise.iter().map(|n| self.tilt.tilt_noise(n)).collect())
+    }
+
     /// Per-star figures at frame-rate index `ri` into `out` (`slope`: scratch for the star
     /// noise).
     pub(super) fn star_reports(
