@@ -19,6 +19,9 @@ pub(super) struct ClosedLoop {
     pub(super) u_slot: usize,
     /// the continuous correction over the frame that follows a step
     pub(super) window: Window,
+    /// neutral modes (poles at z = 1 the residual cannot see), set by
+    /// [`Loop::stable_closed_loop`]: the noise gain must leave them out ([`ClosedLoop::white_gain`])
+    pub(super) neutral: usize,
 }
 
 impl ClosedLoop {
@@ -108,8 +111,10 @@ impl Loop {
 
     /// The closed-loop matrix of a stable loop, or the error naming the loop.
     pub(super) fn stable_closed_loop(&self) -> Result<ClosedLoop> {
-        let cl = self.closed_loop_matrix()?;
-        if census(&cl)?.0 {
+        let mut cl = self.closed_loop_matrix()?;
+        let (stable, neutral) = census(&cl)?;
+        if stable {
+            cl.neutral = neutral;
             return Ok(cl);
         }
         let worst = cl.poles()?.iter().map(|p| p.norm()).fold(0.0, f64::max);
@@ -170,6 +175,7 @@ impl Loop {
                     corr,
                     u_slot: nc,
                     window: Window::Held(held),
+                    neutral: 0,
                 })
             }
             Some(mirrors) => self.hybrid_closed_loop(&mirrors),
@@ -292,12 +298,17 @@ impl Loop {
     }
 }
 
-/// (stable, neutral modes) of a closed-loop matrix (see `Loop::pole_census`).
+/// (stable, neutral modes) of a closed-loop matrix (see `Loop::pole_census`). Poles near z = 1
+/// are always checked against the observable part, whatever their modulus: a neutral Jordan
+/// block at z = 1 (cascaded handover 1) is split by rounding into 1 + O(ε^{1/k}) on either
+/// side of the unit circle — e.g. a pair at 1 ± 2.7e-8 i of modulus 1 − 2.3e-12, which the
+/// modulus test alone took for a strictly stable mode; the noise gain's sum then ran along the
+/// block's rounding-level growth and returned −7116 (docs/validation.md, cascaded_1).
 fn census(sys: &ClosedLoop) -> Result<(bool, usize)> {
     let poles = sys.poles()?;
     let edge = |p: &c64| p.norm() >= 1.0 - 1e-12;
     let near_one = |p: &c64| (*p - 1.0).norm() < 1e-5;
-    if !poles.iter().any(edge) {
+    if !poles.iter().any(|p| edge(p) || near_one(p)) {
         return Ok((true, 0));
     }
     if poles.iter().any(|p| edge(p) && !near_one(p)) {

@@ -3,7 +3,7 @@
 //! (docs/system.md §Loop horizon).
 
 use super::mirrors::ToneGrid;
-use super::tables::{min_per_rate, ControllerTable, HORIZON_CAP_FRAMES};
+use super::tables::{is_variance, min_per_rate, ControllerTable, HORIZON_CAP_FRAMES};
 use super::{Loop, Mirrors};
 use crate::cancel::{never, poll, Cancel};
 use crate::error::{Error, Result};
@@ -155,10 +155,10 @@ impl ControllerTable {
             })
             .collect();
         poll(cancel)?;
-        // a feasible node's split must be finite (NaN only where no controller exists)
+        // a feasible node's split must be variances (NaN only where no controller exists)
         for (node, (h, comps)) in parts.iter().enumerate() {
             if self.controllers[node].is_some() {
-                if let Some(c) = comps.iter().position(|v| !v.is_finite()) {
+                if let Some(c) = comps.iter().position(|v| !is_variance(*v)) {
                     return Err(self.bad_node(node, format!("component {c} residual {}", comps[c])));
                 }
                 if turbulence.is_some() && !h.is_finite() {

@@ -199,22 +199,29 @@ impl ClosedLoop {
     /// Stationary E[[S_k; w_k]ᵀ Q [S_k; w_k]] under a unit white input w: Q_ww + Bᵀ Y B with
     /// Y = Σ_i (Aᵀ)^i Q_SS A^i (S_k depends on past w only). A loop with neutral modes the form
     /// cannot see (cascaded handover 1: a pole at z = 1 in a Jordan block, which makes A^i grow)
-    /// is reduced to the observable part first: with P an orthonormal basis of the smallest
-    /// Aᵀ-invariant subspace holding the range of Q_SS (block Krylov), Q_SS A^i B =
-    /// Q_SS P (PᵀAP)^i PᵀB because the unobservable subspace is A-invariant.
+    /// is reduced to its minimal part first ([`ClosedLoop::projected_gain`]): the reachable
+    /// subspace of B is A-invariant, and within it the unobservable one of Q_SS, so
+    /// Q_SS A^i B = Q_SS P (PᵀAP)^i PᵀB for P an orthonormal basis of what is left.
     pub(super) fn white_gain(&self, q: &[f64]) -> Result<f64> {
         let n = self.n;
         let m = n + 1;
         let qss: Vec<f64> = (0..n * n).map(|i| q[(i / n) * m + i % n]).collect();
         let qww = q[n * m + n];
-        if let Some(v) = doubling(&self.a, &self.b, &qss, n) {
-            return Ok(qww + v);
+        // with neutral modes the full sum cannot be trusted even when it converges: their
+        // Jordan block at z = 1, split by rounding to a modulus just below 1, grows as i^k for
+        // ~10¹² frames along Q_SS's rounding-level leak (a cascaded-1 node at 50 Hz gave −7116
+        // for a true 0.5645; control/neutral_tests.rs)
+        if self.neutral == 0 {
+            if let Some(v) = doubling(&self.a, &self.b, &qss, n) {
+                return checked_gain(qww, v);
+            }
         }
         // the neutral directions are in Q_SS's kernel only to rounding amplified by the
-        // mirrors' scales (ω₄² ~ 10⁷): try looser dependence thresholds until the sum converges
+        // mirrors' scales (ω₄² ~ 10⁷): try looser dependence thresholds until the basis leaves
+        // them out (at most n − neutral directions) and the sum converges
         for tol in [1e-9, 1e-7, 1e-5] {
-            if let Some(v) = self.projected_gain(&qss, tol) {
-                return Ok(qww + v);
+            if let Some(v) = self.projected_gain(&qss, tol, n - self.neutral.min(n)) {
+                return checked_gain(qww, v);
             }
         }
         Err(Error::invalid(
@@ -224,29 +231,65 @@ impl ClosedLoop {
         ))
     }
 
-    /// Bᵀ Y B on the observable part (dependence threshold `tol`, see [`observable_basis`]).
-    fn projected_gain(&self, qss: &[f64], tol: f64) -> Option<f64> {
+    /// Bᵀ Y B on the minimal part of the loop (dependence threshold `tol`): first the part the
+    /// noise reaches (the smallest A-invariant subspace holding B: S_k lives there, so the
+    /// restriction is exact), then within it the part Q_SS sees ([`krylov_basis`] on Aᵀ).
+    /// A mode at z = 1 that the noise cannot excite (a cancelled pole of the handover's split,
+    /// two of them in control/neutral_tests.rs) stays observable in Q_SS and would otherwise
+    /// carry the sum's rounding for ~10¹² frames. None when more than `max_dim` directions
+    /// remain (a neutral one leaked in) or the sum does not converge.
+    fn projected_gain(&self, qss: &[f64], tol: f64, max_dim: usize) -> Option<f64> {
         let n = self.n;
-        let p = observable_basis(&self.a, qss, n, tol);
-        let r = p.len();
-        let proj = |mat: &[f64]| -> Vec<f64> {
-            // Pᵀ mat P
-            (0..r * r)
-                .map(|ij| {
-                    let (i, j) = (ij / r, ij % r);
-                    (0..n)
-                        .map(|k| p[i][k] * (0..n).map(|l| mat[k * n + l] * p[j][l]).sum::<f64>())
-                        .sum()
-                })
-                .collect()
-        };
-        let (ao, qo) = (proj(&self.a), proj(qss));
-        let bo: Vec<f64> = p
-            .iter()
-            .map(|v| v.iter().zip(&self.b).map(|(x, y)| x * y).sum())
+        let pc = krylov_basis(&self.a, vec![self.b.clone()], n, tol, false);
+        let (ac, bc, qc) = restrict(&pc, &self.a, &self.b, qss, n);
+        let rc = pc.len();
+        let qcols: Vec<Vec<f64>> = (0..rc)
+            .map(|j| (0..rc).map(|i| qc[i * rc + j]).collect())
             .collect();
-        doubling(&ao, &bo, &qo, r)
+        let po = krylov_basis(&ac, qcols, rc, tol, true);
+        if po.len() > max_dim {
+            return None;
+        }
+        let (ao, bo, qo) = restrict(&po, &ac, &bc, &qc, rc);
+        doubling(&ao, &bo, &qo, po.len())
     }
+}
+
+/// (PᵀAP, PᵀB, PᵀQP) for the orthonormal columns `p` of an n-dimensional space.
+fn restrict(p: &[Vec<f64>], a: &[f64], b: &[f64], q: &[f64], n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let r = p.len();
+    let proj = |mat: &[f64]| -> Vec<f64> {
+        (0..r * r)
+            .map(|ij| {
+                let (i, j) = (ij / r, ij % r);
+                (0..n)
+                    .map(|k| p[i][k] * (0..n).map(|l| mat[k * n + l] * p[j][l]).sum::<f64>())
+                    .sum()
+            })
+            .collect()
+    };
+    let pb = p
+        .iter()
+        .map(|v| v.iter().zip(b).map(|(x, y)| x * y).sum())
+        .collect();
+    (proj(a), pb, proj(q))
+}
+
+/// Q_ww + Bᵀ Y B of a positive semi-definite form: a sum of squares, so a negative value (beyond
+/// the rounding of its terms) means the sum lost its meaning; refused rather than booked.
+fn checked_gain(qww: f64, v: f64) -> Result<f64> {
+    let g = qww + v;
+    if !(g.is_finite() && g >= -1e-12 * (qww.abs() + v.abs())) {
+        return Err(Error::invalid(
+            "loop",
+            "closed-loop noise gain",
+            format!(
+                "the stationary sum of squares came out as {g:e} (Q_ww {qww:e} + BᵀYB {v:e}): not a variance, \
+                 lost to rounding"
+            ),
+        ));
+    }
+    Ok(g.max(0.0))
 }
 
 /// Bᵀ (Σ_i (Aᵀ)^i Q A^i) B by doubling (Y ← Y + A_kᵀ Y A_k, A_k ← A_k²); None if the increments
@@ -277,12 +320,13 @@ fn doubling(a: &[f64], b: &[f64], q: &[f64], n: usize) -> Option<f64> {
     None
 }
 
-/// Orthonormal basis of the smallest Aᵀ-invariant subspace containing the columns of the
-/// symmetric `q`: Gram–Schmidt (twice) on the block Krylov sequence; a direction is dependent
-/// below `tol` of its norm.
-fn observable_basis(a: &[f64], q: &[f64], n: usize, tol: f64) -> Vec<Vec<f64>> {
+/// Orthonormal basis of the smallest invariant subspace of A (`transpose`: of Aᵀ) containing
+/// the vectors `start`: Gram–Schmidt (twice) on the block Krylov sequence; a direction is
+/// dependent below `tol` of its norm. On Aᵀ from the columns of Q: the observable part; on A
+/// from B: the reachable part.
+fn krylov_basis(a: &[f64], start: Vec<Vec<f64>>, n: usize, tol: f64, transpose: bool) -> Vec<Vec<f64>> {
     let mut basis: Vec<Vec<f64>> = Vec::new();
-    let mut queue: Vec<Vec<f64>> = (0..n).map(|j| (0..n).map(|i| q[i * n + j]).collect()).collect();
+    let mut queue = start;
     while let Some(mut v) = queue.pop() {
         if basis.len() == n {
             break;
@@ -302,12 +346,15 @@ fn observable_basis(a: &[f64], q: &[f64], n: usize, tol: f64) -> Vec<Vec<f64>> {
             continue;
         }
         v.iter_mut().for_each(|x| *x /= nv);
-        // next Krylov direction Aᵀ v
-        queue.push(
-            (0..n)
-                .map(|j| (0..n).map(|i| a[i * n + j] * v[i]).sum())
-                .collect(),
-        );
+        // next Krylov direction A v (or Aᵀ v)
+        let next = (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| if transpose { a[j * n + i] } else { a[i * n + j] } * v[j])
+                    .sum()
+            })
+            .collect();
+        queue.push(next);
         basis.push(v);
     }
     basis

@@ -52,6 +52,9 @@ pub mod tables;
 pub mod transient;
 pub mod tuning;
 
+#[cfg(test)]
+mod neutral_tests;
+
 pub use crate::math::riccati::solve_dare;
 pub use controller::Controller;
 pub use loops::Loop;

@@ -198,6 +198,7 @@ pub(super) fn sampled_closed_loop(
         corr,
         u_slot: lay.hist(0),
         window,
+        neutral: 0,
     })
 }
 

@@ -65,6 +65,12 @@ pub(super) fn min_per_rate(residual: &[f64], n_noise: usize) -> Vec<f64> {
         .collect()
 }
 
+/// A variance a table may store: finite and ≥ 0.
+#[inline]
+pub(super) fn is_variance(v: f64) -> bool {
+    v.is_finite() && v >= 0.0
+}
+
 /// One frame rate's column of a table: residuals, noise propagations, controllers per node.
 type RateColumn = (Vec<f64>, Vec<f64>, Vec<Option<Controller>>);
 
@@ -413,7 +419,7 @@ impl ControllerTable {
 
     /// A table where a user expects a loop holds no silent failure: some rate must have a
     /// feasible controller (a rate without one is a legitimate "no loop at this rate", which the
-    /// budget skips), and every feasible node a finite budget.
+    /// budget skips), and every feasible node a budget that is a variance (finite, ≥ 0).
     fn require_loops(self, spec: &TableSpec<'_>) -> Result<Self> {
         if self.controllers.iter().all(|c| c.is_none()) {
             return Err(Error::invalid(
@@ -431,20 +437,27 @@ impl ControllerTable {
         }
         for (node, c) in self.controllers.iter().enumerate() {
             let (r, p) = (self.residual[node], self.npc[node]);
-            if c.is_some() && !(r.is_finite() && p.is_finite()) {
-                return Err(self.bad_node(node, format!("residual {r}, noise propagation {p}")));
+            for (term, v) in [("residual", r), ("noise propagation", p)] {
+                if c.is_some() && !is_variance(v) {
+                    return Err(self.bad_node(node, format!("{term} {v:e}")));
+                }
             }
         }
         Ok(self)
     }
 
-    /// The error of a feasible node whose budget is not finite.
+    /// The error of a feasible node whose budget is not a variance: names the controller, the
+    /// frame rate, the node's noise level and the term.
     pub(super) fn bad_node(&self, node: usize, what: String) -> Error {
+        let name = self.controllers[node]
+            .as_ref()
+            .map_or("no controller", Controller::name);
         Error::invalid(
             "frame_rate_hz",
             self.frame_rates_hz[node / self.n_noise],
             format!(
-                "the controller table's node at noise variance {:e} has a non-finite budget ({what})",
+                "the {name} controller table's node at noise variance {:e} has a budget that is not a \
+                 variance (finite, ≥ 0): {what}",
                 self.noise_node(node % self.n_noise)
             ),
         )
@@ -648,6 +661,47 @@ mod tests {
             .with_components(&f, &comps, 2.0, Some(Mirrors::elt(10.0)))
             .unwrap();
         assert!((0..8).all(|n| a.component(n, 0).is_finite() || a.node_controller(n).is_none()));
+    }
+
+    #[test]
+    fn a_node_whose_budget_is_not_a_variance_is_refused_by_name() {
+        // A node booked with a negative noise propagation (what the cascaded-1 tables held
+        // before the neutral-mode fix: −7116 at 50 Hz) or a NaN residual: the table is refused
+        // with the controller, the rate, the node's noise level and the term.
+        let (f, psd) = tilt_psd();
+        let c = Controller::Cascaded {
+            variant: 1,
+            gamma: 0.5,
+            instrument: Box::new(Controller::Integrator { gain: 0.3, leak: 0.0 }),
+            g4: 0.2,
+            g5: 0.1,
+        };
+        let grid = NoiseGrid {
+            ln0: 0.0,
+            d_ln: 1.0,
+            n: 2,
+        };
+        let s = spec(&c, &f, &psd, 2.0, 6.0);
+        for (res, npc, term) in [
+            (3.2, -7116.0, "noise propagation -7.116e3"),
+            (f64::NAN, 0.5, "residual NaN"),
+        ] {
+            let t = ControllerTable::from_nodes(
+                &[50.0],
+                grid,
+                vec![1.0, res],
+                vec![0.1, npc],
+                vec![Some(c.clone()), Some(c.clone())],
+            );
+            let err = t.require_loops(&s).unwrap_err().to_string();
+            assert!(
+                err.contains("invalid frame_rate_hz = 50")
+                    && err.contains("cascaded handover 1 controller table")
+                    && err.contains("noise variance 2.718")
+                    && err.contains(term),
+                "{err}"
+            );
+        }
     }
 
     #[test]
