@@ -1,9 +1,11 @@
 //! The low-order sensor of the end-to-end loop: a [`TiltSensor`] takes a star's true residual
 //! tip/tilt over the frame and returns its measurement. [`GaussianSensor`] adds the budget's own
-//! noise model (the analytic slope noise of [`crate::noise`] at the chosen rate, through the
-//! sensor's least-squares tip/tilt, [`crate::budget::Sensor`]); the pixel-level sensor
+//! noise model (each star's 2×2 x/y slope-noise block of [`crate::noise`] at the chosen rate,
+//! through the sensor's least-squares tip/tilt, [`crate::budget::Sensor`]), drawn with its
+//! Cholesky factor; the pixel-level sensor
 //! ([`super::pixel_sensor::PixelTiltSensor`], issue 12 item 1) implements the same trait.
 
+use crate::budget::star::StarNoise;
 use crate::budget::{LoopDesign, PreparedSystem};
 use crate::error::{Error, Result};
 use crate::math::rng::SplitMix64;
@@ -43,18 +45,31 @@ impl GaussianSensor {
         Ok(GaussianSensor { chol })
     }
 
-    /// The budget's noise of every star of the asterism at the design's rate: slope-noise
-    /// variance σ² times the tip/tilt shape of the sensor's least-squares estimate (m² of Noll
-    /// coefficient per unit σ²), in rad² of tilt angle ((4/D)² per m²).
+    /// The budget's noise of every star of the asterism at the design's rate: its tip/tilt
+    /// estimate's 2×2 noise block from the star's x/y slope-noise block (the radial/tangential
+    /// response rotated by its position angle, budget/star.rs) through the sensor's
+    /// least-squares estimate ([`crate::budget::TiltExtraction::tilt_noise`], the budget's own
+    /// formula: m² of Noll coefficient), in rad² of tilt angle ((4/D)² per m²). For an
+    /// isotropic star it is slope_var × the isotropic shape.
     pub fn from_design(sys: &PreparedSystem, design: &LoopDesign) -> Result<Self> {
         let k2 = (4.0 / sys.diameter_m).powi(2);
-        let sh = sys.tilt.tilt_shape;
         let cov: Vec<[f64; 4]> = design
-            .slope_var
+            .slope_block
             .iter()
-            .map(|&v| [v * sh[0] * k2, v * sh[1] * k2, v * sh[2] * k2, v * sh[3] * k2])
+            .map(|b| sys.tilt.tilt_noise(&star_noise(b)).map(|v| v * k2))
             .collect();
         Self::new(&cov)
+    }
+}
+
+/// The (mean, half difference, cross) split of a slope-noise block [σ_xx, σ_xy, σ_xy, σ_yy]
+/// (budget/star.rs), the form [`crate::budget::TiltExtraction::tilt_noise`] takes.
+fn star_noise(b: &[f64; 4]) -> StarNoise {
+    StarNoise {
+        mean: 0.5 * (b[0] + b[3]),
+        diff: 0.5 * (b[0] - b[3]),
+        cross: b[1],
+        ..StarNoise::default()
     }
 }
 

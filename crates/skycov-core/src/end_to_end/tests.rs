@@ -334,3 +334,87 @@ fn a_noise_only_run_on_the_elt_mirrors_is_the_continuous_noise_term() {
         assert!((ms - b).abs() < 2.0 * se, "axis {a}: {ms} ± {se} vs {b}");
     }
 }
+
+#[test]
+fn the_gaussian_sensor_draws_each_stars_per_axis_block() {
+    // A star 30″ off axis at position angle 20° with a measured, radially elongated response
+    // (radial gain 2e5, tangential 3.2e5 rad⁻¹, different floors: σ_r² ≠ σ_t²). Independent
+    // truth, written here: the x/y block R(φ) diag(σ_r², σ_t²) R(φ)ᵀ by the explicit 2×2
+    // product, (σ_r, σ_t) the budget's star report at the chosen rate, times the fixture's
+    // tip/tilt shape: D_u = 2 I, so (D/2)² (D_uᵀD_u)⁻¹ (4/D)² = 1 (rad² of tilt per rad² of
+    // slope). 4·10⁵ draws (seed 11) of GaussianSensor::from_design: each entry of the sample
+    // covariance within 3 of its Monte Carlo SE √((Σ_ii Σ_jj + Σ_ij²)/N) (0.22 % of σ_xx).
+    // Measured: xx +0.71 SE, xy −0.10 SE, yy −0.64 SE (σ_r²/σ_t² = 2.56; σ_xy = 0.28 of the
+    // diagonal mean). The axes' mean alone (the sensor before: slope_var × I) is off by
+    // 156, 181 and 294 SE: the check sees the block.
+    use crate::budget::{fixture, Scratch, Star};
+    use crate::end_to_end::{GaussianSensor, TiltSensor};
+    use crate::noise::WindowResponse;
+    let response = WindowResponse {
+        in_window: 0.6,
+        gain: [2.0e5, 3.2e5],
+        moment: [0.6, 0.6],
+        pixel_moment: [4.0, 4.0],
+        floor: [4.0e-16, 1.5e-16],
+    };
+    let sys = fixture::system(crate::tomography::Reconstructor::GlaoAverage, false);
+    let phi: f64 = 20f64.to_radians();
+    let star = Star {
+        window: Some(response),
+        ..fixture::star(30.0 * phi.cos(), 30.0 * phi.sin(), 6e4, 0.5)
+    };
+    let mut reports = Vec::new();
+    let b = sys
+        .evaluate(&[star], (0.0, 0.0), &mut Scratch::default(), Some(&mut reports))
+        .unwrap();
+    assert!(b.valid && reports[0].usable, "{b:?}");
+    let [sr, st] = reports[0].sigma_axes_rad;
+    let (s, c) = phi.sin_cos();
+    let rot = [c, -s, s, c];
+    let diag = [sr * sr, 0.0, 0.0, st * st];
+    let mut want = [0.0; 4];
+    for i in 0..2 {
+        for j in 0..2 {
+            want[2 * i + j] = (0..2)
+                .map(|k| {
+                    (0..2)
+                        .map(|l| rot[2 * i + k] * diag[2 * k + l] * rot[2 * j + l])
+                        .sum::<f64>()
+                })
+                .sum();
+        }
+    }
+    let design = sys.loop_design(&[star], (0.0, 0.0)).unwrap().expect("usable");
+    assert_eq!(design.budget.rate, b.rate);
+    let mut sensor = GaussianSensor::from_design(&sys, &design).unwrap();
+    let mut rng = SplitMix64::new(11);
+    let n = 400_000;
+    let mut acc = [0.0; 4];
+    for _ in 0..n {
+        let m = sensor.measure(0, [0.0, 0.0], &mut rng);
+        for i in 0..2 {
+            for j in 0..2 {
+                acc[2 * i + j] += m[i] * m[j];
+            }
+        }
+    }
+    let iso = 0.5 * (want[0] + want[3]);
+    let before = [iso, 0.0, 0.0, iso];
+    for k in [0, 1, 3] {
+        let (i, j) = (k / 2, k % 2);
+        let got = acc[k] / n as f64;
+        let se = ((want[3 * i] * want[3 * j] + want[1] * want[1]) / n as f64).sqrt();
+        let z = (got - want[k]) / se;
+        let zb = (before[k] - want[k]) / se;
+        eprintln!(
+            "entry {k}: drawn {got:.5e}, block {:.5e} ({z:+.2} SE; axes' mean {zb:+.1} SE)",
+            want[k]
+        );
+        assert!(z.abs() < 3.0, "entry {k}: {got} vs {} ({z:+.2} SE)", want[k]);
+        assert!(
+            (before[k] - want[k]).abs() > 100.0 * se,
+            "entry {k}: the block is not anisotropic"
+        );
+    }
+    assert!((sr / st).powi(2) > 2.0, "σ_r²/σ_t² = {}", (sr / st).powi(2));
+}
