@@ -22,6 +22,8 @@ pub(super) struct ClosedLoop {
     /// neutral modes (poles at z = 1 the residual cannot see), set by
     /// [`Loop::stable_closed_loop`]: the noise gain must leave them out ([`ClosedLoop::white_gain`])
     pub(super) neutral: usize,
+    /// poles within 1e-5 of z = 1 (set with `neutral`)
+    pub(super) near_one: usize,
 }
 
 impl ClosedLoop {
@@ -115,6 +117,9 @@ impl Loop {
         let (stable, neutral) = census(&cl)?;
         if stable {
             cl.neutral = neutral;
+            if neutral > 0 {
+                cl.near_one = cl.poles()?.iter().filter(|p| (**p - 1.0).norm() < 1e-5).count();
+            }
             return Ok(cl);
         }
         let worst = cl.poles()?.iter().map(|p| p.norm()).fold(0.0, f64::max);
@@ -176,6 +181,7 @@ impl Loop {
                     u_slot: nc,
                     window: Window::Held(held),
                     neutral: 0,
+                    near_one: 0,
                 })
             }
             Some(mirrors) => self.hybrid_closed_loop(&mirrors),

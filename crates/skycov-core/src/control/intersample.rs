@@ -199,9 +199,8 @@ impl ClosedLoop {
     /// Stationary E[[S_k; w_k]ᵀ Q [S_k; w_k]] under a unit white input w: Q_ww + Bᵀ Y B with
     /// Y = Σ_i (Aᵀ)^i Q_SS A^i (S_k depends on past w only). A loop with neutral modes the form
     /// cannot see (cascaded handover 1: a pole at z = 1 in a Jordan block, which makes A^i grow)
-    /// is reduced to its minimal part first ([`ClosedLoop::projected_gain`]): the reachable
-    /// subspace of B is A-invariant, and within it the unobservable one of Q_SS, so
-    /// Q_SS A^i B = Q_SS P (PᵀAP)^i PᵀB for P an orthonormal basis of what is left.
+    /// is taken on the invariant complement of its modes at z = 1
+    /// ([`ClosedLoop::spectral_gain`]).
     pub(super) fn white_gain(&self, q: &[f64]) -> Result<f64> {
         let n = self.n;
         let m = n + 1;
@@ -216,42 +215,51 @@ impl ClosedLoop {
                 return checked_gain(qww, v);
             }
         }
-        // the neutral directions are in Q_SS's kernel only to rounding amplified by the
-        // mirrors' scales (ω₄² ~ 10⁷): try looser dependence thresholds until the basis leaves
-        // them out (at most n − neutral directions) and the sum converges
-        for tol in [1e-9, 1e-7, 1e-5] {
-            if let Some(v) = self.projected_gain(&qss, tol, n - self.neutral.min(n)) {
-                return checked_gain(qww, v);
-            }
-        }
-        Err(Error::invalid(
-            "loop",
-            "closed-loop noise gain",
-            "the stationary sum did not converge (a pole on the unit circle the residual sees)",
-        ))
+        self.spectral_gain(&qss).and_then(|v| checked_gain(qww, v))
     }
 
-    /// Bᵀ Y B on the minimal part of the loop (dependence threshold `tol`): first the part the
-    /// noise reaches (the smallest A-invariant subspace holding B: S_k lives there, so the
-    /// restriction is exact), then within it the part Q_SS sees ([`krylov_basis`] on Aᵀ).
-    /// A mode at z = 1 that the noise cannot excite (a cancelled pole of the handover's split,
-    /// two of them in control/neutral_tests.rs) stays observable in Q_SS and would otherwise
-    /// carry the sum's rounding for ~10¹² frames. None when more than `max_dim` directions
-    /// remain (a neutral one leaked in) or the sum does not converge.
-    fn projected_gain(&self, qss: &[f64], tol: f64, max_dim: usize) -> Option<f64> {
+    /// Bᵀ Y B of a loop with neutral modes on the invariant complement R of the generalised
+    /// eigenspace G at z = 1 (the `near_one` poles: the neutral Jordan block and the modes at
+    /// z = 1 the noise cannot reach). In exact arithmetic G carries nothing to the form — its
+    /// reachable part is unobservable and its observable part unreachable, or the gain would
+    /// be infinite — so with B = P c + N d (P an orthonormal basis of R = range (A − I)^k, N of
+    /// G = ker (A − I)^k, k = `near_one`, both from one SVD) the gain is cᵀ Y_R c on
+    /// (PᵀAP, PᵀQ_SS P), whose poles are the others (≤ 1 − 1e-5 away from z = 1). Rank by
+    /// count, not by a threshold: the Krylov bases it replaces dropped fast modes (0.053 for a
+    /// true 1.26 at a 50 Hz node; tests/test_control_neutral.py).
+    fn spectral_gain(&self, qss: &[f64]) -> Result<f64> {
         let n = self.n;
-        let pc = krylov_basis(&self.a, vec![self.b.clone()], n, tol, false);
-        let (ac, bc, qc) = restrict(&pc, &self.a, &self.b, qss, n);
-        let rc = pc.len();
-        let qcols: Vec<Vec<f64>> = (0..rc)
-            .map(|j| (0..rc).map(|i| qc[i * rc + j]).collect())
-            .collect();
-        let po = krylov_basis(&ac, qcols, rc, tol, true);
-        if po.len() > max_dim {
-            return None;
+        let k = self.near_one.min(n);
+        let fail = |why: &str| Error::invalid("loop", "closed-loop noise gain", why.to_string());
+        let am = faer::Mat::<f64>::from_fn(n, n, |i, j| self.a[i * n + j] - f64::from(u8::from(i == j)));
+        let mut m = faer::Mat::<f64>::identity(n, n);
+        for _ in 0..k {
+            m = &am * &m;
         }
-        let (ao, bo, qo) = restrict(&po, &ac, &bc, &qc, rc);
-        doubling(&ao, &bo, &qo, po.len())
+        let svd = m
+            .svd()
+            .map_err(|e| fail(&format!("SVD of (A − I)^k failed: {e:?}")))?;
+        let (u, v) = (svd.U(), svd.V());
+        let r = n - k;
+        // [P N] [c; d] = B
+        let basis: Vec<f64> = (0..n * n)
+            .map(|ij| {
+                let (i, j) = (ij / n, ij % n);
+                if j < r {
+                    u[(i, j)]
+                } else {
+                    v[(i, j)]
+                }
+            })
+            .collect();
+        let inv = crate::math::linalg::invert(&basis, n)?;
+        let c: Vec<f64> = (0..r)
+            .map(|i| (0..n).map(|j| inv[i * n + j] * self.b[j]).sum())
+            .collect();
+        let p: Vec<Vec<f64>> = (0..r).map(|j| (0..n).map(|i| u[(i, j)]).collect()).collect();
+        let (ar, _, qr) = restrict(&p, &self.a, &self.b, qss, n);
+        doubling(&ar, &c, &qr, r)
+            .ok_or_else(|| fail("the stationary sum did not converge on the loop's part away from z = 1"))
     }
 }
 
@@ -318,46 +326,6 @@ fn doubling(a: &[f64], b: &[f64], q: &[f64], n: usize) -> Option<f64> {
         mul(&a2, &a2, &mut ak, n, false);
     }
     None
-}
-
-/// Orthonormal basis of the smallest invariant subspace of A (`transpose`: of Aᵀ) containing
-/// the vectors `start`: Gram–Schmidt (twice) on the block Krylov sequence; a direction is
-/// dependent below `tol` of its norm. On Aᵀ from the columns of Q: the observable part; on A
-/// from B: the reachable part.
-fn krylov_basis(a: &[f64], start: Vec<Vec<f64>>, n: usize, tol: f64, transpose: bool) -> Vec<Vec<f64>> {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    let mut queue = start;
-    while let Some(mut v) = queue.pop() {
-        if basis.len() == n {
-            break;
-        }
-        let n0 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if n0 == 0.0 {
-            continue;
-        }
-        for _ in 0..2 {
-            for bv in &basis {
-                let d: f64 = bv.iter().zip(&v).map(|(x, y)| x * y).sum();
-                v.iter_mut().zip(bv).for_each(|(x, y)| *x -= d * y);
-            }
-        }
-        let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if nv < tol * n0 {
-            continue;
-        }
-        v.iter_mut().for_each(|x| *x /= nv);
-        // next Krylov direction A v (or Aᵀ v)
-        let next = (0..n)
-            .map(|i| {
-                (0..n)
-                    .map(|j| if transpose { a[j * n + i] } else { a[i * n + j] } * v[j])
-                    .sum()
-            })
-            .collect();
-        queue.push(next);
-        basis.push(v);
-    }
-    basis
 }
 
 /// out = op(a) b, op = transpose when `ta`; n × n row-major.

@@ -55,11 +55,11 @@ fn a_neutral_jordan_block_does_not_make_the_noise_gain_negative() {
     // noise cannot reach: before, the census took the pair for a strictly stable mode and the
     // sum returned −7116 (the tuning then chose this node for its "negative noise" and the
     // budget reached Python below zero). Truth: the image sum above, 0.5645496 on 256 and 1024
-    // panels alike (the quadrature has converged to < 1e-9). The noise gain, now on the loop's
-    // minimal part, is 0.5643955: 2.7e-4 below, the same at every dependence threshold from
-    // 1e-8 to 1e-4 (so no mode is lost there); the two routes (time-domain Gramian, tone
-    // responses) differ by that much on this topology only — on the integrator below they agree
-    // to 1e-7. Tolerance 5e-4 relative, against a sign error of 10⁴.
+    // panels alike (the quadrature has converged to < 1e-9). The noise gain, now on the
+    // invariant complement of the poles at z = 1, is 0.5643955: 2.7e-4 below (a Krylov-basis
+    // reduction gave the same value here); the two routes (time-domain Gramian, tone responses)
+    // differ by 1e-4 … 3e-4 on this topology (every node of tests/test_control_neutral.py) and
+    // by 1e-7 on the integrator below. Tolerance 5e-4 relative, against a sign error of 10⁴.
     let lp = failing_node();
     assert_eq!(lp.neutral_modes().unwrap(), 2, "the handover's neutral pair");
     let npc = lp.noise_propagation().unwrap();
