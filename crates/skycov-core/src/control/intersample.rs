@@ -199,54 +199,105 @@ impl ClosedLoop {
     /// Stationary E[[S_k; w_k]ᵀ Q [S_k; w_k]] under a unit white input w: Q_ww + Bᵀ Y B with
     /// Y = Σ_i (Aᵀ)^i Q_SS A^i (S_k depends on past w only). A loop with neutral modes the form
     /// cannot see (cascaded handover 1: a pole at z = 1 in a Jordan block, which makes A^i grow)
-    /// is reduced to the observable part first: with P an orthonormal basis of the smallest
-    /// Aᵀ-invariant subspace holding the range of Q_SS (block Krylov), Q_SS A^i B =
-    /// Q_SS P (PᵀAP)^i PᵀB because the unobservable subspace is A-invariant.
+    /// is taken on the invariant complement of its modes at z = 1
+    /// ([`ClosedLoop::spectral_gain`]).
     pub(super) fn white_gain(&self, q: &[f64]) -> Result<f64> {
         let n = self.n;
         let m = n + 1;
         let qss: Vec<f64> = (0..n * n).map(|i| q[(i / n) * m + i % n]).collect();
         let qww = q[n * m + n];
-        if let Some(v) = doubling(&self.a, &self.b, &qss, n) {
-            return Ok(qww + v);
-        }
-        // the neutral directions are in Q_SS's kernel only to rounding amplified by the
-        // mirrors' scales (ω₄² ~ 10⁷): try looser dependence thresholds until the sum converges
-        for tol in [1e-9, 1e-7, 1e-5] {
-            if let Some(v) = self.projected_gain(&qss, tol) {
-                return Ok(qww + v);
+        // with neutral modes the full sum cannot be trusted even when it converges: their
+        // Jordan block at z = 1, split by rounding to a modulus just below 1, grows as i^k for
+        // ~10¹² frames along Q_SS's rounding-level leak (a cascaded-1 node at 50 Hz gave −7116
+        // for a true 0.5645; control/neutral_tests.rs)
+        if self.neutral == 0 {
+            if let Some(v) = doubling(&self.a, &self.b, &qss, n) {
+                return checked_gain(qww, v);
             }
         }
-        Err(Error::invalid(
-            "loop",
-            "closed-loop noise gain",
-            "the stationary sum did not converge (a pole on the unit circle the residual sees)",
-        ))
+        self.spectral_gain(&qss).and_then(|v| checked_gain(qww, v))
     }
 
-    /// Bᵀ Y B on the observable part (dependence threshold `tol`, see [`observable_basis`]).
-    fn projected_gain(&self, qss: &[f64], tol: f64) -> Option<f64> {
+    /// Bᵀ Y B of a loop with neutral modes on the invariant complement R of the generalised
+    /// eigenspace G at z = 1 (the `near_one` poles: the neutral Jordan block and the modes at
+    /// z = 1 the noise cannot reach). In exact arithmetic G carries nothing to the form — its
+    /// reachable part is unobservable and its observable part unreachable, or the gain would
+    /// be infinite — so with B = P c + N d (P an orthonormal basis of R = range (A − I)^k, N of
+    /// G = ker (A − I)^k, k = `near_one`, both from one SVD) the gain is cᵀ Y_R c on
+    /// (PᵀAP, PᵀQ_SS P), whose poles are the others (≤ 1 − 1e-5 away from z = 1). Rank by
+    /// count, not by a threshold: the Krylov bases it replaces dropped fast modes (0.053 for a
+    /// true 1.26 at a 50 Hz node; tests/test_control_neutral.py).
+    fn spectral_gain(&self, qss: &[f64]) -> Result<f64> {
         let n = self.n;
-        let p = observable_basis(&self.a, qss, n, tol);
-        let r = p.len();
-        let proj = |mat: &[f64]| -> Vec<f64> {
-            // Pᵀ mat P
-            (0..r * r)
-                .map(|ij| {
-                    let (i, j) = (ij / r, ij % r);
-                    (0..n)
-                        .map(|k| p[i][k] * (0..n).map(|l| mat[k * n + l] * p[j][l]).sum::<f64>())
-                        .sum()
-                })
-                .collect()
-        };
-        let (ao, qo) = (proj(&self.a), proj(qss));
-        let bo: Vec<f64> = p
-            .iter()
-            .map(|v| v.iter().zip(&self.b).map(|(x, y)| x * y).sum())
+        let k = self.near_one.min(n);
+        let fail = |why: &str| Error::invalid("loop", "closed-loop noise gain", why.to_string());
+        let am = faer::Mat::<f64>::from_fn(n, n, |i, j| self.a[i * n + j] - f64::from(u8::from(i == j)));
+        let mut m = faer::Mat::<f64>::identity(n, n);
+        for _ in 0..k {
+            m = &am * &m;
+        }
+        let svd = m
+            .svd()
+            .map_err(|e| fail(&format!("SVD of (A − I)^k failed: {e:?}")))?;
+        let (u, v) = (svd.U(), svd.V());
+        let r = n - k;
+        // [P N] [c; d] = B
+        let basis: Vec<f64> = (0..n * n)
+            .map(|ij| {
+                let (i, j) = (ij / n, ij % n);
+                if j < r {
+                    u[(i, j)]
+                } else {
+                    v[(i, j)]
+                }
+            })
             .collect();
-        doubling(&ao, &bo, &qo, r)
+        let inv = crate::math::linalg::invert(&basis, n)?;
+        let c: Vec<f64> = (0..r)
+            .map(|i| (0..n).map(|j| inv[i * n + j] * self.b[j]).sum())
+            .collect();
+        let p: Vec<Vec<f64>> = (0..r).map(|j| (0..n).map(|i| u[(i, j)]).collect()).collect();
+        let (ar, _, qr) = restrict(&p, &self.a, &self.b, qss, n);
+        doubling(&ar, &c, &qr, r)
+            .ok_or_else(|| fail("the stationary sum did not converge on the loop's part away from z = 1"))
     }
+}
+
+/// (PᵀAP, PᵀB, PᵀQP) for the orthonormal columns `p` of an n-dimensional space.
+fn restrict(p: &[Vec<f64>], a: &[f64], b: &[f64], q: &[f64], n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let r = p.len();
+    let proj = |mat: &[f64]| -> Vec<f64> {
+        (0..r * r)
+            .map(|ij| {
+                let (i, j) = (ij / r, ij % r);
+                (0..n)
+                    .map(|k| p[i][k] * (0..n).map(|l| mat[k * n + l] * p[j][l]).sum::<f64>())
+                    .sum()
+            })
+            .collect()
+    };
+    let pb = p
+        .iter()
+        .map(|v| v.iter().zip(b).map(|(x, y)| x * y).sum())
+        .collect();
+    (proj(a), pb, proj(q))
+}
+
+/// Q_ww + Bᵀ Y B of a positive semi-definite form: a sum of squares, so a negative value (beyond
+/// the rounding of its terms) means the sum lost its meaning; refused rather than booked.
+fn checked_gain(qww: f64, v: f64) -> Result<f64> {
+    let g = qww + v;
+    if !(g.is_finite() && g >= -1e-12 * (qww.abs() + v.abs())) {
+        return Err(Error::invalid(
+            "loop",
+            "closed-loop noise gain",
+            format!(
+                "the stationary sum of squares came out as {g:e} (Q_ww {qww:e} + BᵀYB {v:e}): not a variance, \
+                 lost to rounding"
+            ),
+        ));
+    }
+    Ok(g.max(0.0))
 }
 
 /// Bᵀ (Σ_i (Aᵀ)^i Q A^i) B by doubling (Y ← Y + A_kᵀ Y A_k, A_k ← A_k²); None if the increments
@@ -275,42 +326,6 @@ fn doubling(a: &[f64], b: &[f64], q: &[f64], n: usize) -> Option<f64> {
         mul(&a2, &a2, &mut ak, n, false);
     }
     None
-}
-
-/// Orthonormal basis of the smallest Aᵀ-invariant subspace containing the columns of the
-/// symmetric `q`: Gram–Schmidt (twice) on the block Krylov sequence; a direction is dependent
-/// below `tol` of its norm.
-fn observable_basis(a: &[f64], q: &[f64], n: usize, tol: f64) -> Vec<Vec<f64>> {
-    let mut basis: Vec<Vec<f64>> = Vec::new();
-    let mut queue: Vec<Vec<f64>> = (0..n).map(|j| (0..n).map(|i| q[i * n + j]).collect()).collect();
-    while let Some(mut v) = queue.pop() {
-        if basis.len() == n {
-            break;
-        }
-        let n0 = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if n0 == 0.0 {
-            continue;
-        }
-        for _ in 0..2 {
-            for bv in &basis {
-                let d: f64 = bv.iter().zip(&v).map(|(x, y)| x * y).sum();
-                v.iter_mut().zip(bv).for_each(|(x, y)| *x -= d * y);
-            }
-        }
-        let nv = v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        if nv < tol * n0 {
-            continue;
-        }
-        v.iter_mut().for_each(|x| *x /= nv);
-        // next Krylov direction Aᵀ v
-        queue.push(
-            (0..n)
-                .map(|j| (0..n).map(|i| a[i * n + j] * v[i]).sum())
-                .collect(),
-        );
-        basis.push(v);
-    }
-    basis
 }
 
 /// out = op(a) b, op = transpose when `ta`; n × n row-major.
