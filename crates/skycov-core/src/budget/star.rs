@@ -68,6 +68,18 @@ impl StarNoise {
             self.mean - self.diff,
         ]
     }
+
+    /// The split of an x/y block [σ_xx, σ_xy, σ_xy, σ_yy] (the inverse of [`StarNoise::block`]),
+    /// the form [`super::TiltExtraction::tilt_noise`] takes; `axes` and `snr` are left at zero.
+    #[inline]
+    pub fn from_block(b: &[f64; 4]) -> Self {
+        StarNoise {
+            mean: 0.5 * (b[0] + b[3]),
+            diff: 0.5 * (b[0] - b[3]),
+            cross: b[1],
+            ..StarNoise::default()
+        }
+    }
 }
 
 thread_local! {

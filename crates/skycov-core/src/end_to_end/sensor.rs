@@ -56,20 +56,9 @@ impl GaussianSensor {
         let cov: Vec<[f64; 4]> = design
             .slope_block
             .iter()
-            .map(|b| sys.tilt.tilt_noise(&star_noise(b)).map(|v| v * k2))
+            .map(|b| sys.tilt.tilt_noise(&StarNoise::from_block(b)).map(|v| v * k2))
             .collect();
         Self::new(&cov)
-    }
-}
-
-/// The (mean, half difference, cross) split of a slope-noise block [σ_xx, σ_xy, σ_xy, σ_yy]
-/// (budget/star.rs), the form [`crate::budget::TiltExtraction::tilt_noise`] takes.
-fn star_noise(b: &[f64; 4]) -> StarNoise {
-    StarNoise {
-        mean: 0.5 * (b[0] + b[3]),
-        diff: 0.5 * (b[0] - b[3]),
-        cross: b[1],
-        ..StarNoise::default()
     }
 }
 
