@@ -257,14 +257,15 @@ impl ClosedLoop {
             .map(|i| (0..n).map(|j| inv[i * n + j] * self.b[j]).sum())
             .collect();
         let p: Vec<Vec<f64>> = (0..r).map(|j| (0..n).map(|i| u[(i, j)]).collect()).collect();
-        let (ar, _, qr) = restrict(&p, &self.a, &self.b, qss, n);
+        let (ar, qr) = restrict(&p, &self.a, qss, n);
         doubling(&ar, &c, &qr, r)
             .ok_or_else(|| fail("the stationary sum did not converge on the loop's part away from z = 1"))
     }
 }
 
-/// (PᵀAP, PᵀB, PᵀQP) for the orthonormal columns `p` of an n-dimensional space.
-fn restrict(p: &[Vec<f64>], a: &[f64], b: &[f64], q: &[f64], n: usize) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+/// (PᵀAP, PᵀQP) for the orthonormal columns `p` of an n-dimensional space (the input is split
+/// obliquely by the caller, not projected).
+fn restrict(p: &[Vec<f64>], a: &[f64], q: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
     let r = p.len();
     let proj = |mat: &[f64]| -> Vec<f64> {
         (0..r * r)
@@ -276,11 +277,7 @@ fn restrict(p: &[Vec<f64>], a: &[f64], b: &[f64], q: &[f64], n: usize) -> (Vec<f
             })
             .collect()
     };
-    let pb = p
-        .iter()
-        .map(|v| v.iter().zip(b).map(|(x, y)| x * y).sum())
-        .collect();
-    (proj(a), pb, proj(q))
+    (proj(a), proj(q))
 }
 
 /// Q_ww + Bᵀ Y B of a positive semi-definite form: a sum of squares, so a negative value (beyond
