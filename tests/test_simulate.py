@@ -261,6 +261,29 @@ def test_pixel_sensor_refusals_name_the_field():
         simulate_asterism(s, BRIGHT, duration_s=1.0, terms=(), sensor="pixel", speckle_correlation_s=-1.0)
 
 
+def test_instants_per_frame_converge_where_the_shake_is_rejected_deeply():
+    # The science residual's mean square mixes the instants' quadrature of ⟨φ²⟩ − 2⟨φc⟩ with the
+    # exact (1/T)∫c² (core end_to_end::loop_sim): where the loop rejects the 173 mas wind shake
+    # on y down to ~0.015 mas² (the preset's LQG-AR2 at 800 Hz, a bright star on axis), too few
+    # instants bias the residual high. Independent truth: the same run (same screens, same
+    # draws) with twice the instants — the quadrature's error halves at least, so auto and 2×auto
+    # agreeing bounds the default's bias; and the budget's ∫ rejection2 · S (the PSD quadrature)
+    # within 2 batch-means SE. Measured (wind shake alone, 10 s, seed 2): y 0.016249 ± 0.0021 at
+    # the default 16 instants, 0.016233 at 32 (1e-3), 0.02054 at the former 4 (+26 %, seed 3:
+    # +32 %); the budget 0.014668 (+0.75 SE). Tolerances: 0.5 % between 16 and 32 (measured 0.1 %),
+    # > 15 % for the former default's bias (measured 26 %).
+    s = skycov.System.harmoni_ltao()
+    runs = {ns: simulate_asterism(s, BRIGHT, duration_s=10.0, seed=2, sub_steps=ns, terms=("windshake",), total=False)
+            for ns in (None, 4, 32)}
+    auto = runs[None]
+    assert auto.frame_rate_hz == 800.0 and auto.sub_steps == 16
+    y = {ns: r.terms["windshake"].y for ns, r in runs.items()}
+    assert abs(y[None] / y[32] - 1.0) < 5e-3, y
+    assert y[4] > 1.15 * y[None], y
+    m = auto.terms["windshake"]
+    assert abs(m.y - auto.budget_y["windshake"]) < 2 * m.se_y, (m.y, m.se_y, auto.budget_y["windshake"])
+
+
 def test_wind_shake_through_the_loop_matches_the_budget_with_the_common_mode_prior():
     # Issue #12 item 4: the telescope's wind shake is common to every star and the science; the
     # MMSE prior holds it (budget/common_mode.rs), so the reconstructor passes it with G ≈ 1 and
@@ -269,9 +292,11 @@ def test_wind_shake_through_the_loop_matches_the_budget_with_the_common_mode_pri
     # a prior without the shake the MC measured 0.161 ± 0.020 mas² against a budget of 0.0439
     # (docs/validation.md, 20 s, seed 1: G_xx = 0.998, G_xy = −2e-3 left the shake unseen).
     # Wind shake only, 10 s, seed 3: the MC within 3 SE of the budget's term. Measured with the
-    # physical noise (the default): 0.231 ± 0.031 vs 0.286 mas² (−1.8 SE); the leak is 6× the
-    # analytic noise model's (0.0427 ± 0.0039 vs 0.0451, same run) because the 5× larger centroid
-    # noise lowers the LQG's bandwidth, so more shake passes 1 − H.
+    # physical noise and the 4 px window (the defaults) at 16 instants per frame: 0.08849 ±
+    # 0.0081 vs 0.09148 mas² (−0.4 SE; x is not a deep rejection: 0.0885 at the former 4). With
+    # the 6 px window 0.231 ± 0.031 vs 0.286; the leak is several times the analytic noise
+    # model's (0.0427 ± 0.0039 vs 0.0451) because the larger centroid noise lowers the LQG's
+    # bandwidth, so more shake passes 1 − H.
     # G against I at the MC's resolution: the part of the shake the reconstructor's G leaves unseen
     # reaches axis a as Σ_b (δ_ab − G_ab)² σ²_b (σ²_b the open-loop shake of axis b, measured in the
     # run; the shake is far below the bandwidth, so it passes the loop as is); it must stay below

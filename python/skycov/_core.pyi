@@ -602,7 +602,7 @@ class EndToEnd:
         burn_in_s: float,
         seed: int,
         terms: tuple[bool, bool, bool, bool],
-        sub_steps: int = 4,
+        sub_steps: int | None = None,
         pupil_px: int = 32,
         n_batches: int = 20,
         psds: list[npt.NDArray[np.float64]] | None = None,

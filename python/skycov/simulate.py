@@ -68,6 +68,8 @@ class SimulationResult:
     budget: object  # the skycov.AsterismResult of evaluate_asterism
     frame_rate_hz: float
     n_frames: int
+    #: instants per frame the runs sampled (the turbulence and wind shake, the science residual)
+    sub_steps: int
     used: list
     #: science disturbance and reconstruction error φ_sci − R φ_stars (mas², [x, y]) of the
     #: turbulence-only run when there is one (else of the first run)
@@ -83,7 +85,8 @@ class SimulationResult:
         return sum((self.budget_x if axis == "x" else self.budget_y).values())
 
     def __str__(self) -> str:
-        lines = [f"{self.frame_rate_hz:g} Hz, {len(self.used)} star(s) used, {self.n_frames} frames",
+        lines = [f"{self.frame_rate_hz:g} Hz, {len(self.used)} star(s) used, {self.n_frames} frames "
+                 f"({self.sub_steps} instants each)",
                  f"{'':<12}{'MC x ± 2σ':>20}{'budget x':>10}{'MC y ± 2σ':>20}{'budget y':>10}   [mas²]"]
 
         def row(name, m, bx, by):
@@ -161,7 +164,7 @@ def _measured(d) -> Measured:
 
 
 def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.0, seed: int = 1,
-                      terms=TERMS, burn_in_s: float = 0.2, sub_steps: int = 4, pupil_px: int = 32,
+                      terms=TERMS, burn_in_s: float = 0.2, sub_steps: int | None = None, pupil_px: int = 32,
                       n_batches: int = 20, total: bool = True, progress=None, sensor: str = "gaussian",
                       speckle_correlation_s: float = 0.0) -> SimulationResult:
     """Simulate the closed loop of one asterism (``stars`` and ``science`` as in
@@ -174,6 +177,10 @@ def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.
     constant τ (core ``end_to_end::pixel_sensor``); it is acquired during the burn-in (its
     measurement is the true tilt there: from no correction the open-loop tilt lies outside the
     CoG window, so keep ``burn_in_s`` > 0 with it).
+    ``sub_steps``: instants per frame (4 … 64) at which the turbulence and wind shake are
+    sampled and the science residual is integrated; None: ≈ 12 800 per second, at most 64 (16
+    at 800 Hz, 64 from 200 Hz down; fewer leave a bias where a slow disturbance is rejected deeply, core
+    ``end_to_end::loop_sim::INSTANTS_PER_SECOND``).
     ``progress(message)`` (e.g. ``print``) is told of every run. Raises ValueError when no star
     is usable (the budget has no loop to close)."""
     bad = [t for t in terms if t not in TERMS]
@@ -211,7 +218,8 @@ def simulate_asterism(system, stars, science=(0.0, 0.0), duration_s: float = 10.
     return SimulationResult(
         total=_measured(d) if total else None, terms={t: _measured(out[t]) for t in terms}, budget_x=bx,
         budget_y=by, budget=budget,
-        frame_rate_hz=float(d["rate_hz"]), n_frames=int(d["n_frames"]), used=list(d["used"]),
+        frame_rate_hz=float(d["rate_hz"]), n_frames=int(d["n_frames"]), sub_steps=int(d["sub_steps"]),
+        used=list(d["used"]),
         open_loop=tuple(out.get("turbulence", d)["open_loop"]),
         reconstruction=tuple(out.get("turbulence", d)["reconstruction"]),
         estimate_noise=tuple(out.get("noise", d)["estimate_noise"]),

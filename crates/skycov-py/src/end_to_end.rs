@@ -50,9 +50,10 @@ impl PyEndToEnd {
     /// `wavelength_m`) the loop is closed on simulated images (core `PixelTiltSensor`; its
     /// speckle an AR(1) of `correlation_s` seconds, 0: white), else on the budget's Gaussian
     /// noise. None when no star is usable, else a dict: mean_square, std_error, open_loop,
-    /// reconstruction, estimate_noise (mas², [x, y]), common_gain, rate_hz, n_frames, used, nodes, and the
+    /// reconstruction, estimate_noise (mas², [x, y]), common_gain, rate_hz, n_frames, sub_steps
+    /// (the instants per frame sampled; `sub_steps` None: the core's default for the rate), used, nodes, and the
     /// budget's terms budget_<term> (mas², [x, y]).
-    #[pyo3(signature = (stars, science, duration_s, burn_in_s, seed, terms, sub_steps=4, pupil_px=32, n_batches=20, psds=None, dk=0.0, wavelength_m=0.0, correlation_s=0.0))]
+    #[pyo3(signature = (stars, science, duration_s, burn_in_s, seed, terms, sub_steps=None, pupil_px=32, n_batches=20, psds=None, dk=0.0, wavelength_m=0.0, correlation_s=0.0))]
     #[allow(clippy::too_many_arguments)]
     fn simulate<'py>(
         &self,
@@ -63,7 +64,7 @@ impl PyEndToEnd {
         burn_in_s: f64,
         seed: Bound<'_, PyAny>,
         terms: (bool, bool, bool, bool),
-        sub_steps: i64,
+        sub_steps: Option<i64>,
         pupil_px: i64,
         n_batches: i64,
         psds: Option<Vec<PyReadonlyArray2<'py, f64>>>,
@@ -82,7 +83,7 @@ impl PyEndToEnd {
                 windshake: terms.2,
                 vibration: terms.3,
             },
-            sub_steps: size("sub_steps", sub_steps)?,
+            sub_steps: sub_steps.map(|n| size("sub_steps", n)).transpose()?,
             pupil_px: size("pupil_px", pupil_px)?,
             n_batches: size("n_batches", n_batches)?,
         };
@@ -124,6 +125,7 @@ impl PyEndToEnd {
         d.set_item("common_gain", r.common_gain)?;
         d.set_item("rate_hz", r.rate_hz)?;
         d.set_item("n_frames", r.n_frames)?;
+        d.set_item("sub_steps", r.sub_steps)?;
         d.set_item("used", r.used)?;
         let b = r.budget;
         d.set_item("nodes", b.nodes)?;

@@ -3,7 +3,8 @@
 //! and each axis's controller-table node) with everything else measured, not modelled:
 //!
 //! 1. turbulence: the science and used stars' Noll tip/tilt on the layer screens
-//!    ([`Turbulence`]) at `sub_steps` instants per frame (the midpoints (j + ½)T/m);
+//!    ([`Turbulence`]) at `sub_steps` instants per frame (the midpoints (j + ½)T/m; by default
+//!    [`auto_sub_steps`]: ≈ 12 800 instants per second, at most 64 per frame);
 //! 2. wind shake and vibrations: random-phase realisations of the per-axis PSDs of the spec
 //!    (`psd::timeseries`) at the same instants, common to every direction (they move the
 //!    telescope);
@@ -40,6 +41,30 @@ pub const MAX_FRAMES: usize = 10_000_000;
 /// Most instants of one run (frames × sub_steps): the wind-shake series is drawn at twice
 /// that rate (2²⁵: a 1 GiB FFT buffer).
 pub const MAX_INSTANTS: usize = 1 << 25;
+/// Most instants per frame: the stepper's (its continuous correction at each instant).
+pub const MAX_SUB_STEPS: usize = crate::control::closed_loop::MAX_INSTANTS;
+/// Instants per second of simulated time by default. The residual's mean square mixes the
+/// instants' quadrature of ⟨φ²⟩ − 2⟨φc⟩ with the exact (1/T)∫c²: where the loop rejects a
+/// large slow disturbance deeply (173 mas of wind shake on y, residual a few mas²), the
+/// quadrature's error of the cross term is not small against the residual. Measured
+/// (HARMONI, seed 1, 20 s, wind shake alone, y): the double stage at 200 Hz gives 3.68 / 2.03 /
+/// 1.965 mas² at 4 / 8 / 16 instants per frame against the budget's 1.961; LQG-AR2 at 800 Hz
+/// 0.01445 / 0.01234 / 0.01221 (seed 2: 0.0200 / 0.0159 / 0.0156); the integrator, whose
+/// residual is not a deep rejection, moves by < 0.3 %. 12 800 /s (16 per 800 Hz frame, 64 per
+/// 200 Hz frame, 64 — the most — from 200 Hz down) is twice the spacing at which both had
+/// converged to ≈ 1 %.
+pub const INSTANTS_PER_SECOND: f64 = 12_800.0;
+
+/// The default instants per frame at `rate_hz`: [`INSTANTS_PER_SECOND`] / rate, rounded up,
+/// in [4, [`MAX_SUB_STEPS`]].
+pub fn auto_sub_steps(rate_hz: f64) -> usize {
+    let n = (INSTANTS_PER_SECOND / rate_hz).ceil();
+    if n.is_finite() && n >= 4.0 {
+        (n as usize).min(MAX_SUB_STEPS)
+    } else {
+        4
+    }
+}
 
 /// Which inputs of the loop are on.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -67,8 +92,9 @@ pub struct SimConfig {
     pub burn_in_s: f64,
     pub seed: u64,
     pub terms: Terms,
-    /// Instants per frame, in [4, 16]: averaged by the sensor, sampled for the science.
-    pub sub_steps: usize,
+    /// Instants per frame, in [4, [`MAX_SUB_STEPS`]]: averaged by the sensor, sampled for the
+    /// science; None: [`auto_sub_steps`] at the design's rate.
+    pub sub_steps: Option<usize>,
     /// Pupil sampling of the screens (pixels across D), in [8, 64].
     pub pupil_px: usize,
     /// Batches of the batch-means standard error, in [2, 1000].
@@ -82,7 +108,7 @@ impl Default for SimConfig {
             burn_in_s: 0.2,
             seed: 1,
             terms: Terms::ALL,
-            sub_steps: 4,
+            sub_steps: None,
             pupil_px: 32,
             n_batches: 20,
         }
@@ -98,6 +124,8 @@ pub struct SimResult {
     pub used: Vec<usize>,
     /// Frames accumulated (after the burn-in).
     pub n_frames: usize,
+    /// Instants per frame the run sampled (the config's, or [`auto_sub_steps`]).
+    pub sub_steps: usize,
     /// Mean-square science residual and its batch-means standard error.
     pub mean_square: [f64; 2],
     pub std_error: [f64; 2],
@@ -137,7 +165,8 @@ pub fn simulate_asterism(
     simulate_with_sensor(spec, sys, &design, stars, science, cfg, &mut sensor, cancel).map(Some)
 }
 
-fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize)> {
+/// The run's frames, burn-in frames and instants per frame, or an error naming the field.
+fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize, usize)> {
     let ok = |v: f64| v.is_finite() && v >= 0.0;
     if !(ok(cfg.duration_s) && cfg.duration_s > 0.0) {
         return Err(Error::invalid(
@@ -153,11 +182,15 @@ fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize)> {
             "finite and ≥ 0 (seconds)",
         ));
     }
-    if !(4..=16).contains(&cfg.sub_steps) {
+    let ns = cfg.sub_steps.unwrap_or_else(|| auto_sub_steps(rate_hz));
+    if !(4..=MAX_SUB_STEPS).contains(&ns) {
         return Err(Error::invalid(
             "sub_steps",
-            cfg.sub_steps,
-            "instants per frame in [4, 16] (the sensor's average and the science residual's samples)",
+            ns,
+            format!(
+                "instants per frame in [4, {MAX_SUB_STEPS}] (the sensor's average and the science residual's samples), or none: {} at {rate_hz} Hz",
+                auto_sub_steps(rate_hz)
+            ),
         ));
     }
     if !(2..=1000).contains(&cfg.n_batches) {
@@ -173,14 +206,11 @@ fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize)> {
         ));
     }
     let (frames, burn) = (frames as usize, burn as usize);
-    if (frames + burn) * cfg.sub_steps > MAX_INSTANTS {
+    if (frames + burn) * ns > MAX_INSTANTS {
         return Err(Error::invalid(
             "duration_s",
             cfg.duration_s,
-            format!(
-                "at {rate_hz} Hz with {} instants per frame at most {MAX_INSTANTS} instants (burn-in included)",
-                cfg.sub_steps
-            ),
+            format!("at {rate_hz} Hz with {ns} instants per frame at most {MAX_INSTANTS} instants (burn-in included)"),
         ));
     }
     if frames < 10 * cfg.n_batches {
@@ -193,7 +223,7 @@ fn check_config(cfg: &SimConfig, rate_hz: f64) -> Result<(usize, usize)> {
             ),
         ));
     }
-    Ok((frames, burn))
+    Ok((frames, burn, ns))
 }
 
 /// Wind shake (component 1) and vibrations (2) of axis `a` sampled at `rate` (twice the
@@ -232,7 +262,7 @@ pub fn simulate_with_sensor(
         ));
     }
     let rate = design.rate_hz;
-    let (frames, burn) = check_config(cfg, rate)?;
+    let (frames, burn, ns) = check_config(cfg, rate)?;
     let total = frames + burn;
     let ku = design.used.len();
     let r = &design.reconstructor;
@@ -250,7 +280,7 @@ pub fn simulate_with_sensor(
             .node_controller(design.budget.nodes[a])
             .ok_or_else(|| Error::invalid("controller node", design.budget.nodes[a], "a feasible node"))?;
         let lp = Loop::new(c.clone(), rate, spec.control.delay_frames, spec.control.mirrors)?;
-        steppers.push(lp.stepper_with_instants(cfg.sub_steps)?);
+        steppers.push(lp.stepper_with_instants(ns)?);
     }
     // directions: science first, then the used stars
     let mut dirs = vec![science];
@@ -271,7 +301,6 @@ pub fn simulate_with_sensor(
         None
     };
     poll(cancel)?;
-    let ns = cfg.sub_steps;
     let zeros = vec![0.0; total * ns];
     let mut shake = [zeros.clone(), zeros.clone()];
     for (a, s) in shake.iter_mut().enumerate() {
@@ -393,6 +422,7 @@ pub fn simulate_with_sensor(
         rate_hz: rate,
         used: design.used.clone(),
         n_frames: frames,
+        sub_steps: ns,
         mean_square: mean,
         std_error: se,
         open_loop: ol,
