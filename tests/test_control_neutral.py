@@ -37,15 +37,30 @@ def system():
                       lowfs=dataclasses.replace(base.lowfs, frame_rates_hz=(50.0,)))
 
 
+def pointwise_mean(loop, panels=64, points=8):
+    """(1/T)∫₀^T Var c(t) dt from the pointwise variances Var c(θT) (forms from the mirrors'
+    exponential at each instant, no frame Gramian): composite Gauss–Legendre over the frame
+    (M4 rings ten periods per 50 Hz frame)."""
+    x, w = leggauss(points)
+    th = ((np.arange(panels)[:, None] + 0.5 * (x + 1)) / panels).ravel()
+    wt = np.tile(0.5 * w / panels, panels)
+    return float(np.sum(wt * loop.noise_variance_at(th)))
+
+
 def test_every_node_books_the_image_sum_of_its_loop(system):
     # Before the fix the 50 Hz nodes held noise propagations of −7116 … −58 000 (a neutral
     # Jordan block at z = 1 taken for a stable mode; control/neutral_tests.rs), and a first
     # fix on Krylov bases 0.053 for a true 1.26 (a fast mode dropped). Now every feasible
-    # node's NPC is its loop's image sum within 1e-3 relative (measured 1.0e-4 … 2.8e-4 over
-    # the 7 nodes: the two routes differ by that on this topology, 1e-7 for the integrator).
+    # node's NPC is (1) the frame mean of its pointwise variances within 2e-8 (a time-domain
+    # route without the frame Gramian, whose rounding on the 50 Hz frame left +1.2e-4 until
+    # 2026-12-22; measured ≤ 4.9e-9 over the 8 nodes, the composite GL in θ) and (2) the image
+    # sum of its tone responses within 5e-4: `tone_response` folds 32 images each side, whose
+    # tail at 50 Hz leaves the image sum off by ≤ 3.5e-4 (2.2e-4 on the node of
+    # control/neutral_tests.rs, where 400 images agree to 1.3e-7).
     prep = system.prepared()
     mir = system.loop.mirror_model()
     checked = 0
+    worst_pt = worst_is = 0.0
     for a, table in enumerate(prep.core.tables):
         nodes = np.asarray(table.noise_nodes)
         _, res, npc = table.lookup_many(np.zeros(nodes.size, dtype=np.int64), nodes)
@@ -54,10 +69,15 @@ def test_every_node_books_the_image_sum_of_its_loop(system):
             if c is None:
                 continue
             lp = control.Loop(control._from_core(c), 50.0, system.lowfs.delay_frames, mir)
-            truth = image_sum_npc(lp)
-            assert lp.noise_propagation() == pytest.approx(truth, rel=1e-3), (a, k)
+            got = lp.noise_propagation()
+            pt, im = pointwise_mean(lp), image_sum_npc(lp)
+            worst_pt = max(worst_pt, abs(pt / got - 1))
+            worst_is = max(worst_is, abs(im / got - 1))
+            assert got == pytest.approx(pt, rel=2e-8), (a, k)
+            assert got == pytest.approx(im, rel=5e-4), (a, k)
             assert res[k] >= 0 and npc[k] >= 0, (a, k, res[k], npc[k])
             checked += 1
+    print(f"pointwise ≤ {worst_pt:.2e}, 32-image sum ≤ {worst_is:.2e} over {checked} nodes")
     assert checked >= 6
 
 

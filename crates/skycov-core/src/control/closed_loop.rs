@@ -22,13 +22,22 @@ pub(super) struct ClosedLoop {
     /// neutral modes (poles at z = 1 the residual cannot see), set by
     /// [`Loop::stable_closed_loop`]: the noise gain must leave them out ([`ClosedLoop::white_gain`])
     pub(super) neutral: usize,
-    /// poles within 1e-5 of z = 1 (set with `neutral`)
-    pub(super) near_one: usize,
+    /// distance from z = 1 of the closest pole the residual sees, when it is within 1e-5 (set
+    /// with `neutral`; ∞ otherwise)
+    pub(super) slowest_seen: f64,
 }
 
 impl ClosedLoop {
     fn poles(&self) -> Result<Vec<c64>> {
         eigenvalues(&self.a, self.n, "closed-loop matrix")
+    }
+
+    /// Stable (see `census`)? Sets `neutral`, the poles at z = 1 the residual cannot see.
+    pub(super) fn classify(&mut self) -> Result<bool> {
+        let (stable, neutral, slowest) = census(self)?;
+        self.neutral = if stable { neutral } else { 0 };
+        self.slowest_seen = slowest;
+        Ok(stable)
     }
 
     /// Poles of the part of the loop the residual sees: with Q an orthonormal basis of the
@@ -108,18 +117,13 @@ impl Loop {
     /// neutral when they are not poles of the residual's observable part (Kalman
     /// decomposition: A restricted to the Krylov space of (Aᵀ, corrᵀ)).
     fn pole_census(&self) -> Result<(bool, usize)> {
-        census(&self.closed_loop_matrix()?)
+        census(&self.closed_loop_matrix()?).map(|(s, n, _)| (s, n))
     }
 
     /// The closed-loop matrix of a stable loop, or the error naming the loop.
     pub(super) fn stable_closed_loop(&self) -> Result<ClosedLoop> {
         let mut cl = self.closed_loop_matrix()?;
-        let (stable, neutral) = census(&cl)?;
-        if stable {
-            cl.neutral = neutral;
-            if neutral > 0 {
-                cl.near_one = cl.poles()?.iter().filter(|p| (**p - 1.0).norm() < 1e-5).count();
-            }
+        if cl.classify()? {
             return Ok(cl);
         }
         let worst = cl.poles()?.iter().map(|p| p.norm()).fold(0.0, f64::max);
@@ -181,7 +185,7 @@ impl Loop {
                     u_slot: nc,
                     window: Window::Held(held),
                     neutral: 0,
-                    near_one: 0,
+                    slowest_seen: f64::INFINITY,
                 })
             }
             Some(mirrors) => self.hybrid_closed_loop(&mirrors),
@@ -304,26 +308,36 @@ impl Loop {
     }
 }
 
-/// (stable, neutral modes) of a closed-loop matrix (see `Loop::pole_census`). Poles near z = 1
+/// (stable, neutral modes, distance from z = 1 of the closest observable pole within 1e-5 of
+/// it, else ∞) of a closed-loop matrix (see `Loop::pole_census`). Poles near z = 1
 /// are always checked against the observable part, whatever their modulus: a neutral Jordan
 /// block at z = 1 (cascaded handover 1) is split by rounding into 1 + O(ε^{1/k}) on either
 /// side of the unit circle — e.g. a pair at 1 ± 2.7e-8 i of modulus 1 − 2.3e-12, which the
 /// modulus test alone took for a strictly stable mode; the noise gain's sum then ran along the
 /// block's rounding-level growth and returned −7116 (docs/validation.md, cascaded_1).
-fn census(sys: &ClosedLoop) -> Result<(bool, usize)> {
+fn census(sys: &ClosedLoop) -> Result<(bool, usize, f64)> {
     let poles = sys.poles()?;
     let edge = |p: &c64| p.norm() >= 1.0 - 1e-12;
     let near_one = |p: &c64| (*p - 1.0).norm() < 1e-5;
     if !poles.iter().any(|p| edge(p) || near_one(p)) {
-        return Ok((true, 0));
+        return Ok((true, 0, f64::INFINITY));
     }
     if poles.iter().any(|p| edge(p) && !near_one(p)) {
-        return Ok((false, 0));
+        return Ok((false, 0, f64::INFINITY));
     }
     let observable = sys.observable_poles()?;
     let stable = !observable.iter().any(edge);
     let at_one = |v: &[c64]| v.iter().filter(|p| near_one(p)).count();
-    Ok((stable, at_one(&poles).saturating_sub(at_one(&observable))))
+    let slowest = observable
+        .iter()
+        .filter(|p| near_one(p))
+        .map(|p| (*p - 1.0).norm())
+        .fold(f64::INFINITY, f64::min);
+    Ok((
+        stable,
+        at_one(&poles).saturating_sub(at_one(&observable)),
+        slowest,
+    ))
 }
 
 /// Most instants per frame of [`Loop::stepper_with_instants`].

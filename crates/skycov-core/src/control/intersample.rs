@@ -94,31 +94,56 @@ impl MirrorWindow {
         combine(&row, base)
     }
     /// ∫_0^h ξᵀ e^{Mᵀs} HᵀH e^{Ms} ξ ds as a matrix over ξ = [x; u] (na × na), H = [corr, 0]:
-    /// F22ᵀ F12 of exp([[−Mᵀ, HᵀH], [0, M]] h) [Van Loan 1978].
+    /// F22ᵀ F12 of exp([[−Mᵀ, HᵀH], [0, M]] δ) [Van Loan 1978] on a short δ = h/2^p, then p
+    /// doublings W(2δ) = W(δ) + e^{Mᵀδ} W(δ) e^{Mδ}. On the whole frame at once the block's
+    /// e^{−Mᵀh} grows as e^{ξω₄h} times M4's non-normality (~10¹² over a 50 Hz frame), whose
+    /// rounding left 1.26e-4 in the Gramian: a constant held state read 1.000126 c̄²
+    /// (control/neutral_tests.rs). With ‖M‖₁δ ≤ 1 the block grows by ≤ e and every doubling
+    /// adds positive terms only.
     fn gramian(&self, h: f64) -> Vec<f64> {
         let (np, na) = (self.np, self.na());
         let m = self.generator();
+        let norm = (0..na)
+            .map(|j| (0..na).map(|i| m[i * na + j].abs()).sum::<f64>())
+            .fold(0.0, f64::max);
+        let mut p = 0;
+        let mut d = h;
+        while norm * d > 1.0 && p < 64 {
+            d *= 0.5;
+            p += 1;
+        }
         let k = 2 * na;
         let mut v = vec![0.0; k * k];
         for i in 0..na {
             for j in 0..na {
-                v[i * k + j] = -m[j * na + i] * h;
-                v[(na + i) * k + na + j] = m[i * na + j] * h;
+                v[i * k + j] = -m[j * na + i] * d;
+                v[(na + i) * k + na + j] = m[i * na + j] * d;
             }
         }
         for i in 0..np {
             for j in 0..np {
-                v[i * k + na + j] = self.corr[i] * self.corr[j] * h;
+                v[i * k + na + j] = self.corr[i] * self.corr[j] * d;
             }
         }
         let e = expm(&v, k);
         let mut w = vec![0.0; na * na];
+        let mut phi = vec![0.0; na * na];
         for i in 0..na {
             for j in 0..na {
                 w[i * na + j] = (0..na)
                     .map(|r| e[(na + r) * k + na + i] * e[r * k + na + j])
                     .sum();
+                phi[i * na + j] = e[(na + i) * k + na + j];
             }
+        }
+        let mut tmp = vec![0.0; na * na];
+        let mut inc = vec![0.0; na * na];
+        for _ in 0..p {
+            mul(&w, &phi, &mut tmp, na, false);
+            mul(&phi, &tmp, &mut inc, na, true);
+            w.iter_mut().zip(&inc).for_each(|(a, b)| *a += b);
+            let e1 = phi.clone();
+            mul(&e1, &e1, &mut phi, na, false);
         }
         w
     }
@@ -219,18 +244,30 @@ impl ClosedLoop {
     }
 
     /// Bᵀ Y B of a loop with neutral modes on the invariant complement R of the generalised
-    /// eigenspace G at z = 1 (the `near_one` poles: the neutral Jordan block and the modes at
-    /// z = 1 the noise cannot reach). In exact arithmetic G carries nothing to the form — its
-    /// reachable part is unobservable and its observable part unreachable, or the gain would
-    /// be infinite — so with B = P c + N d (P an orthonormal basis of R = range (A − I)^k, N of
-    /// G = ker (A − I)^k, k = `near_one`, both from one SVD) the gain is cᵀ Y_R c on
-    /// (PᵀAP, PᵀQ_SS P), whose poles are the others (≤ 1 − 1e-5 away from z = 1). Rank by
-    /// count, not by a threshold: the Krylov bases it replaces dropped fast modes (0.053 for a
-    /// true 1.26 at a 50 Hz node; tests/test_control_neutral.py).
+    /// eigenspace G at z = 1 (the `neutral` poles, unobservable: a loop with an observable pole at
+    /// z = 1 is unstable). In exact arithmetic G carries nothing to the form — its reachable
+    /// part is unobservable, or the gain would be infinite — so with B = P c + N d (P an
+    /// orthonormal basis of R = range (A − I)^k, N of G = ker (A − I)^k, k = `neutral`, both
+    /// from one SVD) the gain is cᵀ Y_R c on (PᵀAP, PᵀQ_SS P). Rank by count, not by a
+    /// threshold: the Krylov bases it replaces dropped fast modes (0.053 for a true 1.26 at a
+    /// 50 Hz node; tests/test_control_neutral.py), and counting every pole within 1e-5 of z = 1
+    /// dropped a stable observable slow mode there with the neutral ones (a mode at 1 − 5e-6:
+    /// `neutral_tests.rs`). An unobservable slow mode the census counts as neutral is dropped
+    /// harmlessly (it carries nothing to the form either).
     fn spectral_gain(&self, qss: &[f64]) -> Result<f64> {
         let n = self.n;
-        let k = self.near_one.min(n);
+        let k = self.neutral.min(n);
         let fail = |why: &str| Error::invalid("loop", "closed-loop noise gain", why.to_string());
+        // (A − I)^k's SVD separates a mode at 1 − δ from the neutral block by δ^k against
+        // rounding: beside a 2-block the gain's error grows from 1.4e-7 at δ = 2e-6 to 1e-4 at
+        // 1e-6 (neutral_tests.rs); refused below 1.5e-6 rather than booked
+        if self.slowest_seen < 1.5e-6 {
+            return Err(fail(&format!(
+                "a pole the residual sees lies {:e} from z = 1 beside {k} neutral modes (≥ 1.5e-6 needed to \
+                 separate its share of the noise gain from theirs)",
+                self.slowest_seen
+            )));
+        }
         let am = faer::Mat::<f64>::from_fn(n, n, |i, j| self.a[i * n + j] - f64::from(u8::from(i == j)));
         let mut m = faer::Mat::<f64>::identity(n, n);
         for _ in 0..k {
@@ -253,31 +290,29 @@ impl ClosedLoop {
             })
             .collect();
         let inv = crate::math::linalg::invert(&basis, n)?;
-        let c: Vec<f64> = (0..r)
-            .map(|i| (0..n).map(|j| inv[i * n + j] * self.b[j]).sum())
+        // the oblique projector on G along R, Π = N (rows r.. of [P N]⁻¹), and the loop deflated
+        // of G, A(I − Π): R's poles stay where they are to second order in the subspaces'
+        // rounding, where the restriction PᵀAP moved them to first order (a slow mode at
+        // 1 − 5e-6 beside the neutral block lost 1 % of its gain; neutral_tests.rs)
+        let pi: Vec<f64> = (0..n * n)
+            .map(|ij| {
+                let (i, j) = (ij / n, ij % n);
+                (r..n).map(|l| basis[i * n + l] * inv[l * n + j]).sum()
+            })
             .collect();
-        let p: Vec<Vec<f64>> = (0..r).map(|j| (0..n).map(|i| u[(i, j)]).collect()).collect();
-        let (ar, qr) = restrict(&p, &self.a, qss, n);
-        doubling(&ar, &c, &qr, r)
+        let ad: Vec<f64> = (0..n * n)
+            .map(|ij| {
+                let (i, j) = (ij / n, ij % n);
+                self.a[ij] - (0..n).map(|l| self.a[i * n + l] * pi[l * n + j]).sum::<f64>()
+            })
+            .collect();
+        // B = P c + N d: the part in R, P c = (I − Π) B
+        let bd: Vec<f64> = (0..n)
+            .map(|i| self.b[i] - (0..n).map(|j| pi[i * n + j] * self.b[j]).sum::<f64>())
+            .collect();
+        doubling(&ad, &bd, qss, n)
             .ok_or_else(|| fail("the stationary sum did not converge on the loop's part away from z = 1"))
     }
-}
-
-/// (PᵀAP, PᵀQP) for the orthonormal columns `p` of an n-dimensional space (the input is split
-/// obliquely by the caller, not projected).
-fn restrict(p: &[Vec<f64>], a: &[f64], q: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
-    let r = p.len();
-    let proj = |mat: &[f64]| -> Vec<f64> {
-        (0..r * r)
-            .map(|ij| {
-                let (i, j) = (ij / r, ij % r);
-                (0..n)
-                    .map(|k| p[i][k] * (0..n).map(|l| mat[k * n + l] * p[j][l]).sum::<f64>())
-                    .sum()
-            })
-            .collect()
-    };
-    (proj(a), proj(q))
 }
 
 /// Q_ww + Bᵀ Y B of a positive semi-definite form: a sum of squares, so a negative value (beyond

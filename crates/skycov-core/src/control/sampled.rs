@@ -199,7 +199,7 @@ pub(super) fn sampled_closed_loop(
         u_slot: lay.hist(0),
         window,
         neutral: 0,
-        near_one: 0,
+        slowest_seen: f64::INFINITY,
     })
 }
 
