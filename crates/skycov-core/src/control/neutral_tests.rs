@@ -99,13 +99,13 @@ fn a_neutral_jordan_block_does_not_make_the_noise_gain_negative() {
     // strictly stable mode and the sum returned −7116 (the tuning then chose this node for its
     // "negative noise" and the budget reached Python below zero). Three routes to its NPC:
     // (1) the code's, the time-domain Gramian on the invariant complement of the poles at
-    // z = 1; (2) the image sum above, 400 images each side (its tail: 200 → 400 images moves it
-    // by 1.3e-6, ∝ M⁻³, so ≤ 2e-7 is left; 128 panels, converged to < 1e-9); (3) the frame
+    // z = 1; (2) the image sum above, 400 images each side (its tail ∝ M⁻³: 1.5e-6 at 200
+    // images; 128 panels, converged to < 1e-9); (3) the frame
     // mean of the pointwise variances (no Gramian). Until 2026-12-22 (1) gave 0.5643955 and
     // the test's image sum, on `tone_response`'s 32 images, 0.5645496 — the "2.7e-4 gap" was
     // the Gramian's rounding on the 50 Hz frame (+6.9e-5; `MirrorWindow::gramian`) and the
-    // 32-image truncation (+2.2e-4). Now (1) is 0.5643262, (2) within 2e-6 relative (measured
-    // 1.3e-6, the truncation left at 400 images and the GL in θ) and (3) within 1e-8.
+    // 32-image truncation (+2.2e-4). Now (1) is 0.5643262, (2) within 5e-7 relative (measured
+    // 1.25e-7: the tail left at 400 images) and (3) within 1e-8 (measured 1.1e-11).
     let lp = failing_node();
     assert_eq!(lp.neutral_modes().unwrap(), 2, "the handover's neutral pair");
     let npc = lp.noise_propagation().unwrap();
@@ -116,7 +116,7 @@ fn a_neutral_jordan_block_does_not_make_the_noise_gain_negative() {
         npc / truth - 1.0,
         mean / npc - 1.0
     );
-    assert!((npc / truth - 1.0).abs() < 2e-6, "{npc} vs {truth}");
+    assert!((npc / truth - 1.0).abs() < 5e-7, "{npc} vs {truth}");
     assert!((mean / npc - 1.0).abs() < 1e-8, "{mean} vs {npc}");
     assert!((npc - 0.5643262).abs() < 1e-6, "{npc}");
 }
