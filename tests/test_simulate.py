@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 import skycov
+from skycov import _core, control
 from skycov.simulate import TERMS, simulate_asterism
 from skycov.units import RAD_TO_ARCSEC, RAD_TO_MAS
 
@@ -289,3 +290,51 @@ def test_wind_shake_through_the_loop_matches_the_budget_with_the_common_mode_pri
     ol = np.asarray(r.open_loop)  # the windshake-only run's open-loop science tilt (mas², x, y)
     unseen = ((np.eye(2) - g) ** 2) @ ol
     assert unseen[0] < m.se_x and unseen[1] < m.se_y, (g, ol, unseen, m.se_x, m.se_y)
+
+
+def _mix64(z: int) -> int:
+    """SplitMix64's finaliser (Steele, Lea & Flood 2014), the Monte Carlo's key derivation."""
+    m = (1 << 64) - 1
+    z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & m
+    z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & m
+    return z ^ (z >> 31)
+
+
+def test_the_shake_term_is_its_own_realisation_through_the_loop():
+    # The LQG-AR2 wind-shake lean of docs/validation.md's ten-seed rows, separated: a linear loop
+    # driven by the Monte Carlo's random-phase series (lines k·Δf, Δf = 2·rate·sub_steps / N)
+    # leaves the mean square Σ_k P_k R(k·Δf), P_k the series' own periodogram on its lines and R
+    # the loop's continuous-residual rejection (Loop.rejection2) — exact for the realisation up
+    # to the 10 s window of the series' 10.24 s period. Independent truth: the series rebuilt
+    # here from its key (end_to_end::loop_sim::shake_series) and its FFT. Case: the preset,
+    # one bright star on axis, wind shake only, seed 2, 10 s, 16 instants per frame: measured
+    # x +0.2 %, y +0.4 % (seeds 1, 3: ≤ 1.0 %); tolerance 3 %. With the default 4 instants the
+    # y term is +27 % (seeds 1–3: +8, +27, +33 %, x ≤ 0.6 %): the instants' midpoint rule under-
+    # samples M4's ringing in φ − c on y, whose open-loop shake is 6·10⁴ mas² (the residual is
+    # 5e-7 of it), not the realisation and not the line set (docs/validation.md).
+    s = skycov.System.harmoni_ltao()
+    rate_s = 16
+    r = simulate_asterism(s, [(0.0, 0.0, {"H": 12.0})], duration_s=10.0, seed=2, terms=("windshake",),
+                          total=False, sub_steps=rate_s)
+    m = r.terms["windshake"]
+    prep = s.prepared()
+    rate = r.frame_rate_hz
+    ri = int(np.argmin(np.abs(prep.frame_rates_hz - rate)))
+    n_noise = len(prep.core.tables[0].noise_nodes)
+    f = prep.f_hz
+    npow = 1 << (2 * (round(10.0 * rate) + round(0.2 * rate)) * rate_s - 1).bit_length()
+    df = 2.0 * rate * rate_s / npow
+    lines = df * np.arange(1, int(f[-1] / df) + 1)
+    for a, (ax, got) in enumerate((("x", m.x), ("y", m.y))):
+        shake = np.ascontiguousarray(prep.disturbance[ax][1])
+        budget = (r.budget_x if ax == "x" else r.budget_y)["windshake"]
+        # the node the budget chose: the one whose trapezoid ∫ S R df is the budget's term
+        loops = [control.Loop(control._from_core(c), rate, s.lowfs.delay_frames, s.loop.mirror_model())
+                 for j in range(n_noise) if (c := prep.core.node_controller(a, ri * n_noise + j)) is not None]
+        lp = min(loops, key=lambda lp: abs(np.trapezoid(shake * lp.rejection2(f), f) / budget - 1))
+        key = _mix64(2 ^ _mix64(0x5EED0000 + a * 4 + 1))
+        x = _core.psd_timeseries(np.ascontiguousarray(f), shake, 2.0 * rate * rate_s, npow, key, False)
+        pk = 2.0 * np.abs(np.fft.rfft(x)[1:lines.size + 1]) ** 2 / npow**2
+        want = float(np.sum(pk * lp.rejection2(lines)))
+        print(f"{ax}: Monte Carlo {got:.5g}, its realisation {want:.5g} ({got / want - 1:+.2%})")
+        assert got == pytest.approx(want, rel=0.03), (ax, got, want)
