@@ -8,6 +8,11 @@ mean ± 2 SE, the budget, the difference, and the same for the term(s) asked.
 
     python bench/validate_end_to_end_seeds.py [--seeds 5] [--duration 20]
         [--rows "integrator:2 bright,integrator:3 bright,lqg_ar2:1 bright on axis"] [--terms windshake]
+        [--sub-steps 4]
+
+``--sub-steps``: instants per frame of the science residual (skycov.simulate); the LQG-AR2 y
+shake (6·10⁴ mas² open loop) needs 16 — with 4 its midpoint rule under-samples M4's ringing in
+φ − c and reads the term 8–33 % high (docs/validation.md, the ten-seed rows).
 
 Rows are ``controller:case`` with the case as in bench/validate_end_to_end.py (a substring of
 its name); the pick-off limits are lifted (the three-star cases), as in docs/validation.md.
@@ -43,6 +48,7 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--rows", default=DEFAULT_ROWS)
     p.add_argument("--terms", default="windshake")
+    p.add_argument("--sub-steps", type=int, default=4)
     args = p.parse_args()
     if args.seeds < 2:
         p.error("--seeds must be ≥ 2 (the spread needs two runs)")
@@ -61,7 +67,8 @@ def main() -> None:
         s = base.with_(loop=dataclasses.replace(base.loop, controller=ctrl, mirrors="elt"))
         st = [(x, y, {"H": m}) for x, y, m in CASES[name]]
         t0 = time.perf_counter()
-        runs = [simulate_asterism(s, st, duration_s=args.duration, seed=seed, terms=terms) for seed in seeds]
+        runs = [simulate_asterism(s, st, duration_s=args.duration, seed=seed, terms=terms, sub_steps=args.sub_steps)
+                for seed in seeds]
         dt = time.perf_counter() - t0
         for ax in ("x", "y"):
             tot = [getattr(r.total, ax) for r in runs]
