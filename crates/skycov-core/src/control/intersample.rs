@@ -459,8 +459,9 @@ mod tests {
         // continuous residual's (checked against independent truth above and in
         // tests/test_control.py). Pinned to 1e-4 (values of this test's quadrature and the
         // sampled loop, not of the code under change). The mean of Var c(θ) over the frame
-        // (64-point GL in θ) is the continuous one (Gramian vs pointwise forms: 1e-8; measured
-        // 2.4e-9 at 100 Hz, where the frame holds five periods of M4's ringing).
+        // (64-point GL in θ) is the continuous one (Gramian vs pointwise forms: 1e-10; measured
+        // 6.5e-12 at 100 Hz, where the frame holds five periods of M4's ringing — 2.4e-9 before
+        // the Gramian's doublings).
         for (g, fs, want) in [
             (0.49, 800.0, [0.5174, 0.4600, 0.5305]),
             (0.92, 100.0, [0.7725, 0.9405, 1.0008]),
@@ -492,7 +493,8 @@ mod tests {
             let th: Vec<f64> = tx.iter().map(|x| 0.5 * (x + 1.0)).collect();
             let v = lp.noise_variance_at(&th).unwrap();
             let mean: f64 = v.iter().zip(&tw).map(|(a, w)| 0.5 * w * a).sum();
-            assert!((mean / cont - 1.0).abs() < 1e-8, "{mean} vs {cont}");
+            eprintln!("{fs} Hz: Gramian vs pointwise mean {:+.2e}", mean / cont - 1.0);
+            assert!((mean / cont - 1.0).abs() < 1e-10, "{mean} vs {cont}");
             for (got, w) in [seed, averaged, cont].iter().zip(want) {
                 assert!((got - w).abs() < 1e-4, "{fs} Hz: {got} vs {w}");
             }
