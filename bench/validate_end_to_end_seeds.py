@@ -48,7 +48,8 @@ def main() -> None:
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--rows", default=DEFAULT_ROWS)
     p.add_argument("--terms", default="windshake")
-    p.add_argument("--sub-steps", type=int, default=4)
+    p.add_argument("--sub-steps", type=int, default=None,
+                   help="instants per frame (default: the simulation's, ≈ 12 800 per second: 16 at 800 Hz)")
     args = p.parse_args()
     if args.seeds < 2:
         p.error("--seeds must be ≥ 2 (the spread needs two runs)")

@@ -51,7 +51,8 @@ def main() -> None:
     p.add_argument("--case", default="1 bright on axis")
     p.add_argument("--duration", type=float, default=20.0)
     p.add_argument("--burn-in", type=float, default=0.2)
-    p.add_argument("--sub-steps", type=int, default=4)
+    p.add_argument("--sub-steps", type=int, default=16,
+                   help="the run's instants per frame (SimulationResult.sub_steps; 16: the default at 800 Hz)")
     p.add_argument("--seeds", type=int, default=10, help="seeds of the mean whose exact SE is printed")
     args = p.parse_args()
     base = skycov.System.harmoni_ltao(pickoff=skycov.Pickoff.none())

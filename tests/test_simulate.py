@@ -333,7 +333,7 @@ def test_the_shake_term_is_its_own_realisation_through_the_loop():
     # to the 10 s window of the series' 10.24 s period. Independent truth: the series rebuilt
     # here from its key (end_to_end::loop_sim::shake_series) and its FFT. Case: the preset,
     # one bright star on axis, wind shake only, seed 2, 10 s, 16 instants per frame: measured
-    # x +0.2 %, y +0.4 % (seeds 1, 3: ≤ 1.0 %); tolerance 3 %. With the default 4 instants the
+    # x +0.2 %, y +0.4 % (seeds 1, 3: ≤ 1.0 %); tolerance 3 %. With the former default 4 instants the
     # y term is +27 % (seeds 1–3: +8, +27, +33 %, x ≤ 0.6 %): the instants' midpoint rule under-
     # samples M4's ringing in φ − c on y, whose open-loop shake is 6·10⁴ mas² (the residual is
     # 5e-7 of it), not the realisation and not the line set (docs/validation.md).
