@@ -17,6 +17,7 @@
 use super::centroid::Centroid;
 use super::detector::DetectorNoise;
 use super::image::{ImagingGeometry, SubaperturePupil};
+use super::long_exposure::MeanOtf;
 use super::screens::ScreenGenerator;
 use super::{frame_rng, MAX_FRAMES};
 use crate::atmosphere::Telescope;
@@ -33,6 +34,9 @@ pub const CALIBRATION_SCREENS: usize = 32;
 /// Largest calibration (the budget's response uses `RESPONSE_CALIBRATION_SCREENS` of
 /// skycov.system.fourier_spot).
 pub const MAX_CALIBRATION_SCREENS: usize = 100_000;
+/// `calibration_screens` = 0: calibrate on the exact long-exposure image (long_exposure.rs),
+/// the limit of infinitely many screens.
+pub const EXACT_CALIBRATION: usize = 0;
 /// Frames per chunk (parallel inside, summed in order).
 const CHUNK_PAIRS: usize = 256;
 
@@ -70,8 +74,9 @@ impl Simulator {
         Self::with_calibration(spec, psd_nm2m2, grid, seed, CALIBRATION_SCREENS)
     }
 
-    /// [`Simulator::new`] with the gain calibrated on `calibration_screens` screens (even,
-    /// 2 … [`MAX_CALIBRATION_SCREENS`]).
+    /// [`Simulator::new`] with the gain calibrated on the mean image of `calibration_screens`
+    /// screens (even, 2 … [`MAX_CALIBRATION_SCREENS`]), or with 0 on its infinite-screen limit,
+    /// the exact long exposure ([`EXACT_CALIBRATION`], long_exposure.rs).
     pub fn with_calibration(
         spec: SensorSpec,
         psd_nm2m2: &[f64],
@@ -79,11 +84,13 @@ impl Simulator {
         seed: u64,
         calibration_screens: usize,
     ) -> Result<Self> {
-        if !(2..=MAX_CALIBRATION_SCREENS).contains(&calibration_screens) || calibration_screens % 2 != 0 {
+        let finite =
+            (2..=MAX_CALIBRATION_SCREENS).contains(&calibration_screens) && calibration_screens % 2 == 0;
+        if !(finite || calibration_screens == EXACT_CALIBRATION) {
             return Err(Error::invalid(
                 "calibration_screens",
                 calibration_screens,
-                format!("an even number of screens, 2 … {MAX_CALIBRATION_SCREENS}"),
+                format!("an even number of screens, 2 … {MAX_CALIBRATION_SCREENS}, or 0 (the exact long exposure)"),
             ));
         }
         spec.detector.check()?;
@@ -146,10 +153,23 @@ impl Simulator {
     }
 
     /// RTC calibration: tilts ±δ (δ = 0.1 λ/d) on the mean noise-free image of
-    /// `screens` screens (stream 2), per axis.
+    /// `screens` screens (stream 2), or on the exact long exposure for [`EXACT_CALIBRATION`],
+    /// per axis.
     fn calibrate(&self, seed: u64, screens: usize) -> Result<[f64; 2]> {
         let delta = 0.1 * self.spec.wavelength_m / self.pupil.side_m;
         let tilts = [[delta, 0.0], [-delta, 0.0], [0.0, delta], [0.0, -delta]];
+        if screens == EXACT_CALIBRATION {
+            let otf = MeanOtf::new(
+                &self.pupil,
+                &self.screens,
+                self.spec.wavelength_m,
+                self.spec.remove_tilt,
+            );
+            let img = |t: usize| otf.image(&self.imaging, &self.pupil, tilts[t]);
+            let gx = (self.raw(&img(0))[0] - self.raw(&img(1))[0]) / (2.0 * delta);
+            let gy = (self.raw(&img(2))[1] - self.raw(&img(3))[1]) / (2.0 * delta);
+            return checked_gains(gx, gy);
+        }
         let sums: Vec<Vec<Vec<f64>>> = (0..screens / 2)
             .into_par_iter()
             .map(|p| {
@@ -170,17 +190,22 @@ impl Simulator {
         let mean = |t: usize| -> Vec<f64> { (0..npx).map(|k| sums.iter().map(|s| s[t][k]).sum()).collect() };
         let gx = (self.raw(&mean(0))[0] - self.raw(&mean(1))[0]) / (2.0 * delta);
         let gy = (self.raw(&mean(2))[1] - self.raw(&mean(3))[1]) / (2.0 * delta);
-        for (name, g) in [("x", gx), ("y", gy)] {
-            if !(g.is_finite() && g > 0.0) {
-                return Err(Error::invalid(
-                    format!("centroid gain ({name})"),
-                    g,
-                    "the calibration found no response to a tilt: the spot does not fit the window (check pixel_scale and window_px)",
-                ));
-            }
-        }
-        Ok([gx, gy])
+        checked_gains(gx, gy)
     }
+}
+
+/// The calibrated gains, or the error naming the axis that found no response to a tilt.
+fn checked_gains(gx: f64, gy: f64) -> Result<[f64; 2]> {
+    for (name, g) in [("x", gx), ("y", gy)] {
+        if !(g.is_finite() && g > 0.0) {
+            return Err(Error::invalid(
+                format!("centroid gain ({name})"),
+                g,
+                "the calibration found no response to a tilt: the spot does not fit the window (check pixel_scale and window_px)",
+            ));
+        }
+    }
+    Ok([gx, gy])
 }
 
 /// One point of a noise curve: the error (measured − true slope, rad) per axis.

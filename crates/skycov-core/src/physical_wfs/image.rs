@@ -96,6 +96,20 @@ impl PlaneFit {
         let s = |i: usize| (0..3).map(|j| self.inverse[i][j] * r[j]).sum::<f64>();
         [s(1), s(2)]
     }
+
+    /// The slopes as linear functionals of the screen: per axis the weights c_j on the n²
+    /// grid with [`PlaneFit::slopes`] = Σ_j c_j s_j (row j of the normal matrix's inverse
+    /// applied to (1, x, y), times the sample's weight).
+    pub fn weights(&self, n2: usize) -> [Vec<f64>; 2] {
+        let mut c = [vec![0.0; n2], vec![0.0; n2]];
+        for &(k, w, x, y) in &self.samples {
+            let v = [1.0, x, y];
+            for (a, ca) in c.iter_mut().enumerate() {
+                ca[k] += w * (0..3).map(|j| self.inverse[a + 1][j] * v[j]).sum::<f64>();
+            }
+        }
+        c
+    }
 }
 
 /// Illuminated fraction of the sample square centred at (x, y), side dx, of the annulus

@@ -8,6 +8,7 @@
 //! * [`image`] — the sub-aperture pupil on the screen grid, its Z-tilt, the pixel image by a
 //!   matrix Fourier transform with the pixel integrated by sub-sampling.
 //! * [`detector`] — Poisson photons and background, excess noise, read noise, threshold.
+//! * [`long_exposure`] — the exact mean image (infinite screens), the gain calibration's limit.
 //! * [`centroid`] — CoG / quad cell and the gain calibration.
 //! * [`response`] — the delta-method noise coefficients of the noise-free frames, mapped onto
 //!   the budget's noise model (issue #12 item 2).
@@ -23,6 +24,9 @@ pub mod curves;
 pub mod detector;
 mod detector_poisson;
 pub mod image;
+pub mod long_exposure;
+#[cfg(test)]
+mod long_exposure_tests;
 pub mod response;
 #[cfg(test)]
 mod response_tests;

@@ -57,4 +57,22 @@ impl ScreenGenerator {
         centred_fft2_in_place(&mut z, n, true);
         (z.iter().map(|v| v.re).collect(), z.iter().map(|v| v.im).collect())
     }
+
+    /// Cov(s(x_m), L[s]) (nm² × the weights' units) on the spatial grid, for the linear
+    /// functional L[s] = Σ_j c_j s(x_j) of the weights `c` (n×n, row-major): exact for either
+    /// screen of [`ScreenGenerator::draw_pair`]. Each is s(x) = Σ_k a_k Re/Im[(g₁ + i g₂)
+    /// e^{2πi k·x}], so Cov(s(x), s(y)) = Σ_k a_k² cos(2πk·(x − y)) and
+    /// Cov(s(x), L) = Re Σ_k a_k² ĉ_k e^{2πi k·x}, ĉ_k = Σ_j c_j e^{−2πi k·x_j}: one centred
+    /// forward and one inverse FFT (no evenness of W needed). With c the unit sample at x = 0
+    /// it is the covariance B(x) of the module comment.
+    pub fn covariance_with(&self, weights: &[f64]) -> Vec<f64> {
+        let n = self.grid.n;
+        let mut z: Vec<Complex64> = weights.iter().map(|&c| Complex64::new(c, 0.0)).collect();
+        centred_fft2_in_place(&mut z, n, false);
+        for (v, a) in z.iter_mut().zip(&self.amplitude) {
+            *v *= a * a;
+        }
+        centred_fft2_in_place(&mut z, n, true);
+        z.iter().map(|v| v.re).collect()
+    }
 }
