@@ -15,6 +15,13 @@ PSD under the star's rotation (30″, 0) → (0, 30″): identical arrays mean t
 lost, an array equal to the transpose means the PSD rotates with the star.
 
     python bench/window_response_axes.py [--frames 1000] [--distances 0,15,30,60] [--seed 2016]
+
+``--scatter 30`` instead prints the seed-to-seed scatter of the budget's response at (30″, 0)
+over seeds 2016–2025 (the calibration-scatter table of docs/validation.md "Per-axis physical
+response"): the floor (the axes' mean), the gains and the photon term for a finite-screen
+calibration (``--screens``, default 128) on the first 64 frames, the exact long-exposure
+calibration on 64 frames, and the exact one with the preparation's floor target; with CPU-s per
+call.
 """
 
 from __future__ import annotations
@@ -85,8 +92,40 @@ def psd_rotation(system) -> str:
             f"W(30,0) summed along fx/along fy (first {q - 1} bins) = {along_x / along_y:.4g}")
 
 
+def scatter(system, d: float, screens: int, seeds=range(2016, 2026)) -> None:
+    """The calibration-scatter table at (d, 0) (module docstring)."""
+    from skycov.system.fourier_spot import window_response
+
+    psd, dk = noise_curves.residual_psd(system, d)
+    m2 = RAD_TO_MAS ** 2
+    cases = [(f"{screens} screens, 64 frames", {"calibration_screens": screens, "floor_rel_se": None}),
+             ("exact, 64 frames", {"calibration_screens": 0, "floor_rel_se": None}),
+             ("exact, floor target", {})]
+    print(f"({d:g}″, 0), seeds {seeds.start}–{seeds.stop - 1}: floor mean mas², sd % (range) | g_r, g_t mean, sd % | "
+          "photon term sd % | frames | CPU-s per call")
+    for label, kw in cases:
+        rows = []
+        for seed in seeds:
+            t = time.process_time()
+            r = window_response(system, psd, dk, system.lowfs.sensed_bands[0], frames=RESPONSE_FRAMES, seed=seed, **kw)
+            cpu = time.process_time() - t
+            g = np.array([r["calibrated_gain_r"], r["calibrated_gain_t"]])
+            ph = 0.5 * (r["photon_r"] / g[0] ** 2 + r["photon_t"] / g[1] ** 2)
+            rows.append((0.5 * (r["floor_r"] + r["floor_t"]) * m2, g[0], g[1], ph, r["frames"], cpu))
+        a = np.array(rows)
+
+        def sd(c, a=a):
+            return 100 * a[:, c].std(ddof=1) / a[:, c].mean()
+
+        print(f"  {label:<24} | {a[:, 0].mean():.4g}, {sd(0):.1f} % ({a[:, 0].min():.3g}–{a[:, 0].max():.3g}) | "
+              f"{a[:, 1].mean():.4f}, {a[:, 2].mean():.4f}, {sd(1):.2f} %, {sd(2):.2f} % | {sd(3):.1f} % | "
+              f"{a[:, 4].min():.0f}–{a[:, 4].max():.0f} | {a[:, 5].mean():.2f}", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
+    ap.add_argument("--scatter", type=float, default=None, help="the seed-scatter table at this distance (arcsec)")
+    ap.add_argument("--screens", type=int, default=128, help="--scatter's finite calibration (screens)")
     ap.add_argument("--frames", type=int, default=1000)
     ap.add_argument("--distances", default="0,15,30,60")
     ap.add_argument("--no-psd-check", action="store_true")
@@ -95,6 +134,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=RESPONSE_SEED)
     a = ap.parse_args()
     system = System.harmoni_ltao()
+    if a.scatter is not None:
+        scatter(system, a.scatter, a.screens)
+        return
     ph = np.array([1e2, 1e3])
     t0 = time.perf_counter()
     print(f"HARMONI preset LO sensor {system.lowfs.n_subapertures}x{system.lowfs.n_subapertures} "

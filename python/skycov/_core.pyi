@@ -632,6 +632,7 @@ def noise_curve(
     threshold: float = 0.0,
     remove_tilt: bool = True,
     oversample: int | None = None,
+    calibration_screens: int | None = None,
 ) -> dict[str, Any]: ...
 def window_response(
     psd_nm2m2: npt.NDArray[np.float64],
@@ -647,6 +648,9 @@ def window_response(
     remove_tilt: bool = True,
     oversample: int | None = None,
     calibration_screens: int | None = None,
+    floor_rel_se: float | None = None,
+    floor_abs_se: float = 0.0,
+    max_frames: int | None = None,
 ) -> dict[str, Any]: ...
 @final
 class PixelSensor:

@@ -97,8 +97,10 @@ def analytic_curve(system, photons, distance_arcsec: float, frame_rate_hz: float
 
 
 def physical_curve(system, psd: np.ndarray, dk: float, photons, frame_rate_hz: float, *, frames: int | None = None,
-                   seed: int | None = None, crop_n: int | None = None) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(σ² rad², the mean of the radial and tangential axes, SNR, response) of the budget's physical
+                   seed: int | None = None, crop_n: int | None = None,
+                   per_axis: bool = False) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(σ² rad², the mean of the radial and tangential axes — with ``per_axis`` the 2 × n array of
+    the radial and tangential axes —, SNR, response) of the budget's physical
     noise model (``[lowfs] noise_model = "physical"``) at ``photons`` per sub-aperture per frame: the window response of
     the system's sensor measured on ``psd`` (:func:`skycov.system.fourier_spot.window_response`,
     its frames, seed and crop by default) through ``_core.slope_noise``, the budget's evaluator;
@@ -112,17 +114,22 @@ def physical_curve(system, psd: np.ndarray, dk: float, photons, frame_rate_hz: f
           "crop_n": crop_n}
     r = fourier_spot.window_response(system, psd, dk, w.sensed_bands[0], **kw)
     s, core_fwhm, halo = system.spot_at(0.0)
-    var, snr = _core.slope_noise(w.centroider, w.window_px, w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
-                                 w.excess_noise, system.aliasing_variance_rad2(),
-                                 np.ascontiguousarray(photons, dtype=float),
-                                 _background_per_frame(system, frame_rate_hz), float(s[0]), float(core_fwhm[0]),
-                                 float(halo[0]), window_response=tuple(float(r[f]) for f in WINDOW_RESPONSE_FIELDS))
-    return np.asarray(var), np.asarray(snr), r
+    out = _core.slope_noise(w.centroider, w.window_px, w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
+                            w.excess_noise, system.aliasing_variance_rad2(),
+                            np.ascontiguousarray(photons, dtype=float),
+                            _background_per_frame(system, frame_rate_hz), float(s[0]), float(core_fwhm[0]),
+                            float(halo[0]), window_response=tuple(float(r[f]) for f in WINDOW_RESPONSE_FIELDS),
+                            per_axis=per_axis)
+    if per_axis:
+        return np.array([out[0], out[1]]), np.asarray(out[2]), r
+    return np.asarray(out[0]), np.asarray(out[1]), r
 
 
 def simulate_size(system, psd: np.ndarray, dk: float, *, photons, frames: int, seed: int, frame_rate_hz: float,
-                  threshold: float = 0.0) -> dict:
-    """The core's simulated curve for the system's own sensor (``system.lowfs``) on one PSD."""
+                  threshold: float = 0.0, calibration_screens: int | None = None) -> dict:
+    """The core's simulated curve for the system's own sensor (``system.lowfs``) on one PSD; the gain
+    calibrated on ``calibration_screens`` screens (None: the noise curves' 32; 0: the exact long
+    exposure, as the budget's response calibrates)."""
     w = system.lowfs
     if len(w.sensed_bands) != 1:
         raise bad("band", w.band, "one band (the simulation images one wavelength; not the wide band IK)")
@@ -130,7 +137,7 @@ def simulate_size(system, psd: np.ndarray, dk: float, *, photons, frames: int, s
     return _core.noise_curve(psd, dk, system.telescope._core, w.n_subapertures, lam, w.pixel_scale_mas / RAD_TO_MAS,
                              w.window_px, w.centroider, _background_per_frame(system, frame_rate_hz), w.read_noise_e,
                              w.excess_noise ** 2, np.ascontiguousarray(photons, dtype=float), frames, seed,
-                             threshold=threshold)
+                             threshold=threshold, calibration_screens=calibration_screens)
 
 
 def _progress_bar(done: int, total: int, label: str) -> None:

@@ -78,8 +78,9 @@ fn run(
 /// The simulated slope-error curve of one LO sub-aperture (skycov.noise_curves documents it):
 /// a dict of per-flux arrays (photons, mean_x/y, var_x/y, var_se_x/y in rad, rad²) and the
 /// floor, true-tilt variance, gain, fill, centre, oversampling and frame count.
+/// `calibration_screens`: the gain calibration's screens (default 32; 0: the exact long exposure).
 #[pyfunction]
-#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_variance, photons, frames, seed, threshold=0.0, remove_tilt=true, oversample=None))]
+#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, background_e, read_noise_e, excess_variance, photons, frames, seed, threshold=0.0, remove_tilt=true, oversample=None, calibration_screens=None))]
 #[allow(clippy::too_many_arguments)]
 fn noise_curve<'py>(
     py: Python<'py>,
@@ -100,7 +101,12 @@ fn noise_curve<'py>(
     threshold: f64,
     remove_tilt: bool,
     oversample: Option<Bound<'py, PyAny>>,
+    calibration_screens: Option<Bound<'py, PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
+    let screens = match calibration_screens {
+        Some(c) => count("calibration_screens", &c, pw::curves::MAX_CALIBRATION_SCREENS)?,
+        None => pw::curves::CALIBRATION_SCREENS,
+    };
     let r = run(
         &psd_nm2m2,
         dk,
@@ -118,7 +124,7 @@ fn noise_curve<'py>(
     )?;
     let ph = photons.as_slice()?.to_vec();
     let c = interruptible(py, |cancel| {
-        pw::noise_curve(r.spec, &r.psd, r.grid, &ph, r.frames, r.seed, cancel)
+        pw::noise_curve_calibrated(r.spec, &r.psd, r.grid, &ph, r.frames, r.seed, screens, cancel)
     })?;
     let d = PyDict::new(py);
     let col = |f: &dyn Fn(&pw::CurvePoint) -> f64| c.points.iter().map(f).collect::<Vec<f64>>();
@@ -147,9 +153,11 @@ fn noise_curve<'py>(
 /// photon_se, pixel_se, floor_se, frames), each per axis (_r: x, _t: y, the radial and
 /// tangential axes of a star at (d, 0)) but the window. The detector does not enter (the
 /// coefficients are per photon and per unit pixel variance). `calibration_screens`: the gain
-/// calibration's screens (default: the noise curves' 32).
+/// calibration's screens (default: the noise curves' 32; 0: the exact long exposure).
+/// `floor_rel_se` (with `floor_abs_se` rad², `max_frames`): after the first `frames`, more
+/// frames until each axis's floor has SE ≤ max(rel × floor, abs) (core response::FloorTarget).
 #[pyfunction]
-#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, frames, seed, remove_tilt=true, oversample=None, calibration_screens=None))]
+#[pyo3(signature = (psd_nm2m2, dk, telescope, n_sub, wavelength_m, pixel_scale_rad, window_px, centroider, frames, seed, remove_tilt=true, oversample=None, calibration_screens=None, floor_rel_se=None, floor_abs_se=0.0, max_frames=None))]
 #[allow(clippy::too_many_arguments)]
 fn window_response<'py>(
     py: Python<'py>,
@@ -166,6 +174,9 @@ fn window_response<'py>(
     remove_tilt: bool,
     oversample: Option<Bound<'py, PyAny>>,
     calibration_screens: Option<Bound<'py, PyAny>>,
+    floor_rel_se: Option<f64>,
+    floor_abs_se: f64,
+    max_frames: Option<Bound<'py, PyAny>>,
 ) -> Result<Bound<'py, PyDict>> {
     let screens = match calibration_screens {
         Some(c) => count("calibration_screens", &c, pw::curves::MAX_CALIBRATION_SCREENS)?,
@@ -187,9 +198,20 @@ fn window_response<'py>(
         Some(&frames),
         &seed,
     )?;
+    let target = match floor_rel_se {
+        None => None,
+        Some(relative) => Some(pw::FloorTarget {
+            relative,
+            absolute: floor_abs_se,
+            max_frames: match max_frames {
+                Some(m) => count("max_frames", &m, pw::MAX_FRAMES)?,
+                None => run.frames,
+            },
+        }),
+    };
     let r = interruptible(py, |cancel| {
         let sim = pw::Simulator::with_calibration(run.spec, &run.psd, run.grid, run.seed, screens)?;
-        pw::response(&sim, run.frames, run.seed, cancel)
+        pw::response_to_target(&sim, run.frames, target, run.seed, cancel)
     })?;
     let w = r.window_response();
     let d = PyDict::new(py);

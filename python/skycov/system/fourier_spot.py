@@ -27,17 +27,27 @@ STEP_ARCSEC = 5.0
 #: at most this many distances (a 10′ field is tabulated in 25 steps of 25″)
 MAX_DISTANCES = 25
 #: noise-free frames of the measured window response per distance and band
-#: (``noise_model = "physical"``): standard error ≈ 18 % on the floor, ≤ 4.5 % on the photon
-#: term, 0.1 % on axis; cost ≈ 0.32 CPU-s per node and band (docs/validation.md "Budget noise
-#: from the physical-optics images"; 3 % on the floor would take ~2000 frames per node)
+#: (``noise_model = "physical"``), the first of them: where the floor matters more follow
+#: (RESPONSE_FLOOR_REL_SE); cost ≈ 2.7 ms CPU per frame on the HARMONI preset
 RESPONSE_FRAMES = 64
 #: the response's fixed seed (node i of band j uses RESPONSE_SEED + 100 j + i: independent nodes)
 RESPONSE_SEED = 2016
-#: screens of the response's gain calibration (the RTC's mean image; the noise curves use 32):
-#: at 30″ on the HARMONI preset the gains scatter from seed to seed by 6.9 % (radial) and 2.6 %
-#: (tangential) instead of 11 % and 7.2 % with 32, the 64-frame floor by 18 % instead of 26 %
-#: (10 seeds), for +0.4 CPU-s per node and band (docs/validation.md "physical response")
-RESPONSE_CALIBRATION_SCREENS = 128
+#: the response's gain calibration: 0 is the RTC's mean image in its infinite-screen limit, the
+#: exact long exposure (core physical_wfs/long_exposure.rs; the noise curves keep their 32 screens
+#: unless told): no calibration scatter, the cost of ~100 screens (≈ 0.25 CPU-s per node); with
+#: 128 screens the gains scattered by 6.9 % (radial) at 30″ from seed to seed (docs/validation.md
+#: "Per-axis physical response")
+RESPONSE_CALIBRATION_SCREENS = 0
+#: more frames where the floor matters: after the first RESPONSE_FRAMES, frames in chunks of 256
+#: until each axis's floor has a standard error ≤ max(RESPONSE_FLOOR_REL_SE × floor,
+#: RESPONSE_FLOOR_ABS_SE_MAS2), at most RESPONSE_MAX_FRAMES (core response::FloorTarget; None:
+#: the first frames only). The floor's per-frame errors are not correlated with the G − Z tilt
+#: (|ρ| ≤ 0.4, of their squares ≤ 0.16: a control variate gains ≤ 3 %), so frames it is. On the
+#: HARMONI preset the 13 nodes take 64 (0–15″, floor ≤ 0.04 mas²) to 2048 frames (≈ 30 CPU-s in
+#: all against 6 at 64 frames; docs/validation.md)
+RESPONSE_FLOOR_REL_SE = 0.05
+RESPONSE_FLOOR_ABS_SE_MAS2 = 0.01
+RESPONSE_MAX_FRAMES = 2048
 #: the response images the central RESPONSE_CROP_N² frequencies of the PSD (same dk; on the
 #: default 512² grid at 0.0125/m the crop keeps |f| ≤ 1.6/m, the whole DM-corrected band and the
 #: first fitting octave); the light of the frequencies dropped is scattered far outside a LO
@@ -75,7 +85,10 @@ def _crop(w: np.ndarray, crop_n: int | None) -> tuple[np.ndarray, np.ndarray]:
 
 def window_response(system, psd: np.ndarray, dk: float, band: str, *, frames: int = RESPONSE_FRAMES,
                     seed: int = RESPONSE_SEED, crop_n: int | None = RESPONSE_CROP_N,
-                    calibration_screens: int = RESPONSE_CALIBRATION_SCREENS) -> dict:
+                    calibration_screens: int = RESPONSE_CALIBRATION_SCREENS,
+                    floor_rel_se: float | None = RESPONSE_FLOOR_REL_SE,
+                    floor_abs_se_mas2: float = RESPONSE_FLOOR_ABS_SE_MAS2,
+                    max_frames: int = RESPONSE_MAX_FRAMES) -> dict:
     """The budget's window response of the system's low-order sensor in ``band`` on one residual
     PSD (``_core.window_response``: the delta-method coefficients of ``frames`` noise-free
     short exposures, core physical_wfs/response.rs), the PSD cropped to ``crop_n``; per axis of the
@@ -97,7 +110,9 @@ def window_response(system, psd: np.ndarray, dk: float, band: str, *, frames: in
     sigma2 = float(dropped.sum()) * dk * dk * (2 * math.pi / (lam * 1e9)) ** 2  # nm² → rad² of phase
     out = dict(_core.window_response(kept, dk, system.telescope._core, w.n_subapertures, lam,
                                      w.pixel_scale_mas / RAD_TO_MAS, w.window_px, w.centroider, frames, seed,
-                                     calibration_screens=calibration_screens))
+                                     calibration_screens=calibration_screens, floor_rel_se=floor_rel_se,
+                                     floor_abs_se=floor_abs_se_mas2 / RAD_TO_MAS ** 2,
+                                     max_frames=max(frames, max_frames)))
     f = math.exp(-sigma2)
     for k in ("in_window", "gain_r", "gain_t", "moment_r", "moment_t"):
         out[k] *= f

@@ -316,8 +316,33 @@ pub fn noise_curve(
     seed: u64,
     cancel: Cancel<'_>,
 ) -> Result<NoiseCurve> {
+    noise_curve_calibrated(
+        spec,
+        psd_nm2m2,
+        grid,
+        photons,
+        frames,
+        seed,
+        CALIBRATION_SCREENS,
+        cancel,
+    )
+}
+
+/// [`noise_curve`] with the gain calibrated on `calibration_screens` screens (0: the exact long
+/// exposure, [`Simulator::with_calibration`]).
+#[allow(clippy::too_many_arguments)]
+pub fn noise_curve_calibrated(
+    spec: SensorSpec,
+    psd_nm2m2: &[f64],
+    grid: FrequencyGrid,
+    photons: &[f64],
+    frames: usize,
+    seed: u64,
+    calibration_screens: usize,
+    cancel: Cancel<'_>,
+) -> Result<NoiseCurve> {
     check_inputs(photons, frames)?;
-    let sim = Simulator::new(spec, psd_nm2m2, grid, seed)?;
+    let sim = Simulator::with_calibration(spec, psd_nm2m2, grid, seed, calibration_screens)?;
     let nf = photons.len();
     let mut acc = vec![Moments::default(); nf];
     let mut floor = Moments::default();

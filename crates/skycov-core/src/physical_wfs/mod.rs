@@ -35,10 +35,12 @@ pub mod screens;
 mod tests;
 
 pub use centroid::Centroid;
-pub use curves::{noise_curve, CurvePoint, NoiseCurve, PixelSensor, SensorSpec, Simulator};
+pub use curves::{
+    noise_curve, noise_curve_calibrated, CurvePoint, NoiseCurve, PixelSensor, SensorSpec, Simulator,
+};
 pub use detector::DetectorNoise;
 pub use image::{ImagingGeometry, SubaperturePupil};
-pub use response::{response, ResponseCoefficients};
+pub use response::{response, response_to_target, FloorTarget, ResponseCoefficients};
 pub use screens::ScreenGenerator;
 
 use crate::math::rng::{mix64, SplitMix64};
@@ -62,3 +64,4 @@ pub(crate) fn normal_pair(rng: &mut SplitMix64) -> (f64, f64) {
     let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
     (r * c, r * s)
 }
+#[cfg(test)]

@@ -165,11 +165,80 @@ struct Frame {
     error: [f64; 2],
 }
 
+/// How many frames the floor needs: more frames (up to `max_frames`) until each axis's floor has
+/// a standard error ≤ max(`relative` × floor, `absolute` rad²). The frames' own scatter is most
+/// of the floor's seed-to-seed spread off axis (docs/validation.md "Per-axis physical
+/// response"); on axis the floor is negligible and the absolute bound stops at the first frames.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct FloorTarget {
+    pub relative: f64,
+    pub absolute: f64,
+    pub max_frames: usize,
+}
+
+impl FloorTarget {
+    /// The frames (≥ `done`, ≤ `max_frames`, whole chunks of pairs) that bring each axis's
+    /// standard error to its bound, from the first frames' SE (SE ∝ 1/√M).
+    fn frames_needed(&self, r: &ResponseCoefficients) -> usize {
+        let mut want = r.frames as f64;
+        for a in 0..2 {
+            let bound = (self.relative * r.floor[a]).max(self.absolute);
+            if r.floor_se[a] > bound {
+                want = want.max(r.frames as f64 * (r.floor_se[a] / bound).powi(2));
+            }
+        }
+        if want <= r.frames as f64 {
+            return r.frames;
+        }
+        let chunk = 2 * CHUNK_PAIRS;
+        let want = (want.ceil() as usize).div_ceil(chunk) * chunk;
+        want.min(self.max_frames).max(r.frames)
+    }
+
+    fn check(&self, frames: usize) -> Result<()> {
+        if !(self.relative.is_finite() && self.relative > 0.0) {
+            return Err(Error::invalid(
+                "floor_rel_se",
+                self.relative,
+                "a relative standard error > 0",
+            ));
+        }
+        if !(self.absolute.is_finite() && self.absolute >= 0.0) {
+            return Err(Error::invalid(
+                "floor_abs_se",
+                self.absolute,
+                "an absolute standard error ≥ 0 (rad²)",
+            ));
+        }
+        if !(frames..=MAX_FRAMES).contains(&self.max_frames) {
+            return Err(Error::invalid(
+                "max_frames",
+                self.max_frames,
+                format!("at least the first frames ({frames}) and at most {MAX_FRAMES}"),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// The response of `sim`'s sensor over `frames` noise-free frames (screens of stream 0 of
 /// `seed`); `cancel` is polled between chunks.
 pub fn response(
     sim: &Simulator,
     frames: usize,
+    seed: u64,
+    cancel: Cancel<'_>,
+) -> Result<ResponseCoefficients> {
+    response_to_target(sim, frames, None, seed, cancel)
+}
+
+/// [`response`] over `frames` frames and then, with a `target`, over as many more of the same
+/// sequence as [`FloorTarget`] asks (frames `frames`, `frames + 1`, … : the result is that of
+/// [`response`] at the final count).
+pub fn response_to_target(
+    sim: &Simulator,
+    frames: usize,
+    target: Option<FloorTarget>,
     seed: u64,
     cancel: Cancel<'_>,
 ) -> Result<ResponseCoefficients> {
@@ -180,12 +249,37 @@ pub fn response(
             format!("the number of frames must be 2 … {MAX_FRAMES}"),
         ));
     }
+    if let Some(t) = target {
+        t.check(frames)?;
+    }
+    let mut all = Vec::with_capacity(frames);
+    frames_into(sim, 0, frames, seed, cancel, &mut all)?;
+    let first = summarise(sim, &all)?;
+    let Some(t) = target else {
+        return Ok(first);
+    };
+    let more = t.frames_needed(&first);
+    if more == frames {
+        return Ok(first);
+    }
+    frames_into(sim, frames, more, seed, cancel, &mut all)?;
+    summarise(sim, &all)
+}
+
+/// Frames `from` … `to − 1` (frame f: screen f % 2 of pair f/2) appended to `all` in order.
+fn frames_into(
+    sim: &Simulator,
+    from: usize,
+    to: usize,
+    seed: u64,
+    cancel: Cancel<'_>,
+    all: &mut Vec<Frame>,
+) -> Result<()> {
     let nw = sim.imaging.window_px;
     let p = sim.imaging.pixel_scale_rad;
     let centroid = sim.spec.centroid;
-    let pairs = frames.div_ceil(2);
-    let mut all: Vec<Frame> = Vec::with_capacity(frames);
-    let mut start = 0;
+    let mut start = from / 2;
+    let pairs = to.div_ceil(2);
     while start < pairs {
         crate::cancel::poll(cancel)?;
         let end = (start + CHUNK_PAIRS).min(pairs);
@@ -195,8 +289,9 @@ pub fn response(
                 let (a, b) = sim.screens.draw_pair(&mut frame_rng(seed, 0, pair as u64));
                 let mut out = Vec::with_capacity(2);
                 for (h, screen) in [a, b].iter().enumerate() {
-                    if 2 * pair + h >= frames {
-                        break;
+                    let f = 2 * pair + h;
+                    if f < from || f >= to {
+                        continue;
                     }
                     let t = sim.true_tilt(screen);
                     let img = sim.image(screen, [0.0; 2]);
@@ -215,6 +310,11 @@ pub fn response(
         all.extend(chunk.into_iter().flatten());
         start = end;
     }
+    Ok(())
+}
+
+/// The frame averages of [`ResponseCoefficients`].
+fn summarise(sim: &Simulator, all: &[Frame]) -> Result<ResponseCoefficients> {
     let m = all.len() as f64;
     let mean_se = |f: &dyn Fn(&Frame) -> f64| -> (f64, f64) {
         let mu = all.iter().map(f).sum::<f64>() / m;

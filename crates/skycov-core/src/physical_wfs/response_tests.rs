@@ -218,3 +218,88 @@ fn prediction_matches_full_simulation() {
     assert!(worst < 0.15, "worst {worst}");
     eprintln!("worst |ratio − 1| = {worst}");
 }
+
+/// The floor target (response::FloorTarget) on the 8 m test pupil: from 64 frames it asks for
+/// more, and the result is exactly [`response`] at the final count (the same frames in the same
+/// order: frames 64, 65, … continue the sequence); each axis's floor SE is then within its bound
+/// (5 % of the floor, or the cap reached). An unmet target stops at `max_frames`. Bad targets
+/// name their field.
+#[test]
+fn floor_target_adds_frames_of_the_same_sequence() {
+    use super::response::{response_to_target, FloorTarget};
+    let (spec, psd, g) = small_spec(0.0);
+    let sim = Simulator::with_calibration(spec, &psd, g, 4, 0).unwrap();
+    let never = &crate::cancel::never;
+    let target = FloorTarget {
+        relative: 0.05,
+        absolute: 0.0,
+        max_frames: 4096,
+    };
+    let r = response_to_target(&sim, 64, Some(target), 8, never).unwrap();
+    assert!(
+        r.frames > 64 && r.frames <= 4096 && r.frames % 256 == 0,
+        "{}",
+        r.frames
+    );
+    assert_eq!(r, response(&sim, r.frames, 8, never).unwrap());
+    for a in 0..2 {
+        assert!(
+            r.frames == 4096 || r.floor_se[a] <= 0.05 * r.floor[a] * 1.2,
+            "axis {a}: {} ± {} at {} frames",
+            r.floor[a],
+            r.floor_se[a],
+            r.frames
+        );
+    }
+    eprintln!("frames {}, floor {:?} ± {:?}", r.frames, r.floor, r.floor_se);
+    let capped = FloorTarget {
+        relative: 1e-4,
+        max_frames: 512,
+        ..target
+    };
+    assert_eq!(
+        response_to_target(&sim, 64, Some(capped), 8, never)
+            .unwrap()
+            .frames,
+        512
+    );
+    // an absolute bound above the first frames' SE adds none
+    let loose = FloorTarget {
+        absolute: 1.0,
+        ..target
+    };
+    assert_eq!(
+        response_to_target(&sim, 64, Some(loose), 8, never)
+            .unwrap()
+            .frames,
+        64
+    );
+    for (t, field) in [
+        (
+            FloorTarget {
+                relative: 0.0,
+                ..target
+            },
+            "floor_rel_se",
+        ),
+        (
+            FloorTarget {
+                absolute: f64::NAN,
+                ..target
+            },
+            "floor_abs_se",
+        ),
+        (
+            FloorTarget {
+                max_frames: 10,
+                ..target
+            },
+            "max_frames",
+        ),
+    ] {
+        let e = response_to_target(&sim, 64, Some(t), 8, never)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(field), "{e}");
+    }
+}
