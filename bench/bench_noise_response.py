@@ -43,8 +43,9 @@ def main() -> None:
             s = noise_curves.sensor_system(system, n)
             sim = noise_curves.simulate_size(s, psd, dk, photons=ph, frames=a.frames, seed=11, frame_rate_hz=rate,
                                              calibration_screens=a.sim_screens)
-            var, snr, r = noise_curves.physical_curve(s, psd, dk, ph, rate, crop_n=256, per_axis=True)
-            va, _ = noise_curves.analytic_curve(s, ph, d, rate)
+            var, _, r = noise_curves.physical_curve(s, psd, dk, ph, rate, crop_n=256, per_axis=True)
+            # the SNR of the star at its distance (the analytic spot's: the usability criterion)
+            va, snr = noise_curves.analytic_curve(s, ph, d, rate)
             for k, (ax, name) in enumerate((("x", "r"), ("y", "t"))):
                 v, se = np.asarray(sim[f"var_{ax}"]), np.asarray(sim[f"var_se_{ax}"])
                 cells = "  ".join(f"{ph[i]:.0e}: {var[k][i] / v[i]:.2f} ({va[i] / v[i]:.2f}) [{snr[i]:.2g}] "

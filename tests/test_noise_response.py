@@ -124,3 +124,25 @@ def test_kernel_reads_a_nan_response_as_the_analytic_one(harmoni):
     assert bp["noise_x"][0] > b6["noise_x"][0]  # the measured response is noisier here
     with pytest.raises(ValueError, match="window_response"):
         prep.core.evaluate(a[:6] + (np.zeros((1, 4)),), (0.0, 0.0))
+
+
+def test_preparation_response_exact_gain_and_floor_target(harmoni):
+    """The preparation's response at (30″, 0) on the preset (1×1, H, 4×4 CoG of 5 mas): the gain is
+    calibrated on the exact long exposure (core long_exposure.rs), so it does not depend on the seed
+    (two seeds: equal to 1e-12), and it agrees with the finite-screen calibration's mean over 10
+    seeds of 512 screens each, 0.6023 ± 0.0026 (radial) and 0.6774 ± 0.0019 (tangential)
+    (`bench/window_response_axes.py --scatter 30 --screens 512`, an independent run of screens;
+    within 3 SE). The floor target is met: each axis's floor SE ≤ 5 % of the floor (the bound the
+    preparation sets), or the frames reached the cap."""
+    psd, dk = noise_curves.residual_psd(harmoni, 30.0)
+    r = fourier_spot.window_response(harmoni, psd, dk, "H")
+    other = fourier_spot.window_response(harmoni, psd, dk, "H", seed=fourier_spot.RESPONSE_SEED + 7,
+                                         floor_rel_se=None)
+    assert fourier_spot.RESPONSE_CALIBRATION_SCREENS == 0
+    for ax, (mean, se) in (("r", (0.6023, 0.0026)), ("t", (0.6774, 0.0019))):
+        g = r[f"calibrated_gain_{ax}"]
+        assert g == pytest.approx(other[f"calibrated_gain_{ax}"], rel=1e-12)
+        assert abs(g - mean) < 3 * se, (ax, g)
+        assert (r[f"floor_se_{ax}"] <= 0.05 * r[f"floor_{ax}"] * (1 + 1e-9)
+                or r["frames"] == fourier_spot.RESPONSE_MAX_FRAMES), (ax, r[f"floor_{ax}"], r[f"floor_se_{ax}"])
+    assert other["frames"] == fourier_spot.RESPONSE_FRAMES < r["frames"] <= fourier_spot.RESPONSE_MAX_FRAMES

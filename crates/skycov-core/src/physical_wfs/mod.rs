@@ -64,4 +64,3 @@ pub(crate) fn normal_pair(rng: &mut SplitMix64) -> (f64, f64) {
     let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
     (r * c, r * s)
 }
-#[cfg(test)]

@@ -233,8 +233,8 @@ pub fn response(
 }
 
 /// [`response`] over `frames` frames and then, with a `target`, over as many more of the same
-/// sequence as [`FloorTarget`] asks (frames `frames`, `frames + 1`, … : the result is that of
-/// [`response`] at the final count).
+/// sequence as [`FloorTarget`] asks, re-estimated after each extension (frames `frames`,
+/// `frames + 1`, … : the result is that of [`response`] at the final count).
 pub fn response_to_target(
     sim: &Simulator,
     frames: usize,
@@ -254,16 +254,20 @@ pub fn response_to_target(
     }
     let mut all = Vec::with_capacity(frames);
     frames_into(sim, 0, frames, seed, cancel, &mut all)?;
-    let first = summarise(sim, &all)?;
+    let mut r = summarise(sim, &all)?;
     let Some(t) = target else {
-        return Ok(first);
+        return Ok(r);
     };
-    let more = t.frames_needed(&first);
-    if more == frames {
-        return Ok(first);
+    // the first frames' SE is itself uncertain (±1/√(2M) relative): re-estimate after each
+    // extension until the bound holds or the cap is reached (the count grows every round)
+    loop {
+        let more = t.frames_needed(&r);
+        if more == r.frames {
+            return Ok(r);
+        }
+        frames_into(sim, r.frames, more, seed, cancel, &mut all)?;
+        r = summarise(sim, &all)?;
     }
-    frames_into(sim, frames, more, seed, cancel, &mut all)?;
-    summarise(sim, &all)
 }
 
 /// Frames `from` … `to − 1` (frame f: screen f % 2 of pair f/2) appended to `all` in order.

@@ -244,7 +244,7 @@ fn floor_target_adds_frames_of_the_same_sequence() {
     assert_eq!(r, response(&sim, r.frames, 8, never).unwrap());
     for a in 0..2 {
         assert!(
-            r.frames == 4096 || r.floor_se[a] <= 0.05 * r.floor[a] * 1.2,
+            r.frames == 4096 || r.floor_se[a] <= 0.05 * r.floor[a],
             "axis {a}: {} ± {} at {} frames",
             r.floor[a],
             r.floor_se[a],
