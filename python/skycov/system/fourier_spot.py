@@ -92,7 +92,10 @@ def window_response(system, psd: np.ndarray, dk: float, band: str, *, frames: in
     """The budget's window response of the system's low-order sensor in ``band`` on one residual
     PSD (``_core.window_response``: the delta-method coefficients of ``frames`` noise-free
     short exposures, core physical_wfs/response.rs), the PSD cropped to ``crop_n``; per axis of the
-    image (``_r``: x, ``_t``: y), the radial and tangential axes of a star at (d, 0).
+    image (``_r``: x, ``_t``: y), the radial and tangential axes of a star at (d, 0). The gain is
+    calibrated on ``calibration_screens`` screens' mean image (0: its exact limit); after the first
+    ``frames``, more frames until each axis's floor has a standard error ≤ max(``floor_rel_se`` ×
+    floor, ``floor_abs_se_mas2``), at most ``max_frames`` (``floor_rel_se=None``: ``frames`` only).
 
     The cropped frequencies (variance σ²_c of phase) scatter their light to angles beyond
     λ·(crop_n/2)·dk (0.5″ in H), far outside the window: the image in the window is the cropped
