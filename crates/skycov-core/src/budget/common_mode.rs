@@ -74,6 +74,10 @@ pub struct CommonModes {
     /// Per rate: the smallest σ²_x + σ²_y of the tables' nodes with the common-mode booking,
     /// before the after-the-loop jitter ([`PreparedSystem::update_bound_shift`]).
     pub rate_floor: Vec<f64>,
+    /// node_floor[axis][node]: the least a budget at that node books on that axis besides its
+    /// tomography and noise, temporal + Σ_k min_g Q_k (NaN where infeasible or without
+    /// components): the kernel's early exit once the nodes are known (budget/rate.rs).
+    pub node_floor: [Vec<f64>; 2],
 }
 
 /// Per node of `table`: the integrals of every (own-axis PSD, other-axis PSD) pair of `pairs`
@@ -174,6 +178,7 @@ impl CommonModes {
             signature,
             leak,
             rate_floor: Vec::new(),
+            node_floor: [Vec::new(), Vec::new()],
         }
     }
 
@@ -185,11 +190,20 @@ impl CommonModes {
         for (a, ga) in g.iter_mut().enumerate() {
             let ra = &r[a * nm..(a + 1) * nm];
             for (b, gab) in ga.iter_mut().enumerate() {
-                let sig = &self.signature[b];
-                *gab = ra
-                    .chunks_exact(sig.len())
-                    .map(|star| star.iter().zip(sig).map(|(x, s)| x * s).sum::<f64>())
-                    .sum();
+                let sig = &self.signature[b][..];
+                let rows = sig.len();
+                // index loops, the sums in the order of the per-star iterator sums they replace
+                // (each from −0: `Sum for f64`)
+                let mut g_ab = -0.0;
+                for st in 0..nm / rows {
+                    let star = &ra[st * rows..(st + 1) * rows];
+                    let mut s = -0.0;
+                    for k in 0..rows {
+                        s += star[k] * sig[k];
+                    }
+                    g_ab += s;
+                }
+                *gab = g_ab;
             }
         }
         g
@@ -220,6 +234,19 @@ impl PreparedSystem {
         let nr = self.frame_rates_hz().len();
         let mut floor = vec![0.0; nr];
         for (a, t) in self.tables.iter().enumerate() {
+            // the booked temporal term itself (not residual − the other components): the
+            // early exit compares it with a budget's own terms
+            let node_floor = (0..nr * t.n_noise)
+                .map(|node| match t.node_controller(node) {
+                    None => f64::NAN,
+                    Some(_) => {
+                        let l = &self.common.leak[a][node];
+                        let r = self.common_components(a, node);
+                        t.component(node, 0) + (0..N_COMMON).map(|k| l[k].min_residual(r[k])).sum::<f64>()
+                    }
+                })
+                .collect();
+            self.common.node_floor[a] = node_floor;
             for (ri, f) in floor.iter_mut().enumerate() {
                 let mut lo = f64::INFINITY;
                 for node in ri * t.n_noise..(ri + 1) * t.n_noise {
@@ -241,6 +268,26 @@ impl PreparedSystem {
             }
         }
         self.common.rate_floor = floor;
+    }
+
+    /// The least σ²_x + σ²_y a budget at the nodes `nodes` with pass 2's noise terms `noise`
+    /// (m²) can book, whatever its tomography: every budget books tomography ≥ 0
+    /// ([`super::rate::booked_tomography`]), NPC·σ²_n (the node's NPC times its noise), the
+    /// temporal term, Q_k(G) ≥ min_g Q_k per common disturbance (c² h ≥ 0, [`LeakIntegrals`])
+    /// and the jitter after the loop; so this sum of all but the tomography, with min_g Q_k
+    /// for Q_k, is ≤ the budget's total. NaN where a node has no floor (never an exit).
+    #[inline]
+    pub(super) fn nodes_lower_bound(&self, nodes: [usize; 2], noise: [f64; 2], m2: f64) -> f64 {
+        let mut lb = 0.0;
+        for a in 0..2 {
+            let f = self.common.node_floor[a]
+                .get(nodes[a])
+                .copied()
+                .unwrap_or(f64::NAN);
+            let p = self.tables[a].node(nodes[a]).1;
+            lb += f + p * (noise[a] * m2) + self.telescope_jitter.residual[a];
+        }
+        lb
     }
 
     /// ∫|E|²S of the common disturbances at `node` of axis `a`: the table's wind-shake and

@@ -106,6 +106,7 @@ impl PreparedSystem {
         self.asterism_covariances(stars, science, &mut sc.covariances, cols.is_none(), exact)?;
         // the horizon columns: the caller's, or those just read
         let hcols: &[f64] = cols.unwrap_or(&sc.covariances.hcols);
+        sc.rate.new_asterism();
         self.star_responses(stars, &mut sc.responses);
         let mut best: Option<Budget> = None;
         let mut best_total = bound;
@@ -115,6 +116,7 @@ impl PreparedSystem {
             }
             let budget = self.evaluate_rate(
                 ri,
+                best_total,
                 stars,
                 &sc.responses,
                 science,
@@ -199,9 +201,11 @@ impl PreparedSystem {
         // the chosen rate again: its pass-2 reconstructor is left in sc.r
         self.asterism_covariances(stars, science, &mut sc.covariances, true, self.books_exact())?;
         let hcols = sc.covariances.hcols.clone();
+        sc.rate.new_asterism();
         self.star_responses(stars, &mut sc.responses);
         let again = self.evaluate_rate(
             b.rate,
+            f64::INFINITY,
             stars,
             &sc.responses,
             science,

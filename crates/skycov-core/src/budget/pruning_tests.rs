@@ -4,7 +4,7 @@
 
 use super::covariances::AsterismCovariances;
 use super::fixture::{self, star, RATES_HZ};
-use super::rate::RateBuffers;
+use super::rate::{booked_tomography, RateBuffers, ANISO_ROUNDING};
 use super::{Budget, PreparedSystem, Scratch, Star};
 use crate::control::Mirrors;
 use crate::math::rng::SplitMix64;
@@ -25,8 +25,12 @@ fn every_rate(sys: &PreparedSystem, stars: &[Star]) -> Vec<Option<Budget>> {
     let hcols = ac.hcols.clone();
     (0..RATES_HZ.len())
         .map(|ri| {
+            // the used stars' covariances copied afresh at every rate (the kernel reuses them
+            // while the used stars do not change)
+            buf.new_asterism();
             sys.evaluate_rate(
                 ri,
+                f64::INFINITY,
                 stars,
                 &responses,
                 (0.0, 0.0),
@@ -188,4 +192,73 @@ fn the_rate_floor_is_at_least_the_separate_minima_bound() {
         }
     }
     assert!(larger >= 1, "the floor is nowhere tighter");
+}
+
+#[test]
+fn the_nodes_bound_of_the_early_exit_is_below_every_budget_at_its_nodes() {
+    // The early exit of budget/rate.rs (once pass 2 has chosen the nodes): temporal +
+    // Σ_k min_g Q_k at each axis's node, plus the budget's own noise term and the jitter after
+    // the loop, is ≤ the budget's total (the tomography booked is ≥ 0; Q_k(G) ≥ min_g Q_k):
+    // checked at every rate of 300 random asterisms (seed 23), every rate evaluated, with a
+    // relative 1e-12 for the two sums' order (the kernel's exit keeps that margin). Pinned:
+    // the bound reaches the asterism's best total at 3 rates or more (5 of 576 here; on HARMONI
+    // 1.5 of 3.7 rates per bright asterism), and the kernel's choice is unchanged (test above).
+    let sys = fixture::system(Reconstructor::Mmse, true);
+    let m2 = sys.mas2_per_m2();
+    let (mut checked, mut would_exit) = (0, 0);
+    for stars in asterisms(23, 300) {
+        let all = every_rate(&sys, &stars);
+        let best = all
+            .iter()
+            .flatten()
+            .map(Budget::total_xy)
+            .fold(f64::INFINITY, f64::min);
+        for b in all.iter().flatten() {
+            // pass 2's noise terms (m²) back from the booked NPC·σ²_n
+            let noise = [0, 1].map(|a| b.noise[a] / (sys.tables[a].node(b.nodes[a]).1 * m2));
+            let lb = sys.nodes_lower_bound(b.nodes, noise, m2);
+            let total = b.total_xy();
+            assert!(
+                lb <= total * (1.0 + 1e-12),
+                "bound {lb} above the budget {total}: {b:?}"
+            );
+            assert!(
+                lb >= sys.rate_lower_bound(b.rate) - 1e-12 * total,
+                "{lb} below the rate floor"
+            );
+            checked += 1;
+            if lb * (1.0 - 1e-12) >= best {
+                would_exit += 1;
+            }
+        }
+    }
+    assert!(checked > 300, "{checked} budgets");
+    assert!(
+        would_exit >= 3,
+        "the bound reaches the best total at {would_exit} of {checked}"
+    );
+}
+
+#[test]
+fn a_negative_anisoplanatic_error_is_rounding_or_an_error() {
+    // The tomography clamp (budget/rate.rs): Σ_yy = 2·10⁻¹³ m² (HARMONI's order); within
+    // ANISO_ROUNDING of it below 0 the term is booked 0 (a star on axis gives −8·10⁻⁸ Σ_yy with
+    // the f32 horizon table), further below it is the named error with the value and the
+    // bound; ≥ 0 and NaN pass unchanged (NaN makes the budget at that node invalid).
+    let scale = [2e-13, 1e-13];
+    let within = -0.5 * ANISO_ROUNDING * scale[0];
+    assert_eq!(booked_tomography([within, 3e-15], scale).unwrap(), [0.0, 3e-15]);
+    assert_eq!(
+        booked_tomography([-0.0, 0.0], scale).unwrap()[0].to_bits(),
+        0.0f64.to_bits()
+    );
+    let t = booked_tomography([f64::NAN, 1e-16], scale).unwrap();
+    assert!(t[0].is_nan() && t[1] == 1e-16);
+    let below = -2.0 * ANISO_ROUNDING * scale[1];
+    let e = booked_tomography([1e-15, below], scale).unwrap_err().to_string();
+    assert!(
+        e.contains("tomography[1]") && e.contains(&format!("{below}")),
+        "{e}"
+    );
+    assert!(e.contains(&format!("{:e}", -ANISO_ROUNDING * scale[1])), "{e}");
 }

@@ -17,7 +17,7 @@ use super::sensor::MeasurementModel;
 use super::star::{Star, StarNoise};
 use super::terms::Budget;
 use super::PreparedSystem;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::noise::SpotResponse;
 use crate::tomography::{ErrorTerms, Problem, Workspace};
 
@@ -39,17 +39,31 @@ pub(super) struct RateBuffers {
     cyx_h: Vec<f64>,
     /// The axis (0: x, 1: y, 2: neither) of each of a star's measurement rows.
     row_axis: Vec<usize>,
+    /// The used stars whose Σ_xx, Σ_yx and H are in `cxx`, `cyx`, `h` (valid while
+    /// `estimates_valid`): a rate with the same used stars as the last one copies nothing.
+    estimates_of: Vec<usize>,
+    estimates_valid: bool,
+}
+
+impl RateBuffers {
+    /// Forget the used stars' copied covariances: call when the asterism's covariances change.
+    #[inline]
+    pub(super) fn new_asterism(&mut self) {
+        self.estimates_valid = false;
+    }
 }
 
 impl PreparedSystem {
-    /// Budget at frame-rate index `ri` (None: no usable star, or no feasible controller).
-    /// `hcols`: the stars' horizon columns (empty without a horizon table); `r`: the
-    /// reconstructor's buffer.
+    /// Budget at frame-rate index `ri` (None: no usable star, no feasible controller, or —
+    /// known once pass 2 has chosen the nodes — no budget below `bound`; give ∞ for the
+    /// budget whatever it is). `hcols`: the stars' horizon columns (empty without a horizon
+    /// table); `r`: the reconstructor's buffer.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     pub(super) fn evaluate_rate(
         &self,
         ri: usize,
+        bound: f64,
         stars: &[Star],
         responses: &[[SpotResponse; 2]],
         science: (f64, f64),
@@ -72,6 +86,8 @@ impl PreparedSystem {
             cyx_pred,
             cyx_h,
             row_axis,
+            estimates_of,
+            estimates_valid,
         } = buf;
         let rate = self.frame_rates_hz()[ri];
         let m2 = self.mas2_per_m2();
@@ -83,7 +99,12 @@ impl PreparedSystem {
             return Ok(None);
         }
         // 2. the used stars' estimates
-        let (n, nm) = self.star_estimates(ac, slope, used, cxx, cyx, noise, h);
+        let copy = !(*estimates_valid && estimates_of == used);
+        let (n, nm) = self.star_estimates(ac, slope, used, copy, (cxx, cyx, h), noise);
+        if copy {
+            estimates_of.clone_from(used);
+            *estimates_valid = true;
+        }
         let has_h = matches!(self.sensor.model, MeasurementModel::Slopes { .. });
         let p1 = Problem {
             nx: n,
@@ -126,28 +147,42 @@ impl PreparedSystem {
         for a in 0..2 {
             nodes[a] = self.tables[a].select(ri, t.noise[a] * m2);
         }
+        // exact early exit: all but the tomography (≥ 0) already reach the bound. The margin
+        // 1e-12 covers the rounding of the two sums' different order (the bound is ≤ the
+        // total exactly; a rate whose total is within 1e-12 of the bound is evaluated)
+        if self.nodes_lower_bound(nodes, t.noise, m2) * (1.0 - 1e-12) >= bound {
+            return Ok(None);
+        }
         // 7. the tomography at each axis's loop horizon
         let dts = self.horizons_s(nodes, rate);
         let cols = (hcols, ac.exact.then_some(&ac.pcols[..]));
         let aniso = self.tomography_at_horizon(&p1, r, ws, &t, cols, used, stars.len(), nodes, dts, cyx_h)?;
         // 8. the terms
-        Ok(self.terms_at_nodes(ri, used.len(), nodes, dts, &t, aniso, m2))
+        let scale = [p1.cyy[0], p1.cyy[3]];
+        Ok(self.terms_at_nodes(
+            ri,
+            used.len(),
+            nodes,
+            dts,
+            &t,
+            booked_tomography(aniso, scale)?,
+            m2,
+        ))
     }
 
     /// Step 2: Σ_xx, Σ_yx, the measurement noise and (slopes model) the block-diagonal
-    /// H = diag((2/D) D_u) of the used stars, from the asterism's covariances. Returns the
-    /// numbers of unknowns and of measurements.
-    #[allow(clippy::too_many_arguments)]
+    /// H = diag((2/D) D_u) of the used stars, from the asterism's covariances. Σ_xx, Σ_yx and
+    /// H depend on the used stars only: copied when `copy` (they hold another set's), the noise
+    /// always (it depends on the rate). Returns the numbers of unknowns and of measurements.
     #[inline]
     fn star_estimates(
         &self,
         ac: &AsterismCovariances,
         slope: &[StarNoise],
         used: &[usize],
-        cxx: &mut Vec<f64>,
-        cyx: &mut Vec<f64>,
+        copy: bool,
+        (cxx, cyx, h_used): (&mut Vec<f64>, &mut Vec<f64>, &mut Vec<f64>),
         noise: &mut Vec<f64>,
-        h_used: &mut Vec<f64>,
     ) -> (usize, usize) {
         let nmod = self.covariance.model().n_modes();
         let rows = self.sensor.rows(nmod);
@@ -161,16 +196,18 @@ impl PreparedSystem {
         noise.resize(nm * nm, 0.0);
         // rows copied as slices: one bounds check per row, not per element
         for (a, &i) in used.iter().enumerate() {
-            for (b, &j) in used.iter().enumerate() {
-                for r in 0..nmod {
-                    let dst = (nmod * a + r) * n + nmod * b;
-                    let src = (nmod * i + r) * nx + nmod * j;
-                    cxx[dst..dst + nmod].copy_from_slice(&ac.cxx[src..src + nmod]);
+            if copy {
+                for (b, &j) in used.iter().enumerate() {
+                    for r in 0..nmod {
+                        let dst = (nmod * a + r) * n + nmod * b;
+                        let src = (nmod * i + r) * nx + nmod * j;
+                        cxx[dst..dst + nmod].copy_from_slice(&ac.cxx[src..src + nmod]);
+                    }
                 }
-            }
-            for r in 0..2 {
-                let (dst, src) = (r * n + nmod * a, r * nx + nmod * i);
-                cyx[dst..dst + nmod].copy_from_slice(&ac.cyx[src..src + nmod]);
+                for r in 0..2 {
+                    let (dst, src) = (r * n + nmod * a, r * nx + nmod * i);
+                    cyx[dst..dst + nmod].copy_from_slice(&ac.cyx[src..src + nmod]);
+                }
             }
             // star i's estimate noise: σ² (D/2)² (D_uᵀD_u)⁻¹ (modal) or σ² I (slopes), plus
             // for an anisotropic star the split of sensor.rs (modal) or the x/y block per
@@ -183,8 +220,9 @@ impl PreparedSystem {
                     let split = &self.sensor.split;
                     for (r, sh) in shape.chunks_exact(nmod).enumerate() {
                         let dst = (nmod * a + r) * nm + nmod * a;
-                        for (o, &v) in noise[dst..dst + nmod].iter_mut().zip(sh) {
-                            *o = var * v;
+                        let o = &mut noise[dst..dst + nmod];
+                        for k in 0..nmod {
+                            o[k] = var * sh[k];
                         }
                         if aniso {
                             let (d, c) = (&split.diff[r * nmod..], &split.cross[r * nmod..]);
@@ -209,7 +247,7 @@ impl PreparedSystem {
                 }
             }
         }
-        if let MeasurementModel::Slopes { h, n_slopes } = &self.sensor.model {
+        if let (true, MeasurementModel::Slopes { h, n_slopes }) = (copy, &self.sensor.model) {
             h_used.clear();
             h_used.resize(nm * n, 0.0);
             for a in 0..ku {
@@ -265,18 +303,25 @@ impl PreparedSystem {
         out.clear();
         out.extend_from_slice(noise);
         // every element is scaled (zeros too: a NaN scale must reach them as before)
-        for (row, out_row) in out.chunks_exact_mut(nm).take(nm).enumerate() {
-            let sr = &scale[row_axis[row % rows]];
-            for star_cols in out_row.chunks_mut(rows) {
-                for (v, &ac) in star_cols.iter_mut().zip(row_axis.iter()) {
-                    *v *= sr[ac];
+        // index loops (see tomography::Problem::mmse_with); nm is a multiple of rows
+        let row_axis = &row_axis[..rows];
+        for st in 0..nm / rows {
+            for r in 0..rows {
+                let row = st * rows + r;
+                let sr = &scale[row_axis[r]];
+                let out_row = &mut out[row * nm..(row + 1) * nm];
+                for cs in 0..nm / rows {
+                    for c in 0..rows {
+                        out_row[cs * rows + c] *= sr[row_axis[c]];
+                    }
                 }
             }
         }
     }
 
     /// Step 8: the budget at the chosen nodes (None when one is infeasible or the tomography
-    /// is not finite): tomography (m² → mas²), NPC·σ²_n and the residual components.
+    /// is not finite): tomography (m² → mas², [`booked_tomography`]), NPC·σ²_n and the residual
+    /// components.
     #[allow(clippy::too_many_arguments)]
     #[inline]
     fn terms_at_nodes(
@@ -303,7 +348,7 @@ impl PreparedSystem {
             }
             b.nodes[a] = node;
             b.horizon_s[a] = dts[a];
-            b.tomography[a] = aniso[a].max(0.0) * m2;
+            b.tomography[a] = aniso[a] * m2;
             b.noise[a] = p * s2;
             b.temporal[a] = self.tables[a].component(node, 0);
             b.windshake[a] = self.tables[a].component(node, 1);
@@ -311,4 +356,42 @@ impl PreparedSystem {
         }
         Some(b)
     }
+}
+
+/// How far below zero an anisoplanatic error may come out and still be rounding, relative to
+/// the science tilt's variance Σ_yy of the axis. The error Σ_yy − 2 R·Σ_sy + R Σ_ss Rᵀ (or the
+/// exact residual less the temporal term) cancels terms of size ≈ Σ_yy, and the horizon table
+/// stores its covariances in f32 (covariance/predicted.rs: relative 2⁻²⁴ ≈ 6·10⁻⁸ per value):
+/// the cross term's ≤ 2·nm ≤ 16 such values bound the rounding by ≈ 10⁻⁶ Σ_yy. Measured on
+/// HARMONI (docs/performance.md, "Batch kernel, 2026-12-22 (second pass)"): a bright star on
+/// axis gives −8·10⁻⁸ Σ_yy (the f32 level); 102 000 random asterisms of the bench mixes
+/// (horizon and exact booking) none below +2.7·10⁻⁷ Σ_yy.
+pub(super) const ANISO_ROUNDING: f64 = 1e-6;
+
+/// The tomography booked per axis (m²) from the anisoplanatic error `aniso` of each axis and
+/// the science tilt's variance `scale` (Σ_yy, m²): a negative value within the rounding
+/// ([`ANISO_ROUNDING`]) is 0 — the rate floor of budget/common_mode.rs needs every booked
+/// term ≥ 0 —, below it an error (the covariances are not those of one random field). NaN
+/// passes through (the budget at that node is then not finite: `terms_at_nodes`).
+pub(super) fn booked_tomography(aniso: [f64; 2], scale: [f64; 2]) -> Result<[f64; 2]> {
+    let mut out = aniso;
+    for (a, o) in out.iter_mut().enumerate() {
+        // −0 too: booked as +0, as `max(0.0)` did
+        if *o <= 0.0 {
+            let allowed = -ANISO_ROUNDING * scale[a];
+            if *o < allowed {
+                return Err(Error::invalid(
+                    format!("tomography[{a}] (anisoplanatic error, m²)"),
+                    *o,
+                    format!(
+                        "an error variance ≥ 0, or ≥ {allowed:e} (rounding: {ANISO_ROUNDING:e} of Σ_yy = {:e}); \
+                         below it the asterism's covariances are inconsistent",
+                        scale[a]
+                    ),
+                ));
+            }
+            *o = 0.0;
+        }
+    }
+    Ok(out)
 }

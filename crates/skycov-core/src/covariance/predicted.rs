@@ -233,8 +233,14 @@ impl PredictedCrossTable {
         let nm = self.n_modes;
         let m = 2 * nm;
         let (it, wt) = self.horizon_weights(dt_s);
+        // index loops, each sum from −0 in the order of `Sum for f64` (the kernel's hot path:
+        // in the quick build the adaptors were calls)
         for (k, o) in out[..nm].iter_mut().enumerate() {
-            *o = (0..4).map(|q| wt[q] * col[(it + q) * m + r * nm + k]).sum();
+            let mut s = -0.0;
+            for q in 0..4 {
+                s += wt[q] * col[(it + q) * m + r * nm + k];
+            }
+            *o = s;
         }
         Ok(())
     }

@@ -190,8 +190,9 @@ impl Problem<'_> {
         resize(&mut ws.tmp, nm * nm);
         resize(&mut ws.r, 2 * nm);
         let c = &mut ws.tmp[..nm * nm];
+        let (css, noise) = (&ws.css[..nm * nm], &self.noise[..nm * nm]);
         for k in 0..nm * nm {
-            c[k] = ws.css[k] + self.noise[k];
+            c[k] = css[k] + noise[k];
         }
         // Rᵀ = C⁻¹ Σ_sy (nm × 2), Σ_sy = Σ_ysᵀ
         resize(&mut ws.rt, 2 * nm);
@@ -204,19 +205,26 @@ impl Problem<'_> {
             // the atmosphere's)
             resize(&mut ws.u, nm);
             let u = &mut ws.u[..nm];
-            for (b, (&var, sig)) in cm.var.iter().zip(&cm.signature).enumerate() {
+            let rt = &mut ws.rt[..2 * nm];
+            for b in 0..2 {
+                let (var, sig) = (cm.var[b], cm.signature[b]);
                 if var == 0.0 {
                     continue;
                 }
-                // u_b: the signature tiled over the stars
-                for star in u.chunks_exact_mut(sig.len()) {
-                    star.copy_from_slice(sig);
+                // u_b: the signature tiled over the stars (index loops: in the quick build the
+                // iterator adaptors here were calls, 12 % of the kernel's instructions)
+                let rows = sig.len();
+                for st in 0..nm / rows {
+                    for r in 0..rows {
+                        u[st * rows + r] = sig[r];
+                    }
                 }
-                for (i, row) in c.chunks_exact_mut(nm).enumerate() {
+                for i in 0..nm {
                     let ui = var * u[i];
-                    ws.rt[i * 2 + b] += ui;
-                    for (cij, &uj) in row.iter_mut().zip(u.iter()) {
-                        *cij += ui * uj;
+                    rt[i * 2 + b] += ui;
+                    let row = &mut c[i * nm..(i + 1) * nm];
+                    for j in 0..nm {
+                        row[j] += ui * u[j];
                     }
                 }
             }
@@ -283,13 +291,21 @@ impl Problem<'_> {
         let mut t = *base;
         for a in 0..2 {
             let ra = &r[a * nm..(a + 1) * nm];
-            let old: f64 = ra
-                .iter()
-                .zip(&ws.cys[a * nm..(a + 1) * nm])
-                .map(|(x, y)| x * y)
-                .sum();
+            let cys = &ws.cys[a * nm..(a + 1) * nm];
+            // index loops, the sums in the same order (see mmse_with)
+            let mut old = -0.0;
+            for i in 0..nm {
+                old += ra[i] * cys[i];
+            }
             let new: f64 = match self.h {
-                None => ra.iter().zip(&cyx[a * nx..a * nx + nm]).map(|(x, y)| x * y).sum(),
+                None => {
+                    let c = &cyx[a * nx..a * nx + nm];
+                    let mut s = -0.0;
+                    for i in 0..nm {
+                        s += ra[i] * c[i];
+                    }
+                    s
+                }
                 // r·(Σ_yx Hᵀ)_a = Σ_i r_i Σ_k cyx_ak h_ik
                 Some(h) => (0..nm)
                     .map(|i| ra[i] * (0..nx).map(|k| cyx[a * nx + k] * h[i * nx + k]).sum::<f64>())
