@@ -2,8 +2,10 @@
 //! Σ_xx between all its stars (K·nmod)², Σ_yx with the science tip/tilt (2 × K·nmod), Σ_yy,
 //! and, with a loop-horizon table, every star's science covariances over the horizons.
 
+use super::horizon::HorizonColumns;
 use super::star::Star;
 use super::PreparedSystem;
+use crate::covariance::ColumnSite;
 use crate::error::Result;
 
 /// Covariance buffers of one asterism (all stars, used or not at a given rate).
@@ -15,8 +17,10 @@ pub(super) struct AsterismCovariances {
     pub(super) cxx: Vec<f64>,
     pub(super) cyx: Vec<f64>,
     pub(super) cyy: [f64; 4],
-    /// Horizon columns of the stars (star-major), when read here.
+    /// Horizon columns of the stars (star-major), when read here with the exact bookkeeping;
+    /// without it, where to read them (`hsites`, one per star).
     pub(super) hcols: Vec<f64>,
+    pub(super) hsites: Vec<ColumnSite>,
     /// With the exact bookkeeping: the columns of the star pairs i < j ([`super::loop_filtered`]).
     pub(super) pcols: Vec<f64>,
     /// Whether this asterism is booked exactly (its pair columns read).
@@ -84,19 +88,40 @@ impl PreparedSystem {
                 }
             }
         }
+        ac.exact = exact && self.loop_filtered.is_some();
+        ac.hsites.clear();
         if let (Some(tab), true) = (&self.horizon, read_columns) {
-            // every star's science covariances over the horizons, read once per asterism
-            let len = tab.column_len();
-            ac.hcols.resize(k * len, 0.0);
-            for (i, st) in stars.iter().enumerate() {
-                tab.column(
-                    st.x - science.0,
-                    st.y - science.1,
-                    &mut ac.hcols[i * len..(i + 1) * len],
-                )?;
+            if ac.exact {
+                // every star's science covariances over the horizons, read once per asterism
+                let len = tab.column_len();
+                ac.hcols.resize(k * len, 0.0);
+                for (i, st) in stars.iter().enumerate() {
+                    tab.column(
+                        st.x - science.0,
+                        st.y - science.1,
+                        &mut ac.hcols[i * len..(i + 1) * len],
+                    )?;
+                }
+            } else {
+                // the horizons a rate needs are read when it needs them (4 of the column's)
+                for st in stars {
+                    ac.hsites
+                        .push(tab.column_site(st.x - science.0, st.y - science.1)?);
+                }
             }
         }
-        ac.exact = exact && self.loop_filtered.is_some();
         self.pair_columns(stars, ac.exact, &mut ac.pcols)
+    }
+}
+
+impl AsterismCovariances {
+    /// The stars' horizon columns as read here: whole with the exact bookkeeping, else their
+    /// sites (empty without a horizon table).
+    pub(super) fn horizon_columns(&self) -> HorizonColumns<'_> {
+        if self.hsites.is_empty() {
+            HorizonColumns::Read(&self.hcols)
+        } else {
+            HorizonColumns::Sites(&self.hsites)
+        }
     }
 }

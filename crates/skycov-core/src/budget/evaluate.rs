@@ -3,6 +3,7 @@
 //! σ²_x + σ²_y; rates whose residual alone cannot beat the best so far are skipped.
 
 use super::covariances::AsterismCovariances;
+use super::horizon::HorizonColumns;
 use super::rate::RateBuffers;
 use super::star::{check_stars, Star, StarReport};
 use super::terms::Budget;
@@ -104,8 +105,11 @@ impl PreparedSystem {
     ) -> Result<Option<Budget>> {
         check_stars(stars)?;
         self.asterism_covariances(stars, science, &mut sc.covariances, cols.is_none(), exact)?;
-        // the horizon columns: the caller's, or those just read
-        let hcols: &[f64] = cols.unwrap_or(&sc.covariances.hcols);
+        // the horizon columns: the caller's, or those just read (or located)
+        let hcols = match cols {
+            Some(c) => HorizonColumns::Read(c),
+            None => sc.covariances.horizon_columns(),
+        };
         sc.rate.new_asterism();
         self.star_responses(stars, &mut sc.responses);
         let mut best: Option<Budget> = None;
@@ -200,7 +204,12 @@ impl PreparedSystem {
         }
         // the chosen rate again: its pass-2 reconstructor is left in sc.r
         self.asterism_covariances(stars, science, &mut sc.covariances, true, self.books_exact())?;
-        let hcols = sc.covariances.hcols.clone();
+        let (hcols, hsites) = (sc.covariances.hcols.clone(), sc.covariances.hsites.clone());
+        let cols = if hsites.is_empty() {
+            HorizonColumns::Read(&hcols)
+        } else {
+            HorizonColumns::Sites(&hsites)
+        };
         sc.rate.new_asterism();
         self.star_responses(stars, &mut sc.responses);
         let again = self.evaluate_rate(
@@ -209,7 +218,7 @@ impl PreparedSystem {
             stars,
             &sc.responses,
             science,
-            &hcols,
+            cols,
             &sc.covariances,
             &mut sc.rate,
             &mut sc.ws,

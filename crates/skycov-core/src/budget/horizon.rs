@@ -3,9 +3,19 @@
 //! from the frozen-flow [`PredictedCrossTable`] columns of the used stars.
 
 use super::PreparedSystem;
-use crate::covariance::PredictedCrossTable;
+use crate::covariance::{ColumnSite, PredictedCrossTable};
 use crate::error::Result;
 use crate::tomography::{ErrorTerms, Problem, Workspace};
+
+/// The used stars' horizon columns as the kernel has them: read whole (star-major,
+/// [`PredictedCrossTable::column_len`] each: the search reads them once per field star, and the
+/// exact bookkeeping needs every horizon), or where to read them (one [`ColumnSite`] per star:
+/// a frame rate needs 4 horizons of each).
+#[derive(Clone, Copy, Debug)]
+pub(super) enum HorizonColumns<'a> {
+    Read(&'a [f64]),
+    Sites(&'a [ColumnSite]),
+}
 
 impl PreparedSystem {
     /// Loop horizon (s) per axis of the controller nodes `nodes` at frame rate `rate_hz`
@@ -33,7 +43,7 @@ impl PreparedSystem {
         r: &[f64],
         ws: &Workspace,
         t: &ErrorTerms,
-        cols: (&[f64], Option<&[f64]>),
+        cols: (HorizonColumns<'_>, Option<&[f64]>),
         used: &[usize],
         n_stars: usize,
         nodes: [usize; 2],
@@ -48,7 +58,7 @@ impl PreparedSystem {
         }
         let (hcols, pcols) = cols;
         let mut exact = [None; 2];
-        if let (Some(lf), Some(pcols)) = (&self.loop_filtered, pcols) {
+        if let (Some(lf), Some(pcols), HorizonColumns::Read(hcols)) = (&self.loop_filtered, pcols, hcols) {
             modal_reconstructor(p, r, aux);
             let m2 = self.mas2_per_m2();
             for (a, o) in exact.iter_mut().enumerate() {
@@ -90,10 +100,10 @@ fn modal_reconstructor(p: &Problem, r: &[f64], out: &mut Vec<f64>) {
 }
 
 /// Σ_yx (2 × K·nmod) of the used stars with the science tip at horizon `dt_s[0]` and the
-/// science tilt at `dt_s[1]`, from each star's horizon column (`cols`, star-major).
+/// science tilt at `dt_s[1]`, from each star's horizon column (`cols`).
 pub(super) fn horizon_cyx(
     tab: &PredictedCrossTable,
-    cols: &[f64],
+    cols: HorizonColumns<'_>,
     used: &[usize],
     dt_s: [f64; 2],
     nmod: usize,
@@ -105,12 +115,11 @@ pub(super) fn horizon_cyx(
     out.resize(2 * n, 0.0);
     for (a, &i) in used.iter().enumerate() {
         for r in 0..2 {
-            tab.row_from_column(
-                &cols[i * len..(i + 1) * len],
-                dt_s[r],
-                r,
-                &mut out[r * n + nmod * a..r * n + nmod * (a + 1)],
-            )?;
+            let o = &mut out[r * n + nmod * a..r * n + nmod * (a + 1)];
+            match cols {
+                HorizonColumns::Read(c) => tab.row_from_column(&c[i * len..(i + 1) * len], dt_s[r], r, o)?,
+                HorizonColumns::Sites(s) => tab.row_at(&s[i], dt_s[r], r, o)?,
+            }
         }
     }
     Ok(())

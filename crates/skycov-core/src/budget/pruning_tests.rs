@@ -22,7 +22,7 @@ fn every_rate(sys: &PreparedSystem, stars: &[Star]) -> Vec<Option<Budget>> {
     sys.asterism_covariances(stars, (0.0, 0.0), &mut ac, true, false)
         .unwrap();
     sys.star_responses(stars, &mut responses);
-    let hcols = ac.hcols.clone();
+
     (0..RATES_HZ.len())
         .map(|ri| {
             // the used stars' covariances copied afresh at every rate (the kernel reuses them
@@ -34,7 +34,7 @@ fn every_rate(sys: &PreparedSystem, stars: &[Star]) -> Vec<Option<Budget>> {
                 stars,
                 &responses,
                 (0.0, 0.0),
-                &hcols,
+                ac.horizon_columns(),
                 &ac,
                 &mut buf,
                 &mut ws,

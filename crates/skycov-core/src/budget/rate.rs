@@ -12,7 +12,7 @@
 //! 8. the terms: tomography + NPC·σ²_n + the node's residual per disturbance component.
 
 use super::covariances::AsterismCovariances;
-use super::horizon::horizon_cyx;
+use super::horizon::{horizon_cyx, HorizonColumns};
 use super::sensor::MeasurementModel;
 use super::star::{Star, StarNoise};
 use super::terms::Budget;
@@ -67,7 +67,7 @@ impl PreparedSystem {
         stars: &[Star],
         responses: &[[SpotResponse; 2]],
         science: (f64, f64),
-        hcols: &[f64],
+        hcols: HorizonColumns<'_>,
         ac: &AsterismCovariances,
         buf: &mut RateBuffers,
         ws: &mut Workspace,
@@ -358,15 +358,16 @@ impl PreparedSystem {
     }
 }
 
-/// How far below zero an anisoplanatic error may come out and still be rounding, relative to
-/// the science tilt's variance Σ_yy of the axis. The error Σ_yy − 2 R·Σ_sy + R Σ_ss Rᵀ (or the
-/// exact residual less the temporal term) cancels terms of size ≈ Σ_yy, and the horizon table
-/// stores its covariances in f32 (covariance/predicted.rs: relative 2⁻²⁴ ≈ 6·10⁻⁸ per value):
-/// the cross term's ≤ 2·nm ≤ 16 such values bound the rounding by ≈ 10⁻⁶ Σ_yy. Measured on
-/// HARMONI (docs/performance.md, "Batch kernel, 2026-12-22 (second pass)"): a bright star on
-/// axis gives −8·10⁻⁸ Σ_yy (the f32 level); 102 000 random asterisms of the bench mixes
-/// (horizon and exact booking) none below +2.7·10⁻⁷ Σ_yy.
-pub(super) const ANISO_ROUNDING: f64 = 1e-6;
+/// How far below zero an anisoplanatic error may come out and still be rounding of the
+/// tables, relative to the science tilt's variance Σ_yy of the axis. The error
+/// Σ_yy − 2 R·Σ_sy + R Σ_ss Rᵀ (or the exact residual less the temporal term) cancels terms of
+/// size ≈ Σ_yy, and Σ_sy at the horizon comes from the horizon table: its interpolation in Δt
+/// is held to 2·10⁻⁶ Σ_yy per value (covariance/predicted.rs's test; 7.5·10⁻⁷ observed) and it
+/// stores f32 (6·10⁻⁸), so a star on axis (R ≈ 1, true error ≈ 0) can come out at ≈ −2 × that:
+/// 10⁻⁵ Σ_yy bounds it with margin. Measured on HARMONI (docs/performance.md, "Batch kernel,
+/// 2026-12-22 (second pass)"): a bright star on axis gives −8·10⁻⁸ Σ_yy; 102 000 random
+/// asterisms of the bench mixes (horizon and exact booking) none below +2.7·10⁻⁷ Σ_yy.
+pub(super) const ANISO_ROUNDING: f64 = 1e-5;
 
 /// The tomography booked per axis (m²) from the anisoplanatic error `aniso` of each axis and
 /// the science tilt's variance `scale` (Σ_yy, m²): a negative value within the rounding
@@ -384,8 +385,8 @@ pub(super) fn booked_tomography(aniso: [f64; 2], scale: [f64; 2]) -> Result<[f64
                     format!("tomography[{a}] (anisoplanatic error, m²)"),
                     *o,
                     format!(
-                        "an error variance ≥ 0, or ≥ {allowed:e} (rounding: {ANISO_ROUNDING:e} of Σ_yy = {:e}); \
-                         below it the asterism's covariances are inconsistent",
+                        "an error variance ≥ 0, or ≥ {allowed:e} (the tables' rounding: {ANISO_ROUNDING:e} of \
+                         Σ_yy = {:e}); below it the asterism's covariances are inconsistent",
                         scale[a]
                     ),
                 ));

@@ -39,5 +39,5 @@ pub mod quadrature;
 pub mod table;
 
 pub use model::CovarianceModel;
-pub use predicted::PredictedCrossTable;
+pub use predicted::{ColumnSite, PredictedCrossTable};
 pub use table::CovarianceTable;

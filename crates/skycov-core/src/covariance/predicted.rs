@@ -123,6 +123,14 @@ impl CovarianceModel {
     }
 }
 
+/// Where a [`PredictedCrossTable::column`] is read: the offsets of the four grid corners'
+/// columns in the table and their bilinear weights, in the order of its sums.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct ColumnSite {
+    base: [usize; 4],
+    w: [f64; 4],
+}
+
 /// Covariance between the science tip/tilt Δt ahead and a natural star's modes now,
 /// E{a_{2,3}(θ_sci, t + Δt) a(θ_star, t)ᵀ}, as a function of the offset θ_star − θ_sci and of
 /// Δt, under frozen flow: layer l's footprint displacement is h_l (θ_star − θ_sci) + v_l Δt
@@ -174,6 +182,20 @@ impl PredictedCrossTable {
     /// and asterism (4 contiguous runs of the table) and interpolates the horizons per frame
     /// rate from it ([`PredictedCrossTable::row_from_column`]).
     pub fn column(&self, dx: f64, dy: f64, out: &mut [f64]) -> Result<()> {
+        let site = self.column_site(dx, dy)?;
+        let len = self.column_len();
+        out[..len].iter_mut().for_each(|v| *v = 0.0);
+        for (&base, &c) in site.base.iter().zip(&site.w) {
+            for (o, &x) in out[..len].iter_mut().zip(&self.values[base..base + len]) {
+                *o += c * f64::from(x);
+            }
+        }
+        Ok(())
+    }
+
+    /// Where [`PredictedCrossTable::column`] reads the offset (dx, dy) radians: the four grid
+    /// corners and their bilinear weights, checked as it checks them.
+    pub fn column_site(&self, dx: f64, dy: f64) -> Result<ColumnSite> {
         if !(dx.is_finite() && dy.is_finite()) {
             return Err(Error::invalid(
                 "separation",
@@ -203,15 +225,38 @@ impl PredictedCrossTable {
         let ix = (ux as usize).min(n - 2);
         let iy = (uy as usize).min(n - 2);
         let (tx, ty) = (ux - ix as f64, uy - iy as f64);
-        out[..len].iter_mut().for_each(|v| *v = 0.0);
+        let mut site = ColumnSite::default();
+        let mut k = 0;
         for (j, wy) in [(iy, 1.0 - ty), (iy + 1, ty)] {
             for (i, wx) in [(ix, 1.0 - tx), (ix + 1, tx)] {
-                let base = (j * n + i) * len;
-                let c = wx * wy;
-                for (o, &x) in out[..len].iter_mut().zip(&self.values[base..base + len]) {
-                    *o += c * f64::from(x);
-                }
+                site.base[k] = (j * n + i) * len;
+                site.w[k] = wx * wy;
+                k += 1;
             }
+        }
+        Ok(site)
+    }
+
+    /// [`PredictedCrossTable::row_from_column`] of the column at `site` without reading the
+    /// whole column: the four horizons around `dt_s` only, each value summed over the corners
+    /// as [`PredictedCrossTable::column`] sums it (the same bits). The batch kernel's path: a
+    /// rate needs 4 of the column's horizons.
+    #[inline]
+    pub fn row_at(&self, site: &ColumnSite, dt_s: f64, r: usize, out: &mut [f64]) -> Result<()> {
+        let (it, wt) = self.checked_horizon_weights(dt_s)?;
+        let nm = self.n_modes;
+        let m = 2 * nm;
+        for (k, o) in out[..nm].iter_mut().enumerate() {
+            let mut s = -0.0;
+            for q in 0..4 {
+                let e = (it + q) * m + r * nm + k;
+                let mut v = 0.0;
+                for c in 0..4 {
+                    v += site.w[c] * f64::from(self.values[site.base[c] + e]);
+                }
+                s += wt[q] * v;
+            }
+            *o = s;
         }
         Ok(())
     }
@@ -221,18 +266,9 @@ impl PredictedCrossTable {
     /// (fourth-order error).
     #[inline]
     pub fn row_from_column(&self, col: &[f64], dt_s: f64, r: usize, out: &mut [f64]) -> Result<()> {
-        let (lo, hi) = self.horizon_range_s();
-        let tol = 1e-9 * (hi - lo).abs().max(1e-9);
-        if !(dt_s >= lo - tol && dt_s <= hi + tol) {
-            return Err(Error::invalid(
-                "horizon_s",
-                dt_s,
-                format!("the prediction table covers horizons in [{lo}, {hi}] s"),
-            ));
-        }
+        let (it, wt) = self.checked_horizon_weights(dt_s)?;
         let nm = self.n_modes;
         let m = 2 * nm;
-        let (it, wt) = self.horizon_weights(dt_s);
         // index loops, each sum from −0 in the order of `Sum for f64` (the kernel's hot path:
         // in the quick build the adaptors were calls)
         for (k, o) in out[..nm].iter_mut().enumerate() {
@@ -243,6 +279,21 @@ impl PredictedCrossTable {
             *o = s;
         }
         Ok(())
+    }
+
+    /// [`PredictedCrossTable::horizon_weights`] of a horizon checked to be in the table's range.
+    #[inline]
+    fn checked_horizon_weights(&self, dt_s: f64) -> Result<(usize, [f64; 4])> {
+        let (lo, hi) = self.horizon_range_s();
+        let tol = 1e-9 * (hi - lo).abs().max(1e-9);
+        if !(dt_s >= lo - tol && dt_s <= hi + tol) {
+            return Err(Error::invalid(
+                "horizon_s",
+                dt_s,
+                format!("the prediction table covers horizons in [{lo}, {hi}] s"),
+            ));
+        }
+        Ok(self.horizon_weights(dt_s))
     }
 
     /// Number of tabulated horizons (a column holds `n_horizons` blocks of 2 × n_modes).
@@ -379,5 +430,48 @@ mod tests {
         // outside the grid or the horizons: an error, never an extrapolation
         assert!(t.block(121.0 * as_rad, 0.0, 0.0, &mut got).is_err());
         assert!(t.block(0.0, 0.0, 0.06, &mut got).is_err());
+        assert!(t.column_site(121.0 * as_rad, 0.0).is_err());
+        let site = t.column_site(0.0, 0.0).unwrap();
+        assert!(t.row_at(&site, 0.06, 0, &mut got).is_err());
+    }
+
+    #[test]
+    fn a_row_read_at_its_site_is_the_row_of_the_whole_column() {
+        // The kernel's path (row_at: the four horizons around Δt, each value summed over the
+        // four grid corners) against the whole column then row_from_column: the same sums in
+        // the same order, so bit for bit, at offsets on and between grid nodes and horizons
+        // on and between the tabulated ones, both rows.
+        let atm = Atmosphere::new(
+            &[0.0, 9000.0],
+            &[0.7, 0.3],
+            &[9.0, 25.0],
+            &[30.0, 200.0],
+            0.15,
+            25.0,
+            0.0,
+        )
+        .unwrap();
+        let m = CovarianceModel::new(&atm, &Telescope::elt(), &[2, 3], f64::INFINITY, f64::INFINITY).unwrap();
+        let wind: Vec<(f64, f64)> = atm.layers().iter().map(layer_wind_mps).collect();
+        let as_rad = 1.0 / crate::atmosphere::RAD_TO_ARCSEC;
+        let t = m
+            .predicted_cross_table(&wind, 0.0, 0.03, 60.0 * as_rad, None)
+            .unwrap();
+        let mut col = vec![0.0; t.column_len()];
+        let (mut a, mut b) = (vec![0.0; 2], vec![0.0; 2]);
+        for &(x, y) in &[(0.0, 0.0), (12.34, -56.7), (-60.0, 60.0), (3.3e-3, 41.0)] {
+            let (dx, dy) = (x * as_rad, y * as_rad);
+            t.column(dx, dy, &mut col).unwrap();
+            let site = t.column_site(dx, dy).unwrap();
+            for dt in [0.0, 0.0011, 0.0123, 0.03] {
+                for r in 0..2 {
+                    t.row_from_column(&col, dt, r, &mut a).unwrap();
+                    t.row_at(&site, dt, r, &mut b).unwrap();
+                    for k in 0..2 {
+                        assert_eq!(a[k].to_bits(), b[k].to_bits(), "({x}, {y})″ Δt {dt} row {r}");
+                    }
+                }
+            }
+        }
     }
 }
