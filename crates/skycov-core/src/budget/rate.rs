@@ -7,7 +7,8 @@
 //! 4. the loop-filtered noise NPC·Σ_η (the noise the reconstructor carries in closed loop);
 //! 5. pass 2: the reconstructor for that noise (with prediction: of the science tilt at pass
 //!    1's loop horizon);
-//! 6. the controller node per axis for pass 2's σ²_n;
+//! 6. the controller node per axis for pass 2's σ²_n; if all but the tomography already reach
+//!    the best budget so far, the rate stops here (exact: the tomography booked is ≥ 0);
 //! 7. the tomography at each axis's loop horizon ([`super::horizon`]);
 //! 8. the terms: tomography + NPC·σ²_n + the node's residual per disturbance component.
 
