@@ -246,13 +246,16 @@ impl PredictedCrossTable {
         let (it, wt) = self.checked_horizon_weights(dt_s)?;
         let nm = self.n_modes;
         let m = 2 * nm;
+        // the four corners' runs over the four horizons, sliced once (one bounds check each)
+        let run = |c: usize| &self.values[site.base[c] + it * m..site.base[c] + (it + 4) * m];
+        let corners = [run(0), run(1), run(2), run(3)];
         for (k, o) in out[..nm].iter_mut().enumerate() {
             let mut s = -0.0;
             for q in 0..4 {
-                let e = (it + q) * m + r * nm + k;
+                let e = q * m + r * nm + k;
                 let mut v = 0.0;
                 for c in 0..4 {
-                    v += site.w[c] * f64::from(self.values[site.base[c] + e]);
+                    v += site.w[c] * f64::from(corners[c][e]);
                 }
                 s += wt[q] * v;
             }
