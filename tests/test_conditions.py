@@ -97,7 +97,14 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     # per frame at 30″) and 16 pixels of read noise and sky instead of 36, so no cell falls
     # (Q1 at 2 mas +20 points, the median-profile default +13.7 at 10⁵ fields: 30.0 → 43.7 %).
     # Check of the move: the same sweep with lowfs.window_px = 6 gives the old pins exactly
-    # (0.414, 0.697333; 0.016, 0.038).
+    # (0.414, 0.697333; 0.016, 0.038). Re-pinned 2026-12-22 (session 22) for the window response's
+    # exact long-exposure calibration and its floor measured to ≤ 5 % (frames until the floor's SE
+    # is met, docs/validation.md "Per-axis physical response"): Q1 at 2 / 5 mas 0.615333 → 0.606 /
+    # 0.778 → 0.777333, Q4 at 60° 0.028 → 0.028667 / 0.052 → 0.053333. Check of the move: the same
+    # sweep with the former response (calibration_screens = 128, floor_rel_se = None) gives the
+    # old pins exactly; the 64-frame floor of the fixed seed sat below its converged value at the
+    # off-axis nodes (10 seeds at 30″: 1.115 mas² at 64 frames, 1.189 converged), so Q1's cells lose
+    # 14 fields of 1500 — the size of the default's −0.1 point at 10⁵ fields.
     res, _ = small_sweep
     q1 = [res.coverage(t, profile="eso-q1", zenith_deg=0.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
     q4 = [res.coverage(t, profile="eso-q4", zenith_deg=60.0, latitude_deg=90.0)[0] for t in (1.0, 2.0, 5.0)]
@@ -105,8 +112,9 @@ def test_pinned_numbers_of_the_small_sweep(small_sweep):
     assert q4 == pytest.approx(PINNED_Q4, abs=0.004)
 
 
-PINNED_Q1 = [0.0, 0.615333, 0.778]  # LO window 6 → 4 px (2026-12-22): was [0.0, 0.414, 0.697333]
-PINNED_Q4 = [0.0, 0.028, 0.052]  # LO window 6 → 4 px (2026-12-22): was [0.0, 0.016, 0.038]; 5 mas
+PINNED_Q1 = [0.0, 0.606, 0.777333]  # the exact calibration + floor target: was [0.0, 0.615333, 0.778]
+PINNED_Q4 = [0.0, 0.028667, 0.053333]  # the same: was [0.0, 0.028, 0.052]
+# LO window 6 → 4 px (2026-12-22): Q1 was [0.0, 0.414, 0.697333], Q4 [0.0, 0.016, 0.038]; Q4 at 5 mas
 # 0.044 → 0.052 with the per-axis window response (same day): each axis's own gain and the
 # tangential axis's lower noise booked in the star's 2×2 block instead of the axes' mean (the
 # MMSE weights the quieter axis; docs/validation.md "Per-axis physical response")
