@@ -282,7 +282,7 @@ def test_the_cache_is_bounded_lru(monkeypatch):
     cheap(field_radius_arcsec=12.0).spot_table()  # kept
     cheap(field_radius_arcsec=10.0).spot_table()  # the oldest: dropped
     assert _counts("spot") == (1, 4)
-    assert table_cache.MAX_SPOT_TABLES == 16 and table_cache.MAX_SCIENCE_TABLES == 8
+    assert table_cache.MAX_SPOT_TABLES == 64 and table_cache.MAX_SCIENCE_TABLES == 8
 
 
 def test_threads_compute_a_table_once(monkeypatch):
@@ -326,4 +326,4 @@ def test_clear_and_info_are_public():
     cheap().spot_table()
     assert skycov.system.table_cache_info()["spot"]["entries"] == 1
     skycov.system.clear_table_cache()
-    assert skycov.system.table_cache_info()["spot"] == {"hits": 0, "misses": 0, "entries": 0, "max_entries": 16}
+    assert skycov.system.table_cache_info()["spot"] == {"hits": 0, "misses": 0, "entries": 0, "max_entries": 64}

@@ -47,8 +47,10 @@ import numpy as np
 __all__ = ["MAX_SCIENCE_TABLES", "MAX_SPOT_TABLES", "clear", "info", "science_key", "science_table", "spot_key",
            "spot_table"]
 
-#: the spot tables kept (≤ 0.1 MB each)
-MAX_SPOT_TABLES = 16
+#: the spot tables kept (≤ 0.1 MB each, ≤ 6.4 MB in all): a HARMONI table costs ≈ 35 CPU-s since
+#: the response's floor target (docs/performance.md), and a sweep prepares 20 systems, `skycov
+#: sensitivity` 31, the test suite more — an eviction would pay it again
+MAX_SPOT_TABLES = 64
 #: the science tables kept (≈ 2.4 MB each at psd_n = 512, two bands)
 MAX_SCIENCE_TABLES = 8
 
