@@ -119,8 +119,10 @@ def test_subaperture_spot_of_a_10x10_sensor():
 
 def test_wide_band_tabulates_every_member_band():
     """The IK wide band tabulates I, J, H and K (photon-weighted by spot_at); the Strehl grows
-    with the wavelength at every distance (σ² ∝ λ⁻² for one wavefront)."""
-    s = _system(band="IK")
+    with the wavelength at every distance (σ² ∝ λ⁻² for one wavefront). The spot's PSDs and
+    Strehl do not depend on the centroid-noise model: the analytic one spares the test the
+    physical window response in four bands (≈ 60 CPU-s with its floor target)."""
+    s = _system(band="IK", noise_model="analytic")
     bands = {r["band"] for r in s.spot_table()}
     assert bands == {"I", "J", "H", "K"}
     strehl = np.array([_rows(s, b)[1] for b in ("I", "J", "H", "K")])
