@@ -18,6 +18,7 @@ the galactic latitudes are those the bundled Besançon star counts tabulate.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import time
@@ -208,10 +209,12 @@ def write_table(table: pa.Table, config: dict, out_dir, stem: str) -> list[Path]
     pq.write_table(table.replace_schema_metadata(meta), pq_path)
     cols = table.column_names
     data = [table[c].to_pylist() for c in cols]
-    with open(csv_path, "w") as fh:
-        fh.write(",".join(cols) + "\n")
+    # RFC 4180 quoting: a step's description holds commas ("read noise 2 e⁻, ×4 the variance")
+    with open(csv_path, "w", newline="") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(cols)
         for r in zip(*data, strict=True):
-            fh.write(",".join(_fmt(v) for v in r) + "\n")
+            w.writerow([_fmt(v) for v in r])
     return [pq_path, csv_path]
 
 
