@@ -31,3 +31,14 @@ def harmoni():
     s = harmoni_kernel_tests()
     s.prepared()
     return s
+
+
+@pytest.fixture(scope="session")
+def harmoni_preset():
+    """System.harmoni_ltao() exactly (its own search limits: 2 stars, 5″ apart), prepared once
+    for the whole session (its Fourier spot table is the ``harmoni`` fixture's, shared by
+    skycov.system.table_cache; the kernel's preparation, ≈ 7 CPU-s, is its own); read-only. For
+    the tests that evaluate the preset as shipped, which each prepared their own copy before."""
+    s = skycov.System.harmoni_ltao()
+    s.prepared()
+    return s

@@ -182,10 +182,17 @@ def test_thread_count_does_not_change_the_result(tmp_path):
     """A run with one worker thread (separate process, RAYON_NUM_THREADS=1) writes the same
     fields as one with all threads. Each subprocess builds everything at its thread count — the
     spot table with its window response, the science table, the core's tables: the shared tables
-    (skycov.system.table_cache) live in one process, so nothing is taken from this one."""
+    (skycov.system.table_cache) live in one process, so nothing is taken from this one.
+
+    The HARMONI preset on a 20″ technical field: its spot table has the nodes 0, 5, 10, 15, 20″,
+    the first four at the response's first 64 frames, the last one spending more in chunks until
+    its floor target (docs/system.md: 64 frames at 0–15″, 768–2048 beyond) — every code path of
+    the preset's 60″ table (PSDs, long exposures, calibration, first frames, extra chunks, the
+    floor's stopping rule; the covariance, controller and horizon tables; the search) at a fifth
+    of its frames, whose count each process would otherwise pay (≈ 35 CPU-s at 60″)."""
     code = ("import sys, skycov; from skycov import coverage; "
-            "r = coverage.run_coverage(skycov.System.harmoni_ltao(), n_fields=2000, seed=8, chunk_size=1000, "
-            "out_dir=sys.argv[1])")
+            "r = coverage.run_coverage(skycov.System.harmoni_ltao(field_radius_arcsec=20.0), n_fields=2000, seed=8, "
+            "chunk_size=1000, out_dir=sys.argv[1])")
     for name, threads in (("one", "1"), ("all", str(os.cpu_count() or 2))):
         env = dict(os.environ, RAYON_NUM_THREADS=threads)
         subprocess.run([sys.executable, "-c", code, str(tmp_path / name)], env=env, check=True)
@@ -225,11 +232,13 @@ def test_coverage_statistics(harmoni, tmp_path):
     assert (float(lo), float(hi)) == pytest.approx((0.40383, 0.59617), abs=1e-5)
 
 
-def test_dask_equals_local(tmp_path):
+def test_dask_equals_local(harmoni_preset, tmp_path):
     """Two worker processes of a dask.distributed LocalCluster write the same parts and return
-    the same fields as a local run (bitwise, NaN = NaN); the system pickles by its parameters."""
+    the same fields as a local run (bitwise, NaN = NaN); the system pickles by its parameters.
+    The preset as shipped, prepared once for the session: the workers prepare their own copy
+    (the pickle drops the kernel's preparation), the local run reuses the session's."""
     distributed = pytest.importorskip("distributed")
-    system = skycov.System.harmoni_ltao()
+    system = harmoni_preset
     local = coverage.run_coverage(system, n_fields=1500, seed=6, chunk_size=500)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster, distributed.Client(cluster) as client:
@@ -259,17 +268,25 @@ def test_stratified_sampling_reweights_to_the_plain_estimate(harmoni):
 def test_killed_run_resumes_to_the_uninterrupted_dataset(harmoni, tmp_path):
     """A run killed (SIGKILL) after its first parts keeps only complete parts; re-running the
     same command finishes it, and the dataset equals an uninterrupted run's; the star detail
-    tables join the fields."""
+    tables join the fields.
+
+    The killed process runs the session's ``harmoni`` system itself, pickled (as for a Dask
+    worker: by its parameters, with its Fourier spot table and its physical window response):
+    it prepares the kernel again but does not re-measure the response's frames (≈ 35 CPU-s),
+    which this test of kill, files and resume does not exercise; the physics of every field is
+    the fixture's, which the in-process runs below use."""
+    import pickle
     import signal
     import time
 
-    code = ("import sys, skycov; from skycov import coverage; "
-            "from skycov.system.pickoff import Pickoff; "
-            "coverage.run_coverage(skycov.System.harmoni_ltao(pickoff=Pickoff(max_ngs=3, min_separation_arcsec=0.0)), "
-            "n_fields=40000, seed=2, chunk_size=2000, "
+    sent = tmp_path / "system.pickle"
+    sent.write_bytes(pickle.dumps(harmoni))
+    code = ("import pickle, sys; from pathlib import Path; from skycov import coverage; "
+            "system = pickle.loads(Path(sys.argv[2]).read_bytes()); "
+            "coverage.run_coverage(system, n_fields=40000, seed=2, chunk_size=2000, "
             "out_dir=sys.argv[1], details=True)")
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-c", code, str(out)])
+    proc = subprocess.Popen([sys.executable, "-c", code, str(out), str(sent)])
     deadline = time.time() + 120
     while time.time() < deadline and len(list((out / "fields").glob("part-*.parquet"))) < 2:
         time.sleep(0.05)

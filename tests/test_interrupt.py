@@ -116,7 +116,11 @@ SEARCH = """
 import sys, time
 import numpy as np
 import skycov
-prep = skycov.System.harmoni_ltao().prepared()
+# the analytic noise model from the start: the synthetic six-array stars below need it (the
+# physical core refuses six arrays), and the preparation then skips the physical response's
+# frames (≈ 35 CPU-s) that this search never reads
+lowfs = skycov.LowOrderWFS(noise_model="analytic")
+prep = skycov.System.harmoni_ltao(lowfs=lowfs).prepared()
 n_fields, per = 400_000, 6
 rng = np.random.default_rng(0)
 n = n_fields * per
@@ -125,8 +129,7 @@ stars = (x, y, np.full(n, 2e4), np.full(n, 0.3), np.full(n, 1e-7), np.full(n, 2.
 offsets = np.arange(0, n + 1, per, dtype=np.int64)
 print("ready", flush=True)
 try:
-    # synthetic six-array stars: the analytic noise (the physical core refuses six arrays)
-    prep.core.with_noise_model("analytic").search_fields(stars, offsets, (0.0, 0.0), 1e-5, 6, 3)
+    prep.core.search_fields(stars, offsets, (0.0, 0.0), 1e-5, 6, 3)
 except KeyboardInterrupt:
     print("interrupted", time.process_time(), flush=True)
     sys.exit(42)
@@ -138,5 +141,7 @@ print("finished", flush=True)
 def test_ctrl_c_stops_the_field_search_within_a_second():
     """Ctrl-C 0.5 s into a 400 000-field search (tens of seconds of work): the binding's chunks
     aim at 0.2 s and it checks for signals between them, so KeyboardInterrupt reaches Python
-    within 1.5 s (a chunk plus the interpreter's start of the exception)."""
+    within 1.5 s (a chunk plus the interpreter's start of the exception). The HARMONI preset
+    with the analytic noise model (the search's chunks and signal checks are the same code for
+    either model; the stars are six-array, which the physical model refuses anyway)."""
     assert_stopped_within(interrupt_after(SEARCH, 0.5), 1.5, threads=os.cpu_count() or 1)

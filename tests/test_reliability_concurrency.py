@@ -102,11 +102,14 @@ def test_the_cli_holds_the_lock_across_the_preparation(harmoni, tmp_path, monkey
 
 
 def _cheap_system():
+    """A cheap system for the writers: the test exercises the lock, the marker and the parts, not
+    the physics; the analytic noise model spares each process the physical response's frames
+    (≈ 15 CPU-s over the 0–30″ nodes, docs/performance.md), which no assertion reads."""
     import skycov
 
     return skycov.System.harmoni_ltao(
         loop=skycov.LoopConfig(controller="integrator", n_noise=8),
-        lowfs=skycov.LowOrderWFS(frame_rates_hz=(100.0, 400.0)), field_radius_arcsec=30.0)
+        lowfs=skycov.LowOrderWFS(frame_rates_hz=(100.0, 400.0), noise_model="analytic"), field_radius_arcsec=30.0)
 
 
 def _writer(barrier, tasks, results):
