@@ -2,13 +2,22 @@
 (the rms falls with flux, ≥ its aliasing floor), and bad options end in one line naming them."""
 
 import csv
+import dataclasses
 
+import skycov
 from skycov.cli import main
 
 
 def test_short_run_writes_csv_and_figure(tmp_path, capsys):
-    rc = main(["noise-curves", "--sizes", "1,2", "--frames", "40", "--seed", "3", "--psd-n", "128",
-               "--out", str(tmp_path)])
+    # The HARMONI preset with [lowfs] noise_model = "analytic", through --system FILE.toml: the
+    # command's numbers are the same (the simulated curves never read the budget's noise model;
+    # the analytic column reads the Fourier spot table's Strehl and FWHM, which both models'
+    # tables hold alike), but the 2×2 sensor's spot table (a new table: its sub-aperture) then
+    # skips the physical window response's frames at 13 nodes (≈ 35 CPU-s) no column reads.
+    s = skycov.System.harmoni_ltao()
+    s.with_(lowfs=dataclasses.replace(s.lowfs, noise_model="analytic")).to_toml(tmp_path / "harmoni.toml")
+    rc = main(["noise-curves", "--system", str(tmp_path / "harmoni.toml"), "--sizes", "1,2", "--frames", "40",
+               "--seed", "3", "--psd-n", "128", "--out", str(tmp_path)])
     assert rc == 0
     out = capsys.readouterr().out
     assert "1x1" in out and "2x2" in out

@@ -15,7 +15,7 @@ def _meta(path):
     return pq.read_schema(path).metadata
 
 
-def test_sweep_end_to_end(tmp_path, capsys):
+def test_sweep_end_to_end(harmoni_preset, tmp_path, capsys):
     out = tmp_path / "sweep"
     rc = main(["sweep", "--profiles", "eso-median", "--zenith", "0", "--latitudes", "90", "--fields", "400",
                "--thresholds", "2,5", "--out", str(out), "--no-progress"])
@@ -26,9 +26,9 @@ def test_sweep_end_to_end(tmp_path, capsys):
     assert skycov.System.from_dict(tomllib.loads(meta[b"system_toml"].decode())).name == "harmoni_ltao"
     assert meta[b"command"].startswith(b"skycov sweep --profiles eso-median --zenith 0 --latitudes 90")
     # the cell is the coverage run of the preset at the same seed (the median profile at zenith
-    # with L0 = 25 m is the preset itself): the same coverage, exactly
+    # with L0 = 25 m is the preset itself, here the session's prepared copy): the same coverage, exactly
     t = pq.read_table(out / "sweep.parquet")
-    ref = skycov.run_coverage(skycov.System.harmoni_ltao(), n_fields=400, seed=0, latitude_deg=90.0)
+    ref = skycov.run_coverage(harmoni_preset, n_fields=400, seed=0, latitude_deg=90.0)
     assert t["coverage_2mas"][0].as_py() == ref.coverage_at(2.0)
     assert (out / "sweep.csv").exists() and (out / "sweep.png").exists()
 

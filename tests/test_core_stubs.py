@@ -15,7 +15,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import skycov
 from skycov import _core, asterism, control, covariance, coverage, psd, starfield, zernike
 
 STUB = Path(__file__).resolve().parents[1] / "python" / "skycov" / "_core.pyi"
@@ -168,8 +167,8 @@ def test_exact_covariance_chunks_share_one_quadrature(eso, elt):
 
 
 @pytest.fixture(scope="module")
-def harmoni():
-    return skycov.System.harmoni_ltao()
+def harmoni(harmoni_preset):
+    return harmoni_preset  # System.harmoni_ltao(), prepared once for the session
 
 
 def test_field_search_chunking_changes_no_number(harmoni):

@@ -259,7 +259,7 @@ def test_evaluate_asterism_science_is_the_direct_psf_and_off_axis_uses_its_direc
     assert (30.0, 0.0) in harmoni._science_tables and next(iter(harmoni._science_tables)) == (0.0, 0.0)
 
 
-def test_detail_table_honours_the_pickoff_limits():
+def test_detail_table_honours_the_pickoff_limits(harmoni_preset):
     """With the preset's two arms at ≥ 5″ the detail table holds exactly the asterisms the core
     search may evaluate: none of 3 stars, none with a pair closer than 5″ (here two bright stars
     3″ apart, beyond the 2″ keep-out, so not merged): 4 singles + the 6 pairs − the close one = 9
@@ -269,7 +269,7 @@ def test_detail_table_honours_the_pickoff_limits():
     from skycov import starfield
     from skycov.coverage import evaluate
 
-    s = skycov.System.harmoni_ltao()
+    s = harmoni_preset  # System.harmoni_ltao(), prepared once for the session
     cols = {"field_id": np.zeros(4, np.uint64), "star_id": np.arange(4, dtype=np.uint32),
             "x_arcsec": np.array([10.0, 13.0, -20.0, 5.0]), "y_arcsec": np.array([0.0, 0.0, 15.0, -30.0])}
     for b in starfield.BANDS_OUT:

@@ -29,12 +29,14 @@ def _search(system, arrays, off):
 
 
 @pytest.fixture(scope="module")
-def systems():
+def systems(harmoni_preset):
     # the three differ in the reconstruction only: one Fourier spot table for all
-    # (skycov.system.table_cache)
-    base = skycov.System.harmoni_ltao()
-    return {t: base.with_(reconstruction=skycov.Reconstruction(tomography=t))
-            for t in ("horizon", "exact_chosen", "exact")}
+    # (skycov.system.table_cache); "horizon" is the preset's own, so the session's prepared
+    # preset (tests/conftest.py) is that system
+    base = harmoni_preset
+    assert base.reconstruction == skycov.Reconstruction(tomography="horizon")
+    return {"horizon": base, **{t: base.with_(reconstruction=skycov.Reconstruction(tomography=t))
+                                for t in ("exact_chosen", "exact")}}
 
 
 def test_the_reported_budget_is_the_exact_one_of_the_horizon_searchs_choice(systems):

@@ -15,7 +15,6 @@ from skycov import psd
 from skycov.control import Loop
 from skycov.simulate import simulate_asterism
 from skycov.system import physics
-from skycov.system.pickoff import Pickoff
 from skycov.system.sections import LoopConfig
 
 BANDS = ("V", "R", "I", "J", "H", "K")
@@ -108,13 +107,16 @@ def test_white_jitter_is_rejected_by_the_chosen_controller(preset):
         assert 0.05 * var < got < 4 * var
 
 
-def test_floor_none_is_the_budget_before_the_floor():
+def test_floor_none_is_the_budget_before_the_floor(harmoni):
     # with_floor("none") with the search of before (up to 3 stars, no separation) against the
     # default floor on 150 galactic-pole fields: the same best asterisms and every term but the
     # jitter's equal bit for bit (the residual σ² is one constant: the search's argmin cannot
     # move), var_telescope_jitter 0 without the floor and σ² with it on valid fields (invalid
-    # fields report the open loop as before, bit for bit).
-    base = skycov.System.harmoni_ltao(pickoff=Pickoff.none())
+    # fields report the open loop as before, bit for bit). The session's prepared preset with
+    # those search limits (tests/conftest.py: 3 stars, any separation, a disk; max_ngs = 3 given
+    # to both runs anyway) is the system: one kernel preparation fewer.
+    base = harmoni
+    assert (base.pickoff.min_separation_arcsec, base.pickoff.field_inner_radius_arcsec) == (0.0, 0.0)
     # the floor changes [loop] only: the floor-less copy shares base's spot table
     # (skycov.system.table_cache)
     none = skycov.run_coverage(base.with_floor("none"), n_fields=150, seed=3, max_ngs=3).fields

@@ -15,8 +15,8 @@ DIST = (0.0, 20.0, 45.0)
 
 
 @pytest.fixture(scope="module")
-def system():
-    return skycov.System.harmoni_ltao()
+def system(harmoni_preset):
+    return harmoni_preset  # System.harmoni_ltao(), prepared once for the session
 
 
 @pytest.fixture(scope="module")

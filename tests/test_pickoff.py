@@ -37,11 +37,10 @@ def _field(rng, n):
 
 
 @pytest.fixture(scope="module")
-def preset():
-    """The HARMONI preset with its own pick-off limits (2 stars, 5''), prepared once."""
-    s = skycov.System.harmoni_ltao()
-    s.prepared()
-    return s
+def preset(harmoni_preset):
+    """The HARMONI preset with its own pick-off limits (2 stars, 5''), prepared once (the
+    session's, tests/conftest.py)."""
+    return harmoni_preset
 
 
 def test_search_is_the_exhaustive_minimum_over_the_allowed_asterisms(preset):
