@@ -188,7 +188,11 @@ def test_a_narrower_window_lowers_the_speckle_floor_at_30_arcsec(system):
         return math.sqrt(0.5 * (row[jr] + row[jt])) * RAD_TO_MAS
 
     assert system.lowfs.window_px == 4
-    f3, f6 = (floor_mas(v.system(system)) for v in st.variants)
+    # the two steps' systems on a 30″ technical field: their spot tables end at the 30″ node, the
+    # same node as on the 60″ field (5″ steps: node 6, its PSD and its seed RESPONSE_SEED + 6),
+    # so the same response bit for bit (checked 2026-12-22 on the 3 px step: all nine fields
+    # equal), without the 35–60″ nodes' frames (the most of the table's, ≈ 60 % of its cost)
+    f3, f6 = (floor_mas(v.system(system).with_(field_radius_arcsec=30.0)) for v in st.variants)
     f4 = floor_mas(system)
     assert f3 == pytest.approx(PINNED_FLOOR_30_3PX_MAS, rel=0.3)
     assert f4 == pytest.approx(PINNED_FLOOR_30_4PX_MAS, rel=0.3)
