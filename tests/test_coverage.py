@@ -186,10 +186,11 @@ def test_thread_count_does_not_change_the_result(tmp_path):
 
     The HARMONI preset on a 20″ technical field: its spot table has the nodes 0, 5, 10, 15, 20″,
     the first four at the response's first 64 frames, the last one spending more in chunks until
-    its floor target (docs/system.md: 64 frames at 0–15″, 768–2048 beyond) — every code path of
-    the preset's 60″ table (PSDs, long exposures, calibration, first frames, extra chunks, the
-    floor's stopping rule; the covariance, controller and horizon tables; the search) at a fifth
-    of its frames, whose count each process would otherwise pay (≈ 35 CPU-s at 60″)."""
+    its floor target (docs/system.md: 64 frames at 0–15″, 768–2048 beyond; 1280 here, measured)
+    — every code path of the preset's 60″ table (PSDs, long exposures, calibration, first frames,
+    extra chunks, the floor's stopping rule; the covariance, controller and horizon tables; the
+    search) on 1536 frames against ≥ 7168 at 60″ (nine nodes beyond 15″), which each process
+    would otherwise pay (≈ 35 CPU-s)."""
     code = ("import sys, skycov; from skycov import coverage; "
             "r = coverage.run_coverage(skycov.System.harmoni_ltao(field_radius_arcsec=20.0), n_fields=2000, seed=8, "
             "chunk_size=1000, out_dir=sys.argv[1])")

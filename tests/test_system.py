@@ -90,8 +90,9 @@ def test_virtual_dm_layer_at_30_degrees_from_the_layers():
 def test_virtual_dm_layer_reaches_the_kernel_preparation():
     """The preparation hands the kernel the range h̄/cos z of the hand computation above
     (1e-12), for a cheap system (two frame rates, four noise nodes, the analytic noise model: the
-    layer's range is fixed before the noise model is read, and the physical response at 30° of
-    zenith would be a new Fourier spot table of ≈ 35 CPU-s of frames nothing here reads)."""
+    layer's range is the reconstruction's and the profile's (virtual_dm_layer), no noise model's;
+    the physical response at 30° of zenith would be a new Fourier spot table of ≈ 35 CPU-s of
+    frames nothing here reads)."""
     atm = skycov.Atmosphere.eso_median(zenith_deg=30.0)
     s = skycov.System.harmoni_ltao(atmosphere=atm, reconstruction=skycov.Reconstruction(kind="virtual_dm"),
                                    lowfs=skycov.LowOrderWFS(frame_rates_hz=(100.0, 500.0), noise_model="analytic"),
