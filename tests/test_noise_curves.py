@@ -151,3 +151,24 @@ def test_residual_psd_turns_with_the_star():
     assert np.abs(b - a).max() / peak > 0.5
     with pytest.raises(ValueError, match="position_angle_rad"):
         noise_curves.residual_psd(s, 30.0, position_angle_rad=math.nan)
+
+
+def test_the_analytic_curve_reads_the_physical_systems_own_spot(harmoni_preset):
+    """The analytic curve of a physical-noise system takes its spot (Strehl, FWHM) from the
+    analytic-model copy's spot table, which skips the window response's frames (≈ 29 CPU-s for
+    HARMONI) the curve never reads. Checked against the physical table itself: the curve equals
+    `_core.slope_noise` called with the physical system's own `spot_at` at 0, 20 and 45″, to the
+    bit (the two tables' Strehl and FWHM rows are one computation; any difference in them would
+    show here)."""
+    sys_ = harmoni_preset
+    w = sys_.lowfs
+    ph = np.geomspace(1.0, 1e5, 11)
+    rate = max(w.frame_rates_hz)
+    bg = sys_.background_e_per_s(sys_.sensor_geometry()[0]) / rate
+    for d in (0.0, 20.0, 45.0):
+        s, core, halo = sys_.spot_at(d)  # the physical table (the session fixture's own)
+        want = _core.slope_noise(w.centroider, w.window_px, w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
+                                 w.excess_noise, sys_.aliasing_variance_rad2(), ph, bg, float(s[0]),
+                                 float(core[0]), float(halo[0]))
+        var, snr = noise_curves.analytic_curve(sys_, ph, d, rate)
+        assert np.array_equal(var, np.asarray(want[0])) and np.array_equal(snr, np.asarray(want[1]))

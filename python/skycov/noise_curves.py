@@ -87,13 +87,25 @@ def analytic_curve(system, photons, distance_arcsec: float, frame_rate_hz: float
     """(σ² rad² per axis, SNR) of the analytic model at ``photons`` per sub-aperture per frame —
     the budget's call of ``_core.slope_noise`` with the system's spot at the distance."""
     w = system.lowfs
-    s, core_fwhm, halo = system.spot_at(distance_arcsec)
+    s, core_fwhm, halo = _spot_system(system).spot_at(distance_arcsec)
     var, snr = _core.slope_noise(w.centroider, w.window_px, w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
                                  w.excess_noise, system.aliasing_variance_rad2(),
                                  np.ascontiguousarray(photons, dtype=float),
                                  _background_per_frame(system, frame_rate_hz), float(s[0]), float(core_fwhm[0]),
                                  float(halo[0]))
     return np.asarray(var), np.asarray(snr)
+
+
+def _spot_system(system):
+    """The system whose spot table gives ``spot_at``: for the physical noise model its copy with
+    ``noise_model = "analytic"`` — the Strehl and FWHM rows are the same computation in both
+    models' tables (tested), and only the physical one measures the window response at every
+    node (≈ 29 CPU-s for HARMONI), which the curves never read (they measure their own)."""
+    from .system.physics import noise_model
+
+    if system.spot.model != "fourier" or noise_model(system) != "physical":
+        return system
+    return system.with_(lowfs=dataclasses.replace(system.lowfs, noise_model="analytic"))
 
 
 def physical_curve(system, psd: np.ndarray, dk: float, photons, frame_rate_hz: float, *, frames: int | None = None,
@@ -113,7 +125,7 @@ def physical_curve(system, psd: np.ndarray, dk: float, photons, frame_rate_hz: f
           "seed": seed if seed is not None else fourier_spot.RESPONSE_SEED,
           "crop_n": crop_n}
     r = fourier_spot.window_response(system, psd, dk, w.sensed_bands[0], **kw)
-    s, core_fwhm, halo = system.spot_at(0.0)
+    s, core_fwhm, halo = _spot_system(system).spot_at(0.0)
     out = _core.slope_noise(w.centroider, w.window_px, w.pixel_scale_mas / RAD_TO_MAS, w.read_noise_e,
                             w.excess_noise, system.aliasing_variance_rad2(),
                             np.ascontiguousarray(photons, dtype=float),
