@@ -145,3 +145,44 @@ def test_ctrl_c_stops_the_field_search_within_a_second():
     with the analytic noise model (the search's chunks and signal checks are the same code for
     either model; the stars are six-array, which the physical model refuses anyway)."""
     assert_stopped_within(interrupt_after(SEARCH, 0.5), 1.5, threads=os.cpu_count() or 1)
+
+
+NUMPY_INIT = """
+import sys
+import numpy as np
+
+
+def trace(frame, event, arg):
+    # a Ctrl-C delivered while numpy's version check runs, which rust-numpy's first use executes
+    if event == "call" and frame.f_code.co_filename.replace("\\\\", "/").endswith("numpy/lib/_version.py"):
+        raise KeyboardInterrupt
+    return None
+
+
+try:
+    if sys.argv[1] == "import":
+        sys.settrace(trace)
+    from skycov import _core
+    if sys.argv[1] == "call":
+        sys.settrace(trace)
+    u = _core.keyed_uniforms(7, np.arange(3, dtype=np.uint64), np.arange(3, dtype=np.uint64), 2)
+except KeyboardInterrupt:
+    sys.exit(42)
+except BaseException as e:
+    print(type(e).__module__, type(e).__name__, flush=True)
+    sys.exit(1)
+print("ok", u.shape, flush=True)
+"""
+
+
+@pytest.mark.parametrize("when, rc, out", [("import", 42, ""), ("call", 0, "ok (3,)")])
+def test_a_ctrl_c_during_numpys_first_use_is_never_a_panic(when, rc, out):
+    """rust-numpy initialises its C API on first use and panics if Python raises meanwhile; a
+    Ctrl-C landing in numpy's version check during a preparation crossed into Python as
+    `pyo3_runtime.PanicException` (seen once at load 9). Reproduced deterministically: a trace
+    function raises KeyboardInterrupt where that check runs. During the import: KeyboardInterrupt
+    (rc 42), no panic. After it: a call is untouched (the first use is the import's), returns its
+    3 uniforms. The build before the fix gives PanicException (rc 1) in both cases."""
+    p = subprocess.run([sys.executable, "-c", NUMPY_INIT, when], capture_output=True, text=True, timeout=60)
+    assert p.returncode == rc, (p.stdout, p.stderr)
+    assert p.stdout.strip() == out and "panicked" not in p.stderr

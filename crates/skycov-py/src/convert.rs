@@ -227,3 +227,34 @@ where
         }
     }
 }
+
+/// rust-numpy builds its C-API table and its borrow-checking capsule lazily, at the first array a
+/// call touches, and panics if Python raises meanwhile: a Ctrl-C landing in numpy's version check
+/// during a preparation became a `PanicException` (tests/test_interrupt.py). Touching both at
+/// import keeps that first use out of every later call; if it fails here (the Ctrl-C during the
+/// import itself) the import raises KeyboardInterrupt or ImportError, never a panic.
+pub fn init_numpy(py: Python<'_>) -> PyResult<()> {
+    use numpy::PyArrayMethods;
+    // silent while caught (the error below says it); the import runs before any worker thread
+    let hook = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let touched = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        let a = PyArray1::<f64>::zeros(py, 1, false);
+        drop(a.readonly());
+    }));
+    std::panic::set_hook(hook);
+    touched.map_err(|payload| {
+        let why = payload
+            .downcast_ref::<String>()
+            .cloned()
+            .or_else(|| payload.downcast_ref::<&str>().map(|s| s.to_string()))
+            .unwrap_or_default();
+        if why.contains("KeyboardInterrupt") {
+            pyo3::exceptions::PyKeyboardInterrupt::new_err(())
+        } else {
+            pyo3::exceptions::PyImportError::new_err(format!(
+                "skycov._core could not initialise numpy's C API: {why}"
+            ))
+        }
+    })
+}

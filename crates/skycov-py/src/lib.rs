@@ -52,6 +52,7 @@ mod zernike;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    convert::init_numpy(m.py())?;
     atmosphere::register(m)?;
     zernike::register(m)?;
     covariance::register(m)?;
