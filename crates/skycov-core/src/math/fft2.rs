@@ -10,6 +10,7 @@ use super::fft::Complex64;
 use crate::error::{Error, Result};
 use rayon::prelude::*;
 use rustfft::FftPlanner;
+use std::ops::Range;
 
 /// Largest transform side the core accepts from user input (contract of issue 11: n ≤ 4096).
 pub const MAX_SIDE: usize = 4096;
@@ -37,7 +38,7 @@ fn checker(i: usize, j: usize) -> f64 {
 }
 
 /// One pass of 1-D transforms over every row, in parallel (each worker its own scratch).
-fn rows(a: &mut [Complex64], n: usize, fft: &std::sync::Arc<dyn rustfft::Fft<f64>>) {
+fn rows_pass(a: &mut [Complex64], n: usize, fft: &std::sync::Arc<dyn rustfft::Fft<f64>>) {
     let rows_per_task = (a.len() / n)
         .div_ceil(rayon::current_num_threads().max(1) * 4)
         .max(1);
@@ -72,9 +73,9 @@ pub fn fft2_in_place(a: &mut [Complex64], n: usize, inverse: bool) {
     } else {
         planner.plan_fft_forward(n)
     };
-    rows(a, n, &fft);
+    rows_pass(a, n, &fft);
     transpose(a, n);
-    rows(a, n, &fft);
+    rows_pass(a, n, &fft);
     transpose(a, n);
 }
 
@@ -85,6 +86,64 @@ pub fn centred_fft2_in_place(a: &mut [Complex64], n: usize, inverse: bool) {
     apply_checker(a, n);
     fft2_in_place(a, n, inverse);
     apply_checker(a, n);
+}
+
+/// The rectangle `rows` × `cols` of [`centred_fft2_in_place`]'s result (same sign convention
+/// and scaling), row-major into `out` (rows.len() × cols.len()); `a` (n×n, n even) is consumed
+/// as scratch. A pruned transform: the first pass over every row, the second only over the
+/// columns in `cols` (gathered by tiles instead of two whole transposes), the outputs kept only
+/// in `rows`; the same 1-D transforms of the same numbers, so the rectangle is the whole
+/// transform's bit for bit. For a pupil of half the grid's side: 3/4 of the 1-D transforms.
+pub fn centred_fft2_pruned(
+    a: &mut [Complex64],
+    n: usize,
+    inverse: bool,
+    rows: Range<usize>,
+    cols: Range<usize>,
+    out: &mut Vec<Complex64>,
+) {
+    assert!(n % 2 == 0, "centred fft2: n must be even");
+    assert_eq!(a.len(), n * n, "fft2: the array must hold n·n values");
+    assert!(
+        rows.start <= rows.end && rows.end <= n && cols.start <= cols.end && cols.end <= n,
+        "fft2: the rectangle must lie inside the n×n grid"
+    );
+    let mut planner = FftPlanner::new();
+    let fft = if inverse {
+        planner.plan_fft_inverse(n)
+    } else {
+        planner.plan_fft_forward(n)
+    };
+    apply_checker(a, n);
+    rows_pass(a, n, &fft);
+    // the columns wanted, each as a contiguous row of `t` (t[c·n + i] = a[i·n + j], c = j − j0)
+    const TILE: usize = 32;
+    let nc = cols.len();
+    let mut t = vec![Complex64::new(0.0, 0.0); nc * n];
+    for ib in (0..n).step_by(TILE) {
+        for cb in (0..nc).step_by(TILE) {
+            for i in ib..(ib + TILE).min(n) {
+                for c in cb..(cb + TILE).min(nc) {
+                    t[c * n + i] = a[i * n + cols.start + c];
+                }
+            }
+        }
+    }
+    if nc > 0 {
+        rows_pass(&mut t, n, &fft);
+    }
+    out.clear();
+    out.resize(rows.len() * nc, Complex64::new(0.0, 0.0));
+    for rb in (0..rows.len()).step_by(TILE) {
+        for cb in (0..nc).step_by(TILE) {
+            for r in rb..(rb + TILE).min(rows.len()) {
+                let i = rows.start + r;
+                for c in cb..(cb + TILE).min(nc) {
+                    out[r * nc + c] = t[c * n + i] * checker(i, cols.start + c);
+                }
+            }
+        }
+    }
 }
 
 fn apply_checker(a: &mut [Complex64], n: usize) {
@@ -161,6 +220,30 @@ mod tests {
             for i in 0..n {
                 for j in 0..n {
                     assert_eq!(y[j * n + i], x[i * n + j], "n={n} ({i}, {j})");
+                }
+            }
+        }
+    }
+
+    /// The pruned transform is the whole one on its rectangle, bit for bit (the same 1-D
+    /// transforms of the same numbers), both signs, n = 64, for an inner rectangle, a full-width
+    /// one, a single sample and an empty one.
+    #[test]
+    fn pruned_transform_is_the_whole_one_on_its_rectangle() {
+        let n = 64;
+        let x = sample(n);
+        for inverse in [false, true] {
+            let mut whole = x.clone();
+            centred_fft2_in_place(&mut whole, n, inverse);
+            for (rows, cols) in [(13..50, 17..46), (0..64, 3..9), (31..32, 40..41), (5..5, 0..64)] {
+                let mut a = x.clone();
+                let mut out = Vec::new();
+                centred_fft2_pruned(&mut a, n, inverse, rows.clone(), cols.clone(), &mut out);
+                assert_eq!(out.len(), rows.len() * cols.len());
+                for (r, i) in rows.clone().enumerate() {
+                    for (c, j) in cols.clone().enumerate() {
+                        assert_eq!(out[r * cols.len() + c], whole[i * n + j], "({i}, {j})");
+                    }
                 }
             }
         }

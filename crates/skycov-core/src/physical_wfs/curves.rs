@@ -18,7 +18,7 @@ use super::centroid::Centroid;
 use super::detector::DetectorNoise;
 use super::image::{ImagingGeometry, SubaperturePupil};
 use super::long_exposure::MeanOtf;
-use super::screens::ScreenGenerator;
+use super::screens::{ScreenGenerator, Support};
 use super::{frame_rng, MAX_FRAMES};
 use crate::atmosphere::Telescope;
 use crate::cancel::Cancel;
@@ -67,6 +67,9 @@ pub struct Simulator {
     pub screens: ScreenGenerator,
     /// Calibrated gain per axis (raw estimate per rad).
     pub gain: [f64; 2],
+    /// The screen samples read (the pupil's box; `SubaperturePupil::support`): the screens are
+    /// synthesised there only.
+    pub support: Support,
 }
 
 impl Simulator {
@@ -107,12 +110,14 @@ impl Simulator {
             nw,
             spec.oversample,
         )?;
+        let support = pupil.support(spec.remove_tilt);
         let mut sim = Simulator {
             spec,
             pupil,
             imaging,
             screens,
             gain: [1.0; 2],
+            support,
         };
         sim.gain = sim.calibrate(seed, calibration_screens)?;
         Ok(sim)
@@ -127,11 +132,27 @@ impl Simulator {
         }
     }
 
+    /// Two independent screens of one synthesis on the simulation's support (0 elsewhere; the
+    /// same numbers as `screens.draw_pair` there, screens.rs).
+    pub fn draw_pair(&self, rng: &mut SplitMix64) -> (Vec<f64>, Vec<f64>) {
+        self.screens.draw_pair_on(rng, &self.support)
+    }
+
     /// The true sub-aperture Z-tilt (rad) of a screen after the removal.
     pub fn true_tilt(&self, screen: &[f64]) -> [f64; 2] {
+        self.tilt_after(screen, self.removed(screen))
+    }
+
+    fn tilt_after(&self, screen: &[f64], r: [f64; 2]) -> [f64; 2] {
         let s = self.pupil.subaperture_tilt.slopes(screen);
-        let r = self.removed(screen);
         [1e-9 * (s[0] - r[0]), 1e-9 * (s[1] - r[1])]
+    }
+
+    /// The true tilt and the noise-free image of a screen (the removed plane fitted once).
+    pub fn frame(&self, screen: &[f64]) -> ([f64; 2], Vec<f64>) {
+        let r = self.removed(screen);
+        let img = self.imaging.image(&self.pupil, screen, r, [0.0; 2]);
+        (self.tilt_after(screen, r), img)
     }
 
     /// The noise-free image (photon fractions) of a screen plus a tilt (rad).
@@ -173,7 +194,7 @@ impl Simulator {
         let sums: Vec<Vec<Vec<f64>>> = (0..screens / 2)
             .into_par_iter()
             .map(|p| {
-                let (a, b) = self.screens.draw_pair(&mut frame_rng(seed, 2, p as u64));
+                let (a, b) = self.draw_pair(&mut frame_rng(seed, 2, p as u64));
                 // one pupil field per screen for the four tilts (image.rs: to rounding)
                 let tilted = |s: &[f64]| {
                     self.imaging
@@ -356,7 +377,7 @@ pub fn noise_curve_calibrated(
         let chunk: Vec<Vec<FrameErrors>> = (start..end)
             .into_par_iter()
             .map(|p| {
-                let (a, b) = sim.screens.draw_pair(&mut frame_rng(seed, 0, p as u64));
+                let (a, b) = sim.draw_pair(&mut frame_rng(seed, 0, p as u64));
                 let mut out = Vec::with_capacity(2);
                 let mut px = Vec::new();
                 for (h, screen) in [a, b].iter().enumerate() {
@@ -364,8 +385,7 @@ pub fn noise_curve_calibrated(
                     if f >= frames {
                         break;
                     }
-                    let t = sim.true_tilt(screen);
-                    let img = sim.image(screen, [0.0; 2]);
+                    let (t, img) = sim.frame(screen);
                     let nf_slope = sim.slope(&img);
                     let mut rng = frame_rng(seed, 1, f as u64);
                     let errs = photons
@@ -425,7 +445,7 @@ impl PixelSensor {
         let screen = match self.spare.take() {
             Some(s) => s,
             None => {
-                let (a, b) = self.sim.screens.draw_pair(rng);
+                let (a, b) = self.sim.draw_pair(rng);
                 self.spare = Some(b);
                 a
             }

@@ -293,6 +293,23 @@ impl SubaperturePupil {
         })
     }
 
+    /// The rows × columns of the screen grid the simulation reads: the field's box, the
+    /// sub-aperture's tilt samples and, `with_pupil`, the telescope pupil's (its global tilt).
+    pub fn support(&self, with_pupil: bool) -> super::screens::Support {
+        let n = self.grid.n;
+        let (i0, j0) = self.box0;
+        let (mut r, mut c) = ((i0, i0 + self.shape.0), (j0, j0 + self.shape.1));
+        let fits = [&self.subaperture_tilt, &self.pupil_tilt];
+        for fit in &fits[..if with_pupil { 2 } else { 1 }] {
+            for &(k, ..) in &fit.samples {
+                let (i, j) = (k / n, k % n);
+                r = (r.0.min(i), r.1.max(i + 1));
+                c = (c.0.min(j), c.1.max(j + 1));
+            }
+        }
+        (r.0..r.1, c.0..c.1)
+    }
+
     /// Grid step dx (m).
     pub fn dx(&self) -> f64 {
         1.0 / (self.grid.n as f64 * self.grid.dk)
@@ -410,7 +427,7 @@ impl ImagingGeometry {
     }
 
     /// The complex pupil field amp·e^{ikW} on the sub-aperture's box.
-    fn field(
+    pub(crate) fn field(
         &self,
         pupil: &SubaperturePupil,
         screen_nm: &[f64],
@@ -420,23 +437,37 @@ impl ImagingGeometry {
         let (n, (i0, j0), (mr, mc)) = (pupil.grid.n, pupil.box0, pupil.shape);
         let dx = pupil.dx();
         let k2 = 2.0 * PI / self.wavelength_m;
-        Mat::<c64>::from_fn(mr, mc, |a, b| {
-            let amp = pupil.amplitude[a * mc + b];
-            if amp == 0.0 {
-                return c64::new(0.0, 0.0);
+        // the phases of the illuminated samples, then their phasors at once (elementary.rs: the
+        // standard library's sin_cos to rounding, vectorised)
+        let mut phase = vec![0.0; mr * mc];
+        for a in 0..mr {
+            for b in 0..mc {
+                if pupil.amplitude[a * mc + b] == 0.0 {
+                    continue;
+                }
+                let (i, j) = (i0 + a, j0 + b);
+                let (xa, ya) = ((j as f64 - (n / 2) as f64) * dx, (i as f64 - (n / 2) as f64) * dx);
+                let w_m = 1e-9 * (screen_nm[i * n + j] - remove[0] * xa - remove[1] * ya)
+                    + tilt_rad[0] * pupil.xs[b]
+                    + tilt_rad[1] * pupil.ys[a];
+                phase[a * mc + b] = k2 * w_m;
             }
-            let (i, j) = (i0 + a, j0 + b);
-            let (xa, ya) = ((j as f64 - (n / 2) as f64) * dx, (i as f64 - (n / 2) as f64) * dx);
-            let w_m = 1e-9 * (screen_nm[i * n + j] - remove[0] * xa - remove[1] * ya)
-                + tilt_rad[0] * pupil.xs[b]
-                + tilt_rad[1] * pupil.ys[a];
-            let (s, c) = (k2 * w_m).sin_cos();
-            c64::new(amp * c, amp * s)
+        }
+        let (mut sin, mut cos) = (vec![0.0; mr * mc], vec![0.0; mr * mc]);
+        super::elementary::sin_cos_slice(&phase, &mut sin, &mut cos);
+        Mat::<c64>::from_fn(mr, mc, |a, b| {
+            let k = a * mc + b;
+            let amp = pupil.amplitude[k];
+            if amp == 0.0 {
+                c64::new(0.0, 0.0)
+            } else {
+                c64::new(amp * cos[k], amp * sin[k])
+            }
         })
     }
 
     /// The window's pixels of a pupil field (matrix Fourier transform, sub-pixels summed).
-    fn image_of_field(&self, pupil: &SubaperturePupil, u: &Mat<c64>) -> Vec<f64> {
+    pub(crate) fn image_of_field(&self, pupil: &SubaperturePupil, u: &Mat<c64>) -> Vec<f64> {
         let dx = pupil.dx();
         let e = &self.cy * u * &self.cx;
         let q = self.oversample;

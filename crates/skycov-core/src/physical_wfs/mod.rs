@@ -23,6 +23,9 @@ pub mod centroid;
 pub mod curves;
 pub mod detector;
 mod detector_poisson;
+pub mod elementary;
+#[cfg(test)]
+mod frame_profile;
 pub mod image;
 pub mod long_exposure;
 #[cfg(test)]
@@ -60,7 +63,8 @@ pub fn frame_rng(seed: u64, stream: u64, index: u64) -> SplitMix64 {
 #[inline]
 pub(crate) fn normal_pair(rng: &mut SplitMix64) -> (f64, f64) {
     let (u1, u2) = (rng.uniform(), rng.uniform());
-    let r = (-2.0 * u1.ln()).sqrt();
-    let (s, c) = (2.0 * std::f64::consts::PI * u2).sin_cos();
+    // elementary.rs's ln and sin_cos: the standard library's to rounding, without libm's calls
+    let r = (-2.0 * elementary::ln(u1)).sqrt();
+    let (s, c) = elementary::sin_cos(2.0 * std::f64::consts::PI * u2);
     (r * c, r * s)
 }

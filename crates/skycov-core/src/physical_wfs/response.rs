@@ -290,15 +290,14 @@ fn frames_into(
         let chunk: Vec<Vec<Frame>> = (start..end)
             .into_par_iter()
             .map(|pair| {
-                let (a, b) = sim.screens.draw_pair(&mut frame_rng(seed, 0, pair as u64));
+                let (a, b) = sim.draw_pair(&mut frame_rng(seed, 0, pair as u64));
                 let mut out = Vec::with_capacity(2);
                 for (h, screen) in [a, b].iter().enumerate() {
                     let f = 2 * pair + h;
                     if f < from || f >= to {
                         continue;
                     }
-                    let t = sim.true_tilt(screen);
-                    let img = sim.image(screen, [0.0; 2]);
+                    let (t, img) = sim.frame(screen);
                     let cx = frame_coefficients(centroid, &img, nw, p, 0);
                     let cy = frame_coefficients(centroid, &img, nw, p, 1);
                     out.push(Frame {

@@ -150,6 +150,50 @@ fn screens_structure_function() {
     }
 }
 
+/// The screens of a simulation, drawn on its support only (the pruned synthesis), are the full
+/// synthesis there bit for bit (math/fft2.rs) and 0 elsewhere; the support holds every sample
+/// the frame reads (the field's box, both tilt fits), so a frame's true tilt and image are those
+/// of the full screen exactly. HARMONI-like 1×1 with the global tilt removed (the pupil's 127²
+/// of 256²) and a 4×4 lenslet without (its own box only: 9.75 m, 31.2 samples and the box's
+/// margin).
+#[test]
+fn support_screens_are_the_full_synthesis_there() {
+    let g = FrequencyGrid::new(256, 1.0 / 80.0).unwrap();
+    let psd = vk_psd(&g, 2.0e3, 0.04);
+    for (n_sub, remove_tilt, side) in [(1usize, true, 127usize), (4, false, 34)] {
+        let spec = SensorSpec {
+            telescope: elt(),
+            n_sub,
+            wavelength_m: 1.65e-6,
+            pixel_scale_rad: 5.0 * MAS,
+            window_px: 4,
+            centroid: Centroid::Cog,
+            detector: DetectorNoise::none(),
+            remove_tilt,
+            oversample: 0,
+        };
+        let sim = Simulator::with_calibration(spec, &psd, g, 1, 2).unwrap();
+        let (rows, cols) = sim.support.clone();
+        assert!(
+            rows.len() <= side && cols.len() <= side,
+            "{n_sub}: {:?}",
+            sim.support
+        );
+        let (a, b) = sim.draw_pair(&mut frame_rng(9, 0, 3));
+        let (fa, fb) = sim.screens.draw_pair(&mut frame_rng(9, 0, 3));
+        for k in 0..g.n * g.n {
+            let inside = rows.contains(&(k / g.n)) && cols.contains(&(k % g.n));
+            let (wa, wb) = if inside { (fa[k], fb[k]) } else { (0.0, 0.0) };
+            assert_eq!((a[k], b[k]), (wa, wb), "sample {k}");
+        }
+        for (s, f) in [(&a, &fa), (&b, &fb)] {
+            let (t, img) = sim.frame(s);
+            assert_eq!(t, sim.true_tilt(f));
+            assert_eq!(img, sim.image(f, [0.0; 2]));
+        }
+    }
+}
+
 fn elt() -> Telescope {
     Telescope::new(39.0, 0.28).unwrap()
 }
