@@ -326,6 +326,8 @@ pub fn simulate_with_sensor(
     let mut pol = vec![0.0f64; 2 * ku];
     let mut err = vec![0.0f64; 2 * ku];
     let mut est = [0.0; 2];
+    let mut residual = vec![[0.0f64; 2]; ku];
+    let mut measured = Vec::with_capacity(ku);
     for k in 0..total {
         if k % 1000 == 0 {
             poll(cancel)?;
@@ -367,10 +369,15 @@ pub fn simulate_with_sensor(
             ms_ol[ax] *= RAD_TO_MAS * RAD_TO_MAS;
         }
         let mut rec_true = [0.0; 2];
-        for (a, &i) in design.used.iter().enumerate() {
+        // every used star's measured residual of this frame at once (TiltSensor::measure_frame)
+        for (a, res) in residual.iter_mut().enumerate() {
+            let p = phi[a + 1];
+            *res = [p[0] + shake_k[0] - c[0], p[1] + shake_k[1] - c[1]];
+        }
+        sensor.measure_frame(&design.used, &residual, &mut rng, &mut measured);
+        for (a, &m) in measured.iter().enumerate() {
             let p = phi[a + 1];
             let truth = [p[0] + shake_k[0], p[1] + shake_k[1]];
-            let m = sensor.measure(i, [truth[0] - c[0], truth[1] - c[1]], &mut rng);
             pol[2 * a] = m[0] + c[0];
             pol[2 * a + 1] = m[1] + c[1];
             err[2 * a] = m[0] - (truth[0] - c[0]);

@@ -20,6 +20,12 @@
 //! run's burn-in) are the true tilt: the loop is closed before the run starts, as on the sky
 //! (acquired on a larger window); the images and their noise begin with the accumulation.
 //!
+//! Random streams and threads: each used star has its own generator (keyed by the run's seed
+//! and the star's index), drawn in frame order for its screens and its detector noise, so the
+//! stars of a frame are imaged in parallel ([`TiltSensor::measure_frame`], rayon) and the run
+//! does not depend on the thread count (tested: 1 and 2 threads bit for bit). The loop's own
+//! generator is not drawn from.
+//!
 //! Only a 1×1 sensor: [`PixelSensor`] images one sub-aperture, the whole pupil for N = 1; an
 //! N×N sensor's tip/tilt needs every lenslet's image.
 
@@ -32,6 +38,7 @@ use crate::fourier::FrequencyGrid;
 use crate::math::rng::{mix64, SplitMix64};
 use crate::noise::Centroider;
 use crate::physical_wfs::{Centroid, DetectorNoise, PixelSensor, SensorSpec};
+use rayon::prelude::*;
 
 /// The optics the pixel sensor needs beyond the prepared system: the residual wavefront PSD
 /// (nm²·m² on `grid`) at every star of the asterism, the sensing wavelength and the speckle's
@@ -49,10 +56,55 @@ pub struct PixelOptics<'a> {
 struct StarSensor {
     sensor: PixelSensor,
     photons: f64,
+    /// The star's own generator (module comment: "Random streams and threads").
+    rng: SplitMix64,
+    /// Measurements made (the first `acquisition_frames` return the true tilt).
+    made: usize,
     /// The AR(1) screen of the previous frame (with `correlation_s` > 0).
     screen: Option<Vec<f64>>,
     /// The second screen of the last synthesis (two screens per FFT).
     spare: Option<Vec<f64>>,
+    pixels: Vec<f64>,
+}
+
+impl StarSensor {
+    /// The star's measured tilt (rad) for a true residual tilt `t`: the AR(1) coefficient `rho`
+    /// of the screens (0: a fresh screen every frame), `acquisition` frames of true tilt first.
+    fn measure(&mut self, t: [f64; 2], rho: f64, acquisition: usize) -> [f64; 2] {
+        self.made += 1;
+        if self.made <= acquisition {
+            return t;
+        }
+        if rho == 0.0 {
+            return self.sensor.measure(t, self.photons, &mut self.rng);
+        }
+        let fresh = match self.spare.take() {
+            Some(w) => w,
+            None => {
+                let (a, b) = self.sensor.sim.draw_pair(&mut self.rng);
+                self.spare = Some(b);
+                a
+            }
+        };
+        // AR(1) on the screen: stationary from the first (fresh) frame on
+        let screen = match self.screen.take() {
+            None => fresh,
+            Some(mut prev) => {
+                let c = (1.0 - rho * rho).sqrt();
+                prev.iter_mut()
+                    .zip(&fresh)
+                    .for_each(|(p, w)| *p = rho * *p + c * w);
+                prev
+            }
+        };
+        let sim = &self.sensor.sim;
+        let img = sim.image(&screen, t);
+        sim.spec
+            .detector
+            .detect(&img, self.photons.max(0.0), &mut self.rng, &mut self.pixels);
+        self.screen = Some(screen);
+        sim.slope(&self.pixels)
+    }
 }
 
 /// [`TiltSensor`] on simulated images, one [`PixelSensor`] per used star.
@@ -62,14 +114,13 @@ pub struct PixelTiltSensor {
     stars: Vec<Option<StarSensor>>,
     /// AR(1) coefficient of the screens (0: independent screens).
     rho: f64,
-    /// Measurements per star that return the true tilt (the acquisition), and those made.
+    /// Measurements per star that return the true tilt (the acquisition).
     acquisition_frames: usize,
-    made: Vec<usize>,
-    pixels: Vec<f64>,
 }
 
 impl PixelTiltSensor {
-    /// The sensors of the design's used stars; `seed` keys their gain calibrations; the first
+    /// The sensors of the design's used stars; `seed` keys their gain calibrations and their
+    /// random streams; the first
     /// `acquisition_frames` measurements of each star are its true tilt (the module's
     /// "Acquisition").
     pub fn new(
@@ -141,8 +192,11 @@ impl PixelTiltSensor {
             out[i] = Some(StarSensor {
                 sensor,
                 photons: stars[i].flux_e_per_s / rate / sys.sensor.n_valid as f64,
+                rng: SplitMix64::new(mix64(seed ^ mix64(0x7069_7865_6c5f_726e ^ i as u64))),
+                made: 0,
                 screen: None,
                 spare: None,
+                pixels: Vec::new(),
             });
         }
         Ok(PixelTiltSensor {
@@ -153,50 +207,43 @@ impl PixelTiltSensor {
                 0.0
             },
             acquisition_frames,
-            made: vec![0; stars.len()],
-            pixels: Vec::new(),
         })
     }
 }
 
 impl TiltSensor for PixelTiltSensor {
-    fn measure(&mut self, star: usize, t: [f64; 2], rng: &mut SplitMix64) -> [f64; 2] {
-        let s = self.stars[star]
+    /// One star alone (its own generator; the loop's `rng` is not drawn from).
+    fn measure(&mut self, star: usize, t: [f64; 2], _rng: &mut SplitMix64) -> [f64; 2] {
+        let (rho, acq) = (self.rho, self.acquisition_frames);
+        self.stars[star]
             .as_mut()
-            .expect("the loop measures only the design's used stars");
-        self.made[star] += 1;
-        if self.made[star] <= self.acquisition_frames {
-            return t;
-        }
-        if self.rho == 0.0 {
-            return s.sensor.measure(t, s.photons, rng);
-        }
-        let fresh = match s.spare.take() {
-            Some(w) => w,
-            None => {
-                let (a, b) = s.sensor.sim.screens.draw_pair(rng);
-                s.spare = Some(b);
-                a
-            }
-        };
-        // AR(1) on the screen: stationary from the first (fresh) frame on
-        let screen = match s.screen.take() {
-            None => fresh,
-            Some(mut prev) => {
-                let c = (1.0 - self.rho * self.rho).sqrt();
-                prev.iter_mut()
-                    .zip(&fresh)
-                    .for_each(|(p, w)| *p = self.rho * *p + c * w);
-                prev
-            }
-        };
-        let sim = &s.sensor.sim;
-        let img = sim.image(&screen, t);
-        sim.spec
-            .detector
-            .detect(&img, s.photons.max(0.0), rng, &mut self.pixels);
-        s.screen = Some(screen);
-        sim.slope(&self.pixels)
+            .expect("the loop measures only the design's used stars")
+            .measure(t, rho, acq)
+    }
+
+    /// The frame's stars in parallel, each on its own generator: the same numbers as one
+    /// [`TiltSensor::measure`] after another, whatever the thread count.
+    fn measure_frame(
+        &mut self,
+        stars: &[usize],
+        true_tilts_rad: &[[f64; 2]],
+        _rng: &mut SplitMix64,
+        out: &mut Vec<[f64; 2]>,
+    ) {
+        let (rho, acq) = (self.rho, self.acquisition_frames);
+        let mut by_star: Vec<Option<&mut StarSensor>> = self.stars.iter_mut().map(|s| s.as_mut()).collect();
+        let work: Vec<(&mut StarSensor, [f64; 2])> = stars
+            .iter()
+            .zip(true_tilts_rad)
+            .map(|(&i, &t)| {
+                let s = by_star[i]
+                    .take()
+                    .expect("the loop measures each of the design's used stars once a frame");
+                (s, t)
+            })
+            .collect();
+        out.clear();
+        out.par_extend(work.into_par_iter().map(|(s, t)| s.measure(t, rho, acq)));
     }
 }
 

@@ -3,7 +3,9 @@
 //! noise model (each star's 2×2 x/y slope-noise block of [`crate::noise`] at the chosen rate,
 //! through the sensor's least-squares tip/tilt, [`crate::budget::Sensor`]), drawn with its
 //! Cholesky factor; the pixel-level sensor
-//! ([`super::pixel_sensor::PixelTiltSensor`], issue 12 item 1) implements the same trait.
+//! ([`super::pixel_sensor::PixelTiltSensor`], issue 12 item 1) implements the same trait. The
+//! loop asks for a frame's measurements of all its used stars at once
+//! ([`TiltSensor::measure_frame`]).
 
 use crate::budget::star::StarNoise;
 use crate::budget::{LoopDesign, PreparedSystem};
@@ -16,6 +18,23 @@ pub trait TiltSensor {
     /// residual tip/tilt averaged over the frame is `true_tilt_rad`; `rng` the loop's generator
     /// (draw from it only: the run stays deterministic in its seed).
     fn measure(&mut self, star: usize, true_tilt_rad: [f64; 2], rng: &mut SplitMix64) -> [f64; 2];
+
+    /// One frame's measurements of the used stars `stars` (asterism indices) whose true tilts are
+    /// `true_tilts_rad`, in that order, into `out`. By default one [`TiltSensor::measure`] after
+    /// another in star order (the Gaussian sensor's stream); a sensor whose stars are independent
+    /// may measure them at once (the pixel sensor, in parallel).
+    fn measure_frame(
+        &mut self,
+        stars: &[usize],
+        true_tilts_rad: &[[f64; 2]],
+        rng: &mut SplitMix64,
+        out: &mut Vec<[f64; 2]>,
+    ) {
+        out.clear();
+        for (&i, &t) in stars.iter().zip(true_tilts_rad) {
+            out.push(self.measure(i, t, rng));
+        }
+    }
 }
 
 /// Unbiased measurement plus Gaussian noise of a given 2×2 covariance per star.

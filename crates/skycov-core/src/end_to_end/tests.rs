@@ -418,3 +418,85 @@ fn the_gaussian_sensor_draws_each_stars_per_axis_block() {
     }
     assert!((sr / st).powi(2) > 2.0, "σ_r²/σ_t² = {}", (sr / st).powi(2));
 }
+
+#[test]
+fn the_pixel_loop_does_not_depend_on_the_thread_count() {
+    // The loop closed on simulated images (two stars of the fixture, its 1×1 quad cell): each
+    // used star draws its screens and detector noise from its own generator, in frame order, and
+    // the stars of a frame are imaged in parallel; so a run on one thread and on two gives the
+    // same numbers bit for bit, with fresh screens and with AR(1) screens (τ = 20 ms). The run
+    // is not trivial: the measurement noise it propagates is > 0 and differs between the cases.
+    use crate::budget::fixture;
+    use crate::end_to_end::{simulate_asterism_pixel, PixelOptics, SimConfig, Terms};
+    use crate::fourier::FrequencyGrid;
+    let spec = fixture::spec(crate::tomography::Reconstructor::Mmse, true);
+    let sys = PreparedSystem::prepare(&spec, &crate::cancel::never).unwrap();
+    let stars = [
+        fixture::star(10.0, 0.0, 4e5, 0.3),
+        fixture::star(-5.0, 10.0, 4e5, 0.3),
+    ];
+    // a 16 m box (≥ D = 8 m), 32 samples across the pupil; a von Kármán-like residual
+    let grid = FrequencyGrid::new(64, 1.0 / 16.0).unwrap();
+    let psd: Vec<f64> = (0..64 * 64)
+        .map(|k| {
+            let (ky, kx) = (grid.freq(k / 64), grid.freq(k % 64));
+            let k2 = kx * kx + ky * ky;
+            if k2 == 0.0 {
+                0.0
+            } else {
+                50.0 * (k2 + 0.04).powf(-11.0 / 6.0)
+            }
+        })
+        .collect();
+    let cfg = SimConfig {
+        duration_s: 0.4,
+        n_batches: 2,
+        seed: 3,
+        terms: Terms {
+            turbulence: false,
+            noise: true,
+            windshake: false,
+            vibration: false,
+        },
+        ..SimConfig::default()
+    };
+    let mut noise = Vec::new();
+    for tau in [0.0, 0.02] {
+        let optics = PixelOptics {
+            psds: vec![&psd, &psd],
+            grid,
+            wavelength_m: 1.65e-6,
+            correlation_s: tau,
+        };
+        let run = |threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                simulate_asterism_pixel(
+                    &spec,
+                    &sys,
+                    &stars,
+                    (0.0, 0.0),
+                    &cfg,
+                    &optics,
+                    &crate::cancel::never,
+                )
+                .unwrap()
+                .unwrap()
+            })
+        };
+        let (one, two) = (run(1), run(2));
+        assert_eq!(one.used.len(), 2, "both stars used");
+        assert_eq!(one.mean_square, two.mean_square, "τ = {tau}");
+        assert_eq!(one.estimate_noise, two.estimate_noise, "τ = {tau}");
+        assert!(
+            one.estimate_noise.iter().all(|&v| v > 0.0),
+            "{:?}",
+            one.estimate_noise
+        );
+        noise.push(one.estimate_noise);
+    }
+    assert_ne!(noise[0], noise[1]);
+}
