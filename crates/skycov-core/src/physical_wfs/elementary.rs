@@ -94,7 +94,7 @@ fn ln_kernel(x: f64) -> f64 {
 /// (sin x, cos x) for |x| ≤ [`MAX_SIN_COS_ARG`] (beyond it, and for NaN, the standard library's).
 #[inline]
 pub fn sin_cos(x: f64) -> (f64, f64) {
-    if !(x.abs() <= MAX_SIN_COS_ARG) {
+    if x.is_nan() || x.abs() > MAX_SIN_COS_ARG {
         return x.sin_cos();
     }
     sin_cos_kernel(x)
@@ -152,7 +152,7 @@ pub fn sin_cos_slice(x: &[f64], sin: &mut [f64], cos: &mut [f64]) {
     sin_cos_loop(x, sin, cos);
     // the arguments outside the reduction's range (and NaN): the standard library's
     for ((v, s), c) in x.iter().zip(sin.iter_mut()).zip(cos.iter_mut()) {
-        if !(v.abs() <= MAX_SIN_COS_ARG) {
+        if v.is_nan() || v.abs() > MAX_SIN_COS_ARG {
             (*s, *c) = v.sin_cos();
         }
     }

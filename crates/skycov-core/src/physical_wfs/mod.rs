@@ -59,7 +59,10 @@ pub fn frame_rng(seed: u64, stream: u64, index: u64) -> SplitMix64 {
     SplitMix64::new(mix64(key ^ index.wrapping_mul(0x8CB9_2BA7_2F3D_8DD7)))
 }
 
-/// A pair of independent standard normals by Box–Muller (both branches).
+/// A pair of independent standard normals by Box–Muller (both branches): the screens' stream
+/// one pair at a time (the tests' hand synthesis; `ScreenGenerator::spectrum` draws the same
+/// numbers a grid row at a time through `elementary::box_muller`).
+#[cfg(test)]
 #[inline]
 pub(crate) fn normal_pair(rng: &mut SplitMix64) -> (f64, f64) {
     let (u1, u2) = (rng.uniform(), rng.uniform());
