@@ -182,10 +182,12 @@ def test_pixel_noise_only_run_is_the_noise_curve_times_the_integrator_closed_for
         tol = 2 * np.hypot(se, npc * np.hypot(ga**2 * var_se[a], gb**2 * var_se[b]))
         assert abs(ms - expect) < tol, (ax, ms, se, expect, tol)
         npcs.append(npc)
-    # measured (seed 5): MC 0.01372 ± 0.00062 / 0.01691 ± 0.00041 mas² (x / y) against the curve ×
-    # NPC 0.01378 ± 0.00034 / 0.01733 ± 0.00044 (−0.1 / −0.7 SE), G = 1.0000, gains 0.431 / 0.5;
-    # the budget's (physical, the default) noise terms 0.01368 / 0.01843 mas² are within 1 % / 9 %
-    # of the images' (with noise_model = "analytic" the budget's 0.00337 was 5.1–5.5× below them,
+    # measured (seed 5; 2026-12-22, each star on its own generator since the pixel sensor images the
+    # stars in parallel): MC 0.001910 ± 0.000061 / 0.001898 ± 0.000079 mas² (x / y) against the
+    # curve × NPC 0.001924 ± 0.000049 / 0.001941 ± 0.000053 (−0.2 / −0.5 SE), G = 1.0000, gains
+    # 0.5 / 0.5; the budget's (physical, the default) noise terms 0.001971 / 0.002029 mas² are
+    # within 3 % / 7 % of the images' (with the former 6 px window and noise_model = "analytic" the
+    # budget was 5.1–5.5× below them,
     # docs/validation.md, "The loop closed on simulated images"). Pinned: 800 Hz.
     assert r.frame_rate_hz == 800.0
     print(f"pixel noise-only: MC x {m.x:.4g} ± {m.se_x:.2g}, y {m.y:.4g} ± {m.se_y:.2g}; curve × NPC "
@@ -207,14 +209,17 @@ def test_pixel_speckle_ar1_lies_between_white_and_linear_ar1(window_px, request)
     # above the white case's by > 2 SE: the correlation is seen.
     # The preset's 4 px (20 mas) window admits little speckle on axis (σ²_s ≈ 6 % of σ²_po), so
     # its bracket is 1.2–2 SE wide in 4 s and the correlation cannot be resolved there: at 4 px
-    # the bracket alone is asserted. Measured (seed 5): x 0.001965 ± 0.000063 in
-    # [0.001924, 0.002049], y 0.001844 ± 0.000081 in [0.001941, 0.002042] mas². The 6 px (30 mas)
+    # the bracket alone is asserted. Measured (seed 5, the per-star generators of 2026-12-22):
+    # x 0.002009 ± 0.000065 in [0.001924, 0.002049], y 0.001936 ± 0.000068 in [0.001941, 0.002042]
+    # mas² (was 0.001965 ± 0.000063 and 0.001844 ± 0.000081 on the loop's generator). The 6 px (30 mas)
     # window lets in the speckle halo (floor 3.4 against 1.2 mas per frame at 30″,
     # tests/test_sensitivity.py), which makes the bracket several SE wide: there the correlation
     # is asserted, and the bracket's width > 4 SE with it (what makes it resolvable). Measured
-    # (seed 5, 6 px, 2026-12-22): x 0.02405 ± 0.0021 in [0.01378, 0.02619] (g 0.431: NPC 0.446,
-    # F 1.003), y 0.02384 ± 0.0023 in [0.01733, 0.02606] mas² (g 0.5: NPC 0.6, F 1.019); the
-    # axes' mean 5.5 SE above white, the bracket 6.9 SE wide (4 px: −0.55 and 2.2 SE).
+    # (seed 5, 6 px, the per-star generators of 2026-12-22): x 0.03008 ± 0.0039 in [0.01378,
+    # 0.02619] (g 0.431: NPC 0.446, F 1.003; 1.0 SE above the linear bound), y 0.02787 ± 0.0029
+    # in [0.01733, 0.02606] mas² (g 0.5: NPC 0.6, F 1.019); the axes' mean 5.6 SE above white,
+    # the bracket 4.4 SE wide (4 px: 0.85 and 2.4 SE). On the loop's generator before: x 0.02405 ±
+    # 0.0021, y 0.02384 ± 0.0023, 5.5 SE above white, 6.9 SE wide (this run's batch SEs are larger).
     discrete = request.getfixturevalue("discrete")
     if window_px == 4:
         system, curve = discrete, request.getfixturevalue("pixel_curve")

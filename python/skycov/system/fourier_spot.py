@@ -28,7 +28,8 @@ STEP_ARCSEC = 5.0
 MAX_DISTANCES = 25
 #: noise-free frames of the measured window response per distance and band
 #: (``noise_model = "physical"``), the first of them: where the floor matters more follow
-#: (RESPONSE_FLOOR_REL_SE); cost ≈ 2.7 ms CPU per frame on the HARMONI preset
+#: (RESPONSE_FLOOR_REL_SE); cost ≈ 1.0 ms CPU per frame on the HARMONI preset (2.5 ms before the
+#: cheaper frames of docs/performance.md, 2026-12-22)
 RESPONSE_FRAMES = 64
 #: the response's fixed seed (node i of band j uses RESPONSE_SEED + 100 j + i: independent nodes)
 RESPONSE_SEED = 2016
@@ -43,8 +44,8 @@ RESPONSE_CALIBRATION_SCREENS = 0
 #: RESPONSE_FLOOR_ABS_SE_MAS2), at most RESPONSE_MAX_FRAMES (core response::FloorTarget; None:
 #: the first frames only). The floor's per-frame errors are not correlated with the G − Z tilt
 #: (|ρ| ≤ 0.4, of their squares ≤ 0.16: a control variate gains ≤ 3 %), so frames it is. On the
-#: HARMONI preset the 13 nodes take 64 (0–15″, floor ≤ 0.04 mas²) to 2048 frames (≈ 30 CPU-s in
-#: all against 6 at 64 frames; docs/validation.md)
+#: HARMONI preset the 13 nodes take 64 (0–15″, floor ≤ 0.04 mas²) to 2048 frames (≈ 11 CPU-s in
+#: all since the cheaper frames, 29 before; docs/validation.md, docs/performance.md)
 RESPONSE_FLOOR_REL_SE = 0.05
 RESPONSE_FLOOR_ABS_SE_MAS2 = 0.01
 RESPONSE_MAX_FRAMES = 2048
