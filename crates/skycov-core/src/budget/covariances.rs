@@ -53,8 +53,7 @@ impl PreparedSystem {
         ac.c0.resize(nmod * nmod, 0.0);
         ac.cxx.resize(nx * nx, 0.0);
         ac.cyx.resize(2 * nx, 0.0);
-        self.covariance
-            .block(0.0, 0.0, &mut ac.c0, &mut ac.table_scratch)?;
+        ac.c0.copy_from_slice(self.covariance.zero_block());
         ac.cyy = [ac.c0[0], ac.c0[1], ac.c0[nmod], ac.c0[nmod + 1]];
         for i in 0..k {
             for j in i..k {

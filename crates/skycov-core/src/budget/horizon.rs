@@ -111,14 +111,24 @@ pub(super) fn horizon_cyx(
 ) -> Result<()> {
     let n = nmod * used.len();
     let len = tab.column_len();
-    out.clear();
-    out.resize(2 * n, 0.0);
+    // every value is written below
+    if out.len() != 2 * n {
+        out.clear();
+        out.resize(2 * n, 0.0);
+    }
+    // the horizons' interpolation weights once per axis, not per star
+    let w = [
+        tab.checked_horizon_weights(dt_s[0])?,
+        tab.checked_horizon_weights(dt_s[1])?,
+    ];
     for (a, &i) in used.iter().enumerate() {
         for r in 0..2 {
             let o = &mut out[r * n + nmod * a..r * n + nmod * (a + 1)];
             match cols {
-                HorizonColumns::Read(c) => tab.row_from_column(&c[i * len..(i + 1) * len], dt_s[r], r, o)?,
-                HorizonColumns::Sites(s) => tab.row_at(&s[i], dt_s[r], r, o)?,
+                HorizonColumns::Read(c) => {
+                    tab.row_from_column_weights(&c[i * len..(i + 1) * len], w[r], r, o)
+                }
+                HorizonColumns::Sites(s) => tab.row_at_weights(&s[i], w[r], r, o),
             }
         }
     }

@@ -117,8 +117,11 @@ impl PreparedSystem {
             noise,
         };
         // 3. pass 1: open-loop noise → controller choice → NPC per axis
-        self.reconstruct(&p1, used, stars, science, ws, r, slope)?;
-        let Some((nodes1, npc)) = self.pass1_nodes(ri, p1.noise_terms(r), m2) else {
+        // the projection H Σ_xx Hᵀ in ws is of these used stars when they are the last rate's
+        self.reconstruct(&p1, used, stars, science, ws, r, slope, !copy)?;
+        // the noise is block-diagonal per star (step 2): its quadratic forms by blocks
+        let rows = nm / used.len();
+        let Some((nodes1, npc)) = self.pass1_nodes(ri, p1.noise_terms_in_blocks(r, rows), m2) else {
             return Ok(None);
         };
         // 4. loop-filtered noise
@@ -140,9 +143,10 @@ impl PreparedSystem {
                 ..p1
             },
         };
-        self.reconstruct(&p2, used, stars, science, ws, r, slope)?;
+        // pass 1 projected these Σ_xx and H: only the target's Σ_yx Hᵀ is projected again
+        self.reconstruct(&p2, used, stars, science, ws, r, slope, true)?;
         // p1 and p2 differ only by their noise and target: the projection in ws serves both
-        let t = p1.terms_with_projection(r, ws);
+        let t = p1.terms_with_projection_in_blocks(r, ws, rows);
         // 6. the controller nodes for pass 2's noise
         let mut nodes = [0usize; 2];
         for a in 0..2 {
@@ -191,10 +195,19 @@ impl PreparedSystem {
         let ku = used.len();
         let n = nmod * ku;
         let nm = rows * ku;
-        cxx.resize(n * n, 0.0);
-        cyx.resize(2 * n, 0.0);
-        noise.clear();
-        noise.resize(nm * nm, 0.0);
+        // (resized only when the size changes: `resize` is a call in the quick build)
+        if cxx.len() != n * n {
+            cxx.resize(n * n, 0.0);
+        }
+        if cyx.len() != 2 * n {
+            cyx.resize(2 * n, 0.0);
+        }
+        // only the stars' blocks are ever written below, so the zeros between them are those
+        // of the last rate with these many measurements (zeroed when the size changes)
+        if noise.len() != nm * nm {
+            noise.clear();
+            noise.resize(nm * nm, 0.0);
+        }
         // rows copied as slices: one bounds check per row, not per element
         for (a, &i) in used.iter().enumerate() {
             if copy {
@@ -202,12 +215,12 @@ impl PreparedSystem {
                     for r in 0..nmod {
                         let dst = (nmod * a + r) * n + nmod * b;
                         let src = (nmod * i + r) * nx + nmod * j;
-                        cxx[dst..dst + nmod].copy_from_slice(&ac.cxx[src..src + nmod]);
+                        copy_row(&mut cxx[dst..dst + nmod], &ac.cxx[src..src + nmod]);
                     }
                 }
                 for r in 0..2 {
                     let (dst, src) = (r * n + nmod * a, r * nx + nmod * i);
-                    cyx[dst..dst + nmod].copy_from_slice(&ac.cyx[src..src + nmod]);
+                    copy_row(&mut cyx[dst..dst + nmod], &ac.cyx[src..src + nmod]);
                 }
             }
             // star i's estimate noise: σ² (D/2)² (D_uᵀD_u)⁻¹ (modal) or σ² I (slopes), plus
@@ -240,10 +253,10 @@ impl PreparedSystem {
                         let (rx, ry) = (rows * a + r, rows * a + h + r);
                         noise[rx * nm + rx] = xx;
                         noise[ry * nm + ry] = yy;
-                        if aniso {
-                            noise[rx * nm + ry] = xy;
-                            noise[ry * nm + rx] = xy;
-                        }
+                        // (+0 for an isotropic star: the block's cross terms are written always)
+                        let c = if aniso { xy } else { 0.0 };
+                        noise[rx * nm + ry] = c;
+                        noise[ry * nm + rx] = c;
                     }
                 }
             }
@@ -295,26 +308,31 @@ impl PreparedSystem {
         row_axis.extend((0..rows).map(|r| self.sensor.axis_of(r).min(2)));
         let npc_axis = [npc[0], npc[1], 0.5 * (npc[0] + npc[1])];
         // √(NPC_row·NPC_col) per pair of axes: 9 square roots instead of nm², the same bits
+        // (index loops: in the quick build the zip adaptors here were calls)
         let mut scale = [[0.0; 3]; 3];
-        for (sr, &pr) in scale.iter_mut().zip(&npc_axis) {
-            for (s, &pc) in sr.iter_mut().zip(&npc_axis) {
-                *s = (pr * pc).sqrt();
+        for i in 0..3 {
+            for j in 0..3 {
+                scale[i][j] = (npc_axis[i] * npc_axis[j]).sqrt();
             }
         }
-        out.clear();
-        out.extend_from_slice(noise);
-        // every element is scaled (zeros too: a NaN scale must reach them as before)
+        // the noise is block-diagonal per star (step 2): the blocks are scaled, the zeros
+        // between them are +0 as a finite scale ≥ 0 leaves them (a NaN scale reaches every
+        // block's diagonal, and the MMSE refuses the matrix as it did); only blocks are written
+        // here, so the zeros are the last rate's (zeroed when the size changes)
+        if out.len() != nm * nm {
+            out.clear();
+            out.resize(nm * nm, 0.0);
+        }
         // index loops (see tomography::Problem::mmse_with); nm is a multiple of rows
         let row_axis = &row_axis[..rows];
         for st in 0..nm / rows {
             for r in 0..rows {
                 let row = st * rows + r;
                 let sr = &scale[row_axis[r]];
-                let out_row = &mut out[row * nm..(row + 1) * nm];
-                for cs in 0..nm / rows {
-                    for c in 0..rows {
-                        out_row[cs * rows + c] *= sr[row_axis[c]];
-                    }
+                let (lo, hi) = (row * nm + st * rows, row * nm + (st + 1) * rows);
+                let (src, dst) = (&noise[lo..hi], &mut out[lo..hi]);
+                for c in 0..rows {
+                    dst[c] = src[c] * sr[row_axis[c]];
                 }
             }
         }
@@ -356,6 +374,19 @@ impl PreparedSystem {
             b.vibration[a] = self.tables[a].component(node, 2);
         }
         Some(b)
+    }
+}
+
+/// `dst` = `src`: the tip/tilt pair (the kernel's case) as two moves — a `copy_from_slice` of
+/// a length unknown at compile time is a call to `memmove` (6.9 % of the kernel's samples with
+/// these copies, docs/performance.md "Batch kernel, 2026-12-22 (third pass)").
+#[inline(always)]
+fn copy_row(dst: &mut [f64], src: &[f64]) {
+    if let (2, [d0, d1], [s0, s1]) = (src.len(), &mut *dst, src) {
+        *d0 = *s0;
+        *d1 = *s1;
+    } else {
+        dst.copy_from_slice(src);
     }
 }
 

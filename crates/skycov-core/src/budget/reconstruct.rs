@@ -15,6 +15,8 @@ impl PreparedSystem {
     /// [`Problem::terms_with_projection`], [`Problem::terms_against`]; its noise terms:
     /// [`Problem::noise_terms`]). `slope[i]` is star i's slope noise (for the tip/tilt noise of
     /// the GLAO and virtual-DM weights: its 2×2 x/y block through the sensor's tilt extraction).
+    /// `signal_projected`: `ws` holds the projection H Σ_xx Hᵀ of these used stars already
+    /// ([`Problem::mmse_with_common_mode_reusing`]).
     #[allow(clippy::too_many_arguments)]
     pub(super) fn reconstruct(
         &self,
@@ -25,11 +27,16 @@ impl PreparedSystem {
         ws: &mut Workspace,
         r: &mut Vec<f64>,
         slope: &[StarNoise],
+        signal_projected: bool,
     ) -> Result<()> {
         match self.reconstructor {
             Reconstructor::Mmse => {
                 // the prior holds the telescope's common-mode shake (budget::common_mode)
-                p.mmse_with_common_mode(ws, &self.common.prior(self.mas2_per_m2()))?;
+                p.mmse_with_common_mode_reusing(
+                    ws,
+                    &self.common.prior(self.mas2_per_m2()),
+                    signal_projected,
+                )?;
                 r.clear();
                 r.extend_from_slice(&ws.r[..2 * p.nm]);
                 Ok(())

@@ -44,6 +44,42 @@ pub struct ControllerTable {
     /// Per node: the loop horizon τ_g in frames (empty without
     /// [`ControllerTable::with_turbulence_horizon`]).
     pub(super) horizon_frames: Vec<f64>,
+    /// The noise grid's cell edges as variances ([`cell_edges`]): [`ControllerTable::select`]
+    /// compares σ² with them instead of taking its logarithm (empty: the logarithm).
+    cell_edges: Vec<f64>,
+}
+
+/// The noise grid's cell index of σ² as [`ControllerTable::select`] computed it, from the
+/// logarithm: ⌊clamp((ln σ² − ln σ²_0)/Δ, 0, n − 1)⌋, at most n − 2 (0 for NaN, σ² ≤ 0).
+#[inline]
+fn cell_from_ln(noise_var: f64, ln0: f64, d_ln: f64, n: usize) -> usize {
+    let u = ((noise_var.ln() - ln0) / d_ln).clamp(0.0, (n - 1) as f64);
+    (u as usize).min(n - 2)
+}
+
+/// For k = 1 … n − 2 the smallest σ² whose [`cell_from_ln`] reaches k, found by bisection over
+/// the ordered positive doubles, so that the cell of σ² is the number of edges ≤ σ² — the same
+/// index without a logarithm per look-up, as long as the computed ln is monotone (checked at
+/// and around every edge: `cell_edges_reproduce_the_logarithm`). Empty when Δ is not > 0.
+fn cell_edges(ln0: f64, d_ln: f64, n: usize) -> Vec<f64> {
+    if !(d_ln > 0.0 && d_ln.is_finite() && ln0.is_finite()) || n < 3 {
+        return Vec::new();
+    }
+    (1..n - 1)
+        .map(|k| {
+            // cell(lo) < k ≤ cell(hi): +0 is in cell 0, +∞ in cell n − 2 ≥ k
+            let (mut lo, mut hi) = (0.0f64.to_bits(), f64::INFINITY.to_bits());
+            while hi - lo > 1 {
+                let mid = lo + (hi - lo) / 2;
+                if cell_from_ln(f64::from_bits(mid), ln0, d_ln, n) >= k {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            f64::from_bits(hi)
+        })
+        .collect()
 }
 
 /// Loop horizons are searched within ±10 frames (very sluggish loops at the noisiest nodes hit
@@ -483,6 +519,7 @@ impl ControllerTable {
             n_components: 0,
             min_residual,
             horizon_frames: Vec::new(),
+            cell_edges: cell_edges(grid.ln0, grid.d_ln, grid.n),
         }
     }
 
@@ -513,8 +550,12 @@ impl ControllerTable {
     #[inline]
     pub fn select(&self, rate: usize, noise_var: f64) -> usize {
         let base = rate * self.n_noise;
-        let u = ((noise_var.ln() - self.ln_noise0) / self.d_ln_noise).clamp(0.0, (self.n_noise - 1) as f64);
-        let i = (u as usize).min(self.n_noise - 2);
+        // the cell: the edges ≤ σ² (NaN compares false: cell 0, as ln gave)
+        let i = if self.cell_edges.is_empty() {
+            cell_from_ln(noise_var, self.ln_noise0, self.d_ln_noise, self.n_noise)
+        } else {
+            self.cell_edges.partition_point(|&e| e <= noise_var)
+        };
         let t = |j: usize| self.residual[base + j] + noise_var * self.npc[base + j];
         // NaN (infeasible) compares false: prefer the finite one
         if t(i + 1) < t(i) || t(i).is_nan() {
@@ -702,6 +743,45 @@ mod tests {
                 "{err}"
             );
         }
+    }
+
+    #[test]
+    fn cell_edges_reproduce_the_logarithm() {
+        // select's cell by comparison with the edges against the logarithm's formula it
+        // replaces (cell_from_ln, the independent truth here): equal at every edge, at the 3
+        // doubles either side of it, on 20 000 log-uniform σ² (seed 5) over and beyond the
+        // grid, and for 0, −1, NaN, ±∞ — exact equality (one index off would be another node).
+        let mut rng = crate::math::rng::SplitMix64::new(5);
+        for (lo, hi, n) in [
+            (1e-4, 1e3, 64usize),
+            (3.7e-7, 12.5, 24),
+            (0.01, 0.02, 3),
+            (1e-3, 1e4, 97),
+        ] {
+            let ln0 = f64::ln(lo);
+            let d_ln = (f64::ln(hi) - ln0) / (n - 1) as f64;
+            let edges = cell_edges(ln0, d_ln, n);
+            assert_eq!(edges.len(), n - 2);
+            let by_edges = |x: f64| edges.partition_point(|&e| e <= x);
+            let mut xs: Vec<f64> = vec![0.0, -1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
+            for &e in &edges {
+                for d in -3i64..=3 {
+                    xs.push(f64::from_bits((e.to_bits() as i64 + d) as u64));
+                }
+            }
+            for _ in 0..20_000 {
+                xs.push((ln0 - 2.0 + (f64::ln(hi) - ln0 + 4.0) * rng.uniform()).exp());
+            }
+            for x in xs {
+                assert_eq!(
+                    by_edges(x),
+                    cell_from_ln(x, ln0, d_ln, n),
+                    "σ² {x:e}, grid {lo}…{hi} × {n}"
+                );
+            }
+        }
+        // a grid without width keeps the logarithm
+        assert!(cell_edges(0.0, 0.0, 8).is_empty());
     }
 
     #[test]

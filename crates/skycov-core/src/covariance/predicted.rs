@@ -243,7 +243,16 @@ impl PredictedCrossTable {
     /// rate needs 4 of the column's horizons.
     #[inline]
     pub fn row_at(&self, site: &ColumnSite, dt_s: f64, r: usize, out: &mut [f64]) -> Result<()> {
-        let (it, wt) = self.checked_horizon_weights(dt_s)?;
+        let w = self.checked_horizon_weights(dt_s)?;
+        self.row_at_weights(site, w, r, out);
+        Ok(())
+    }
+
+    /// [`PredictedCrossTable::row_at`] with the horizon's weights given
+    /// ([`PredictedCrossTable::checked_horizon_weights`]: the kernel computes them once per
+    /// horizon, not once per star).
+    #[inline]
+    pub fn row_at_weights(&self, site: &ColumnSite, (it, wt): (usize, [f64; 4]), r: usize, out: &mut [f64]) {
         let nm = self.n_modes;
         let m = 2 * nm;
         // the four corners' runs over the four horizons, sliced once (one bounds check each)
@@ -261,7 +270,6 @@ impl PredictedCrossTable {
             }
             *o = s;
         }
-        Ok(())
     }
 
     /// Row `r` (0: science tip, 1: tilt; n_modes values) at horizon `dt_s` from a
@@ -269,7 +277,20 @@ impl PredictedCrossTable {
     /// (fourth-order error).
     #[inline]
     pub fn row_from_column(&self, col: &[f64], dt_s: f64, r: usize, out: &mut [f64]) -> Result<()> {
-        let (it, wt) = self.checked_horizon_weights(dt_s)?;
+        let w = self.checked_horizon_weights(dt_s)?;
+        self.row_from_column_weights(col, w, r, out);
+        Ok(())
+    }
+
+    /// [`PredictedCrossTable::row_from_column`] with the horizon's weights given.
+    #[inline]
+    pub fn row_from_column_weights(
+        &self,
+        col: &[f64],
+        (it, wt): (usize, [f64; 4]),
+        r: usize,
+        out: &mut [f64],
+    ) {
         let nm = self.n_modes;
         let m = 2 * nm;
         // index loops, each sum from −0 in the order of `Sum for f64` (the kernel's hot path:
@@ -281,12 +302,11 @@ impl PredictedCrossTable {
             }
             *o = s;
         }
-        Ok(())
     }
 
     /// [`PredictedCrossTable::horizon_weights`] of a horizon checked to be in the table's range.
     #[inline]
-    fn checked_horizon_weights(&self, dt_s: f64) -> Result<(usize, [f64; 4])> {
+    pub fn checked_horizon_weights(&self, dt_s: f64) -> Result<(usize, [f64; 4])> {
         let (lo, hi) = self.horizon_range_s();
         let tol = 1e-9 * (hi - lo).abs().max(1e-9);
         if !(dt_s >= lo - tol && dt_s <= hi + tol) {

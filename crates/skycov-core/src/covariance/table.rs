@@ -62,13 +62,19 @@ impl CovarianceModel {
             values.extend(v);
             slopes.extend(d.into_iter().map(|x| x * ds));
         }
-        Ok(CovarianceTable {
+        let mut table = CovarianceTable {
             model: self.clone(),
             ds,
             n_nodes,
             values,
             slopes,
-        })
+            zero_block: Vec::new(),
+        };
+        let nm = self.n_modes();
+        let mut zero = vec![0.0; nm * nm];
+        table.block(0.0, 0.0, &mut zero, &mut vec![0.0; self.scratch_len()])?;
+        table.zero_block = zero;
+        Ok(table)
     }
 }
 
@@ -83,6 +89,9 @@ pub struct CovarianceTable {
     values: Vec<f64>,
     /// slopes scaled by ds: slopes[node * n_keys + k] = ds · dR_k/ds
     slopes: Vec<f64>,
+    /// [`CovarianceTable::block`] at zero separation (n_modes², row-major): every asterism's
+    /// Σ_yy and diagonal blocks, looked up once.
+    zero_block: Vec<f64>,
 }
 
 impl CovarianceTable {
@@ -94,6 +103,10 @@ impl CovarianceTable {
     }
     pub fn n_nodes(&self) -> usize {
         self.n_nodes
+    }
+    /// The block at zero separation, as [`CovarianceTable::block`]`(0, 0)` gives it.
+    pub fn zero_block(&self) -> &[f64] {
+        &self.zero_block
     }
 
     fn interpolate(&self, s: f64, out: &mut [f64]) {

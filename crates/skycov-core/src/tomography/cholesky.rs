@@ -7,7 +7,46 @@
 //! should later join the crate's shared linear algebra (`math::linalg`) once that exists.
 
 /// In-place Cholesky A = L Lᵀ (lower triangle, row-major n × n). False if not positive definite.
+/// The kernel's sizes (2, 4, 6: one to three stars' tip/tilt) go through a copy of the loops
+/// with n a constant (the same operations in the same order, so the same bits: tested), which
+/// the compiler unrolls: docs/performance.md "Batch kernel, 2026-12-22 (third pass)".
+#[inline]
 pub fn cholesky(a: &mut [f64], n: usize) -> bool {
+    match n {
+        2 => cholesky_n::<2>(a),
+        4 => cholesky_n::<4>(a),
+        6 => cholesky_n::<6>(a),
+        _ => cholesky_dyn(a, n),
+    }
+}
+
+/// [`cholesky`] for n = N known at compile time: the loops of [`cholesky_dyn`], unchanged.
+#[inline(always)]
+fn cholesky_n<const N: usize>(a: &mut [f64]) -> bool {
+    let a = &mut a[..N * N];
+    for j in 0..N {
+        let mut d = a[j * N + j];
+        for k in 0..j {
+            d -= a[j * N + k] * a[j * N + k];
+        }
+        if d.is_nan() || d <= 0.0 || !d.is_finite() {
+            return false;
+        }
+        let d = d.sqrt();
+        a[j * N + j] = d;
+        for i in j + 1..N {
+            let mut s = a[i * N + j];
+            for k in 0..j {
+                s -= a[i * N + k] * a[j * N + k];
+            }
+            a[i * N + j] = s / d;
+        }
+    }
+    true
+}
+
+/// [`cholesky`] for any n.
+fn cholesky_dyn(a: &mut [f64], n: usize) -> bool {
     for j in 0..n {
         let mut d = a[j * n + j];
         for k in 0..j {
@@ -31,8 +70,16 @@ pub fn cholesky(a: &mut [f64], n: usize) -> bool {
 
 /// Solve L Lᵀ X = B in place, B n × nrhs row-major. The right-hand sides are solved side by
 /// side, each with its own sums in the order of a column-by-column solve.
+#[inline]
 pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64], nrhs: usize) {
     if nrhs == 2 {
+        // n a constant at the kernel's sizes (as in `cholesky`)
+        match n {
+            2 => return solve2_n::<2>(l, b),
+            4 => return solve2_n::<4>(l, b),
+            6 => return solve2_n::<6>(l, b),
+            _ => {}
+        }
         // the kernel's case (the two science axes): the pairs in registers
         let b = &mut b[..2 * n];
         for i in 0..n {
@@ -74,6 +121,36 @@ pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64], nrhs: usize) {
             }
             b[i * nrhs + c] = s / l[i * n + i];
         }
+    }
+}
+
+/// [`cholesky_solve`] with two right-hand sides for n = N known at compile time: its loops for
+/// nrhs = 2, unchanged.
+#[inline(always)]
+fn solve2_n<const N: usize>(l: &[f64], b: &mut [f64]) {
+    let l = &l[..N * N];
+    let b = &mut b[..2 * N];
+    for i in 0..N {
+        let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
+        for k in 0..i {
+            let lik = l[i * N + k];
+            s0 -= lik * b[2 * k];
+            s1 -= lik * b[2 * k + 1];
+        }
+        let d = l[i * N + i];
+        b[2 * i] = s0 / d;
+        b[2 * i + 1] = s1 / d;
+    }
+    for i in (0..N).rev() {
+        let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
+        for k in i + 1..N {
+            let lki = l[k * N + i];
+            s0 -= lki * b[2 * k];
+            s1 -= lki * b[2 * k + 1];
+        }
+        let d = l[i * N + i];
+        b[2 * i] = s0 / d;
+        b[2 * i + 1] = s1 / d;
     }
 }
 
@@ -150,6 +227,70 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A random SPD matrix n × n (seeded): B Bᵀ + n I with B uniform in [−1, 1).
+    fn random_spd(rng: &mut crate::math::rng::SplitMix64, n: usize) -> Vec<f64> {
+        let b: Vec<f64> = (0..n * n).map(|_| 2.0 * rng.uniform() - 1.0).collect();
+        let mut a = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..n {
+                a[i * n + j] = (0..n).map(|k| b[i * n + k] * b[j * n + k]).sum::<f64>();
+            }
+            a[i * n + i] += n as f64;
+        }
+        a
+    }
+
+    #[test]
+    fn the_fixed_size_path_is_the_general_one_bit_for_bit_and_agrees_with_faer() {
+        // The kernel's sizes n = 2, 4, 6 run a copy of the loops with n a constant: the same
+        // operations in the same order, so the factor and the two-column solve must equal the
+        // general loops' bit for bit (200 random SPD matrices per size, seed 11). Independent
+        // truth: faer's LLᵀ solve of the same systems, within 1e-12 relative to the largest
+        // |x| (condition numbers here ≤ ≈ 10: rounding is ≈ 1e-15).
+        use faer::linalg::solvers::Solve;
+        let mut rng = crate::math::rng::SplitMix64::new(11);
+        for n in [2usize, 4, 6] {
+            for _ in 0..200 {
+                let a = random_spd(&mut rng, n);
+                let rhs: Vec<f64> = (0..2 * n).map(|_| 2.0 * rng.uniform() - 1.0).collect();
+                let (mut fixed, mut general) = (a.clone(), a.clone());
+                assert!(cholesky(&mut fixed, n) && cholesky_dyn(&mut general, n));
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&fixed), bits(&general), "factor, n {n}");
+                let mut x = rhs.clone();
+                cholesky_solve(&fixed, n, &mut x, 2);
+                let mut y = rhs.clone();
+                // the general nrhs = 2 loops: through a size the dispatch does not fix
+                let mut big = vec![0.0; (n + 1) * (n + 1)];
+                for i in 0..n {
+                    big[i * (n + 1)..i * (n + 1) + n].copy_from_slice(&general[i * n..(i + 1) * n]);
+                }
+                big[n * (n + 1) + n] = 1.0;
+                y.extend_from_slice(&[0.0, 0.0]);
+                cholesky_solve(&big, n + 1, &mut y, 2);
+                assert_eq!(bits(&x), bits(&y[..2 * n]), "solve, n {n}");
+                let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
+                let b = faer::Mat::<f64>::from_fn(n, 2, |i, c| rhs[2 * i + c]);
+                let want = m.llt(faer::Side::Lower).unwrap().solve(&b);
+                let scale = (0..2 * n).map(|k| x[k].abs()).fold(0.0, f64::max);
+                for i in 0..n {
+                    for c in 0..2 {
+                        let d = (x[2 * i + c] - want[(i, c)]).abs();
+                        assert!(
+                            d <= 1e-12 * scale,
+                            "n {n} ({i}, {c}): {} vs {}",
+                            x[2 * i + c],
+                            want[(i, c)]
+                        );
+                    }
+                }
+            }
+        }
+        // not positive definite: the fixed path refuses as the general one does
+        let mut a = [1.0, 2.0, 2.0, 1.0];
+        assert!(!cholesky(&mut a, 2));
     }
 
     #[test]

@@ -73,8 +73,8 @@ pub struct Workspace {
     pub r: Vec<f64>,
     rt: Vec<f64>,
     tmp: Vec<f64>,
-    /// a common mode's signature over the stars
-    u: Vec<f64>,
+    /// a common mode's signature over the stars: its non-zero entries (index, value)
+    u: Vec<(usize, f64)>,
 }
 
 fn resize(v: &mut Vec<f64>, n: usize) {
@@ -115,14 +115,36 @@ impl Problem<'_> {
     /// ws.cys = Σ_yx Hᵀ (2 × nm), ws.css = H Σ_xx Hᵀ (nm × nm) (and with H, ws.hc = H Σ_xx,
     /// nm × nx, on the way).
     fn project(&self, ws: &mut Workspace) {
+        self.project_signal(ws);
+        self.project_target(ws);
+    }
+
+    /// ws.cys = Σ_yx Hᵀ alone (ws.css of a problem with this Σ_xx and H kept).
+    fn project_target(&self, ws: &mut Workspace) {
         let (nx, nm) = (self.nx, self.nm);
         resize(&mut ws.cys, 2 * nm);
+        match self.h {
+            None => ws.cys[..2 * nm].copy_from_slice(self.cyx),
+            Some(h) => {
+                for r in 0..2 {
+                    for i in 0..nm {
+                        let mut s = 0.0;
+                        for k in 0..nx {
+                            s += self.cyx[r * nx + k] * h[i * nx + k];
+                        }
+                        ws.cys[r * nm + i] = s;
+                    }
+                }
+            }
+        }
+    }
+
+    /// ws.css = H Σ_xx Hᵀ (and with H, ws.hc = H Σ_xx on the way).
+    fn project_signal(&self, ws: &mut Workspace) {
+        let (nx, nm) = (self.nx, self.nm);
         resize(&mut ws.css, nm * nm);
         match self.h {
-            None => {
-                ws.cys[..2 * nm].copy_from_slice(self.cyx);
-                ws.css[..nm * nm].copy_from_slice(self.cxx);
-            }
+            None => ws.css[..nm * nm].copy_from_slice(self.cxx),
             Some(h) => {
                 resize(&mut ws.hc, nm * nx);
                 for i in 0..nm {
@@ -132,15 +154,6 @@ impl Problem<'_> {
                             s += h[i * nx + k] * self.cxx[k * nx + j];
                         }
                         ws.hc[i * nx + j] = s;
-                    }
-                }
-                for r in 0..2 {
-                    for i in 0..nm {
-                        let mut s = 0.0;
-                        for k in 0..nx {
-                            s += self.cyx[r * nx + k] * h[i * nx + k];
-                        }
-                        ws.cys[r * nm + i] = s;
                     }
                 }
                 for i in 0..nm {
@@ -158,7 +171,7 @@ impl Problem<'_> {
 
     /// MMSE reconstructor into `ws.r` (2 × nm).
     pub fn mmse(&self, ws: &mut Workspace) -> Result<()> {
-        self.mmse_with(ws, None)
+        self.mmse_with(ws, None, false)
     }
 
     /// MMSE reconstructor into `ws.r` whose prior also holds a tilt common to every star and
@@ -170,7 +183,26 @@ impl Problem<'_> {
     /// loop: budget::common_mode).
     pub fn mmse_with_common_mode(&self, ws: &mut Workspace, common: &CommonMode<'_>) -> Result<()> {
         common.check(self.nm)?;
-        self.mmse_with(ws, Some(common))
+        self.mmse_with(ws, Some(common), false)
+    }
+
+    /// [`Problem::mmse_with_common_mode`] when `ws` already holds the signal projection
+    /// H Σ_xx Hᵀ of a problem with this one's Σ_xx and H, made by a call with this `common`
+    /// (`signal_projected`: the batch kernel's second pass, and a rate with the same used
+    /// stars as the last): only Σ_yx Hᵀ is recomputed (the same bits as a full projection),
+    /// and `common` is not checked again.
+    pub fn mmse_with_common_mode_reusing(
+        &self,
+        ws: &mut Workspace,
+        common: &CommonMode<'_>,
+        signal_projected: bool,
+    ) -> Result<()> {
+        // the call that projected checked this common mode (the kernel's prior is one per
+        // system) against these measurements
+        if !signal_projected {
+            common.check(self.nm)?;
+        }
+        self.mmse_with(ws, Some(common), signal_projected)
     }
 
     /// [`Problem::mmse_with_common_mode`] and its (atmosphere's) error terms.
@@ -183,9 +215,18 @@ impl Problem<'_> {
         Ok(self.terms_projected(&ws.r, ws))
     }
 
-    fn mmse_with(&self, ws: &mut Workspace, common: Option<&CommonMode<'_>>) -> Result<()> {
+    fn mmse_with(
+        &self,
+        ws: &mut Workspace,
+        common: Option<&CommonMode<'_>>,
+        signal_projected: bool,
+    ) -> Result<()> {
         self.check()?;
-        self.project(ws);
+        if signal_projected && ws.css.len() >= self.nm * self.nm {
+            self.project_target(ws);
+        } else {
+            self.project(ws);
+        }
         let nm = self.nm;
         resize(&mut ws.tmp, nm * nm);
         resize(&mut ws.r, 2 * nm);
@@ -203,28 +244,32 @@ impl Problem<'_> {
         if let Some(cm) = common {
             // the common tilt's rank-one terms per axis (added after the projection: ws keeps
             // the atmosphere's)
-            resize(&mut ws.u, nm);
-            let u = &mut ws.u[..nm];
             let rt = &mut ws.rt[..2 * nm];
             for b in 0..2 {
                 let (var, sig) = (cm.var[b], cm.signature[b]);
                 if var == 0.0 {
                     continue;
                 }
-                // u_b: the signature tiled over the stars (index loops: in the quick build the
-                // iterator adaptors here were calls, 12 % of the kernel's instructions)
+                // u_b: the signature tiled over the stars, its non-zero entries only: a zero
+                // u_i adds var·0 = +0 to Rᵀ and C, which leaves every finite non-zero element
+                // as it was (the modal sensor's u_b is one of a star's two rows: 3 × 3 of the
+                // 6 × 6 terms; docs/performance.md "Batch kernel, 2026-12-22 (third pass)")
+                let u = &mut ws.u;
+                u.clear();
                 let rows = sig.len();
                 for st in 0..nm / rows {
                     for r in 0..rows {
-                        u[st * rows + r] = sig[r];
+                        if sig[r] != 0.0 {
+                            u.push((st * rows + r, sig[r]));
+                        }
                     }
                 }
-                for i in 0..nm {
-                    let ui = var * u[i];
+                for &(i, u_i) in u.iter() {
+                    let ui = var * u_i;
                     rt[i * 2 + b] += ui;
                     let row = &mut c[i * nm..(i + 1) * nm];
-                    for j in 0..nm {
-                        row[j] += ui * u[j];
+                    for &(j, u_j) in u.iter() {
+                        row[j] += ui * u_j;
                     }
                 }
             }
@@ -247,6 +292,12 @@ impl Problem<'_> {
     /// Error terms of the reconstructor `r` (2 × nm). `ws` must hold this problem's projection
     /// (call after [`Problem::mmse`], or use [`Problem::assess`]).
     fn terms_projected(&self, r: &[f64], ws: &Workspace) -> ErrorTerms {
+        self.terms_projected_in_blocks(r, ws, self.nm)
+    }
+
+    /// [`Problem::terms_projected`] for a measurement noise block-diagonal in blocks of
+    /// `block` rows ([`quadratic_form_in_blocks`]).
+    fn terms_projected_in_blocks(&self, r: &[f64], ws: &Workspace, block: usize) -> ErrorTerms {
         let nm = self.nm;
         let mut t = ErrorTerms::default();
         for a in 0..2 {
@@ -257,9 +308,25 @@ impl Problem<'_> {
                 cross += ra[i] * cys[i];
             }
             t.aniso[a] = self.cyy[a * 2 + a] - 2.0 * cross + quadratic_form(&ws.css[..nm * nm], ra);
-            t.noise[a] = quadratic_form(self.noise, ra);
+            t.noise[a] = quadratic_form_in_blocks(self.noise, ra, block);
         }
         t
+    }
+
+    /// [`Problem::noise_terms`] for a measurement noise block-diagonal in blocks of `block`
+    /// rows (one star's: the batch kernel's), the same bits ([`quadratic_form_in_blocks`]).
+    pub fn noise_terms_in_blocks(&self, r: &[f64], block: usize) -> [f64; 2] {
+        let nm = self.nm;
+        [
+            quadratic_form_in_blocks(self.noise, &r[..nm], block),
+            quadratic_form_in_blocks(self.noise, &r[nm..2 * nm], block),
+        ]
+    }
+
+    /// [`Problem::terms_with_projection`] for a measurement noise block-diagonal in blocks of
+    /// `block` rows, the same bits.
+    pub fn terms_with_projection_in_blocks(&self, r: &[f64], ws: &Workspace, block: usize) -> ErrorTerms {
+        self.terms_projected_in_blocks(r, ws, block)
     }
 
     /// The noise terms R Σ_η Rᵀ per axis of `r` (2 × nm) alone: [`ErrorTerms::noise`] of
@@ -342,6 +409,53 @@ impl Problem<'_> {
         self.mmse(ws)?;
         Ok(self.terms_projected(&ws.r, ws))
     }
+}
+
+/// xᵀ M x for M block-diagonal in blocks of `block` rows (n = x.len(), a multiple of it): the
+/// sums of [`quadratic_form`] without the products of the zero elements off the blocks. Those
+/// add ±0 to an inner sum that starts at +0 and so is never −0: the same bits (for finite x).
+#[inline]
+fn quadratic_form_in_blocks(m: &[f64], x: &[f64], block: usize) -> f64 {
+    let n = x.len();
+    if block == 0 || block >= n || n % block != 0 {
+        return quadratic_form(m, x);
+    }
+    // the modal sensor's tip/tilt block with its size a constant (the same sums)
+    if block == 2 {
+        return quadratic_form_in_blocks_of::<2>(m, x);
+    }
+    let mut s = 0.0;
+    for b0 in (0..n).step_by(block) {
+        let xb = &x[b0..b0 + block];
+        for i in b0..b0 + block {
+            let row = &m[i * n + b0..i * n + b0 + block];
+            let mut q = 0.0;
+            for j in 0..block {
+                q += row[j] * xb[j];
+            }
+            s += x[i] * q;
+        }
+    }
+    s
+}
+
+/// [`quadratic_form_in_blocks`] with the block size B known at compile time.
+#[inline(always)]
+fn quadratic_form_in_blocks_of<const B: usize>(m: &[f64], x: &[f64]) -> f64 {
+    let n = x.len();
+    let mut s = 0.0;
+    for b0 in (0..n).step_by(B) {
+        let xb = &x[b0..b0 + B];
+        for i in b0..b0 + B {
+            let row = &m[i * n + b0..i * n + b0 + B];
+            let mut q = 0.0;
+            for j in 0..B {
+                q += row[j] * xb[j];
+            }
+            s += x[i] * q;
+        }
+    }
+    s
 }
 
 /// xᵀ M x for M n × n row-major (n = x.len()): Σ_i x_i (Σ_j M_ij x_j), summed in that order.
@@ -497,5 +611,108 @@ mod tests {
         };
         let e = p.mmse_with_common_mode(&mut ws, &bad).unwrap_err().to_string();
         assert!(e.contains("invalid common_mode.var[0] = -1"), "{e}");
+    }
+
+    #[test]
+    fn the_kernels_shortcuts_give_the_full_paths_bits() {
+        // The batch kernel's shortcuts against the full computations they skip, bit for bit
+        // (the same sums in the same order): the second pass reusing the first's signal
+        // projection (here across a noise change and a new target, as with prediction), the
+        // common mode's zero signature entries skipped (a modal tip/tilt signature), and the
+        // noise's quadratic forms by star blocks. Three stars × (tip, tilt), random SPD Σ_xx
+        // and 2 × 2 noise blocks (seed 3).
+        let mut rng = crate::math::rng::SplitMix64::new(3);
+        let nm = 6;
+        let b: Vec<f64> = (0..nm * nm).map(|_| rng.uniform() - 0.5).collect();
+        let mut cxx = vec![0.0; nm * nm];
+        for i in 0..nm {
+            for j in 0..nm {
+                cxx[i * nm + j] = (0..nm).map(|k| b[i * nm + k] * b[j * nm + k]).sum::<f64>()
+                    + if i == j { 0.5 } else { 0.0 };
+            }
+        }
+        let cyx: Vec<f64> = (0..2 * nm).map(|_| 0.3 * (rng.uniform() - 0.5)).collect();
+        let cyx2: Vec<f64> = cyx.iter().map(|v| v * 0.9).collect();
+        let cyy = [1.0, 0.0, 0.0, 1.2];
+        let block_noise = |rng: &mut crate::math::rng::SplitMix64| {
+            let mut n = vec![0.0; nm * nm];
+            for st in 0..3 {
+                let (x, y, c) = (
+                    0.1 + rng.uniform(),
+                    0.1 + rng.uniform(),
+                    0.05 * (rng.uniform() - 0.5),
+                );
+                let o = 2 * st;
+                n[o * nm + o] = x;
+                n[(o + 1) * nm + o + 1] = y;
+                n[o * nm + o + 1] = c;
+                n[(o + 1) * nm + o] = c;
+            }
+            n
+        };
+        let (n1, n2) = (block_noise(&mut rng), block_noise(&mut rng));
+        let sig = [[1.0, 0.0], [0.0, 1.0]];
+        let cm = CommonMode {
+            var: [0.7, 0.4],
+            signature: [&sig[0], &sig[1]],
+        };
+        let p1 = Problem {
+            nx: nm,
+            nm,
+            cxx: &cxx,
+            cyx: &cyx,
+            cyy: &cyy,
+            h: None,
+            noise: &n1,
+        };
+        let p2 = Problem {
+            noise: &n2,
+            cyx: &cyx2,
+            ..p1
+        };
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        // the full path: a fresh workspace, every entry of the rank-one terms added
+        let mut fresh = Workspace::default();
+        p2.mmse_with_common_mode(&mut fresh, &cm).unwrap();
+        let want = fresh.r[..2 * nm].to_vec();
+        // dense rank-one terms written out (the loops before the zero entries were skipped)
+        let mut c = vec![0.0; nm * nm];
+        let mut rt = vec![0.0; 2 * nm];
+        for i in 0..nm {
+            for j in 0..nm {
+                c[i * nm + j] = cxx[i * nm + j] + n2[i * nm + j];
+            }
+            rt[2 * i] = cyx2[i];
+            rt[2 * i + 1] = cyx2[nm + i];
+        }
+        for bb in 0..2 {
+            let u: Vec<f64> = (0..nm).map(|i| sig[bb][i % 2]).collect();
+            for i in 0..nm {
+                let ui = cm.var[bb] * u[i];
+                rt[2 * i + bb] += ui;
+                for j in 0..nm {
+                    c[i * nm + j] += ui * u[j];
+                }
+            }
+        }
+        assert!(super::super::cholesky::cholesky(&mut c, nm));
+        super::super::cholesky::cholesky_solve(&c, nm, &mut rt, 2);
+        let dense: Vec<f64> = (0..nm)
+            .map(|i| rt[2 * i])
+            .chain((0..nm).map(|i| rt[2 * i + 1]))
+            .collect();
+        assert_eq!(bits(&want), bits(&dense), "sparse rank-one terms");
+        // pass 1 then pass 2 reusing pass 1's signal projection
+        let mut ws = Workspace::default();
+        p1.mmse_with_common_mode(&mut ws, &cm).unwrap();
+        p2.mmse_with_common_mode_reusing(&mut ws, &cm, true).unwrap();
+        assert_eq!(bits(&ws.r[..2 * nm]), bits(&want), "reused projection");
+        // the terms by blocks
+        let r = want.clone();
+        assert_eq!(p1.noise_terms_in_blocks(&r, 2), p1.noise_terms(&r));
+        assert_eq!(
+            p2.terms_with_projection_in_blocks(&r, &fresh, 2),
+            p2.terms_with_projection(&r, &fresh)
+        );
     }
 }
