@@ -47,6 +47,34 @@ pub struct ControllerTable {
     /// The noise grid's cell edges as variances ([`cell_edges`]): [`ControllerTable::select`]
     /// compares σ² with them instead of taking its logarithm (empty: the logarithm).
     cell_edges: Vec<f64>,
+    /// The first guess of the cell from σ²'s bits ([`cell_by_edges`]).
+    cell_guess: [f64; 2],
+}
+
+/// The coefficients (c1, c0) of the cell's first guess c1 · bits(σ²) + c0: the bits of a
+/// positive double read as an integer are ≈ 2⁵² (log₂ σ² + 1023) (within 0.09 of log₂ σ²), so
+/// the guess is within ≈ 0.06/Δ cells of (ln σ² − ln σ²_0)/Δ.
+fn cell_guess(ln0: f64, d_ln: f64) -> [f64; 2] {
+    let ln2 = std::f64::consts::LN_2;
+    [ln2 / (d_ln * (1u64 << 52) as f64), (-1023.0 * ln2 - ln0) / d_ln]
+}
+
+/// The cell of σ² from the `edges` ([`cell_edges`]): the number of edges ≤ σ², found from the
+/// first guess `guess` ([`cell_guess`]) by stepping over the edges it missed (usually none;
+/// NaN and σ² ≤ 0 walk down to cell 0). Exact whatever the guess: the steps stop only where
+/// edges[i − 1] ≤ σ² < edges[i].
+#[inline]
+fn cell_by_edges(edges: &[f64], guess: [f64; 2], noise_var: f64) -> usize {
+    let m = edges.len();
+    let g = guess[0] * noise_var.to_bits() as f64 + guess[1];
+    let mut i = g.clamp(0.0, m as f64) as usize;
+    while i < m && edges[i] <= noise_var {
+        i += 1;
+    }
+    while i > 0 && (noise_var < edges[i - 1] || noise_var.is_nan()) {
+        i -= 1;
+    }
+    i
 }
 
 /// The noise grid's cell index of σ² as [`ControllerTable::select`] computed it, from the
@@ -520,6 +548,7 @@ impl ControllerTable {
             min_residual,
             horizon_frames: Vec::new(),
             cell_edges: cell_edges(grid.ln0, grid.d_ln, grid.n),
+            cell_guess: cell_guess(grid.ln0, grid.d_ln),
         }
     }
 
@@ -554,7 +583,7 @@ impl ControllerTable {
         let i = if self.cell_edges.is_empty() {
             cell_from_ln(noise_var, self.ln_noise0, self.d_ln_noise, self.n_noise)
         } else {
-            self.cell_edges.partition_point(|&e| e <= noise_var)
+            cell_by_edges(&self.cell_edges, self.cell_guess, noise_var)
         };
         let t = |j: usize| self.residual[base + j] + noise_var * self.npc[base + j];
         // NaN (infeasible) compares false: prefer the finite one
@@ -747,8 +776,9 @@ mod tests {
 
     #[test]
     fn cell_edges_reproduce_the_logarithm() {
-        // select's cell by comparison with the edges against the logarithm's formula it
-        // replaces (cell_from_ln, the independent truth here): equal at every edge, at the 3
+        // select's cell by comparison with the edges (from its first guess, from either end,
+        // and by bisection) against the logarithm's formula it replaces (cell_from_ln, the
+        // independent truth here): equal at every edge, at the 3
         // doubles either side of it, on 20 000 log-uniform σ² (seed 5) over and beyond the
         // grid, and for 0, −1, NaN, ±∞ — exact equality (one index off would be another node).
         let mut rng = crate::math::rng::SplitMix64::new(5);
@@ -762,7 +792,19 @@ mod tests {
             let d_ln = (f64::ln(hi) - ln0) / (n - 1) as f64;
             let edges = cell_edges(ln0, d_ln, n);
             assert_eq!(edges.len(), n - 2);
-            let by_edges = |x: f64| edges.partition_point(|&e| e <= x);
+            let guess = cell_guess(ln0, d_ln);
+            let by_edges = |x: f64| {
+                let i = cell_by_edges(&edges, guess, x);
+                // the count of edges ≤ σ², however the guess starts
+                assert_eq!(i, edges.partition_point(|&e| e <= x), "σ² {x:e}");
+                assert_eq!(i, cell_by_edges(&edges, [0.0, 0.0], x), "from cell 0, σ² {x:e}");
+                assert_eq!(
+                    i,
+                    cell_by_edges(&edges, [0.0, 1e9], x),
+                    "from the last cell, σ² {x:e}"
+                );
+                i
+            };
             let mut xs: Vec<f64> = vec![0.0, -1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY];
             for &e in &edges {
                 for d in -3i64..=3 {
