@@ -34,7 +34,8 @@
 //! * [`intersample`] — the continuous correction inside a frame and its noise propagation;
 //! * [`sampled`] — the exact sampled hybrid loop and the MIMO controller builder;
 //! * [`tuning`] — tuning a controller under margin constraints;
-//! * [`tables`] — prepared controller tables for the sky-coverage engine;
+//! * [`tables`] — prepared controller tables for the sky-coverage engine (their noise cells:
+//!   `noise_cells`);
 //! * [`components`] — a table's residuals per disturbance component and its loop horizons;
 //! * [`transient`] — the M1-3 off-load transient.
 
@@ -46,6 +47,7 @@ pub mod loops;
 pub mod lqg;
 pub mod margins;
 pub mod mirrors;
+mod noise_cells;
 pub mod sampled;
 pub mod state_space;
 pub mod tables;
