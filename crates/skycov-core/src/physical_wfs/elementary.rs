@@ -30,6 +30,18 @@ const ROUND_MAGIC: f64 = 6_755_399_441_055_744.0;
 const SQRT2_MANTISSA: u64 = 0x0006_a09e_667f_3bcd;
 const MANTISSA: u64 = 0x000f_ffff_ffff_ffff;
 
+/// Horner's rule from the inside out: c[0] + x (c[1] + … + x (c[N−1] + x · innermost)), the
+/// innermost term given whole (so each series keeps its own last operation). A written-out
+/// nesting of these depths takes rustfmt minutes; the loop unrolls to the same operations.
+#[inline(always)]
+fn horner<const N: usize>(x: f64, c: [f64; N], innermost: f64) -> f64 {
+    let mut p = innermost;
+    for k in (0..N).rev() {
+        p = c[k] + x * p;
+    }
+    p
+}
+
 /// sin and cos for |x| ≤ [`MAX_SIN_COS_ARG`], branch-free (so that loops over slices vectorise).
 #[inline(always)]
 fn sin_cos_kernel(x: f64) -> (f64, f64) {
@@ -41,22 +53,31 @@ fn sin_cos_kernel(x: f64) -> (f64, f64) {
     // Taylor coefficients (−1)^k/(2k+1)! and (−1)^k/(2k)!, Horner in r²
     let s = r + r
         * r2
-        * (-1.0 / 6.0
-            + r2 * (1.0 / 120.0
-                + r2 * (-1.0 / 5040.0
-                    + r2 * (1.0 / 362_880.0
-                        + r2 * (-1.0 / 39_916_800.0
-                            + r2 * (1.0 / 6_227_020_800.0
-                                + r2 * (-1.0 / 1_307_674_368_000.0
-                                    + r2 * (1.0 / 355_687_428_096_000.0))))))));
-    let c = 1.0
-        + r2 * (-0.5
-            + r2 * (1.0 / 24.0
-                + r2 * (-1.0 / 720.0
-                    + r2 * (1.0 / 40_320.0
-                        + r2 * (-1.0 / 3_628_800.0
-                            + r2 * (1.0 / 479_001_600.0
-                                + r2 * (-1.0 / 87_178_291_200.0 + r2 * (1.0 / 20_922_789_888_000.0))))))));
+        * horner(
+            r2,
+            [
+                -1.0 / 6.0,
+                1.0 / 120.0,
+                -1.0 / 5040.0,
+                1.0 / 362_880.0,
+                -1.0 / 39_916_800.0,
+                1.0 / 6_227_020_800.0,
+            ],
+            -1.0 / 1_307_674_368_000.0 + r2 * (1.0 / 355_687_428_096_000.0),
+        );
+    let c = horner(
+        r2,
+        [
+            1.0,
+            -0.5,
+            1.0 / 24.0,
+            -1.0 / 720.0,
+            1.0 / 40_320.0,
+            -1.0 / 3_628_800.0,
+            1.0 / 479_001_600.0,
+        ],
+        -1.0 / 87_178_291_200.0 + r2 * (1.0 / 20_922_789_888_000.0),
+    );
     // quadrant q: (s, c), (c, −s), (−s, −c), (−c, s) — a swap for odd q, then sign bits
     let swap = 0u64.wrapping_sub(q & 1);
     let (sb, cb) = (s.to_bits(), c.to_bits());
@@ -78,16 +99,23 @@ fn ln_kernel(x: f64) -> f64 {
     let e = f64::from_bits(0x4330_0000_0000_0000 | (((bits >> 52) & 0x7ff) + big)) - 4_503_599_627_371_519.0;
     let s = (m - 1.0) / (m + 1.0);
     let s2 = s * s;
-    let series = 1.0
-        + s2 * (1.0 / 3.0
-            + s2 * (1.0 / 5.0
-                + s2 * (1.0 / 7.0
-                    + s2 * (1.0 / 9.0
-                        + s2 * (1.0 / 11.0
-                            + s2 * (1.0 / 13.0
-                                + s2 * (1.0 / 15.0
-                                    + s2 * (1.0 / 17.0
-                                        + s2 * (1.0 / 19.0 + s2 * (1.0 / 21.0 + s2 / 23.0))))))))));
+    // 1 + s²/3 + s⁴/5 + … + s²²/23, Horner in s²
+    let series = horner(
+        s2,
+        [
+            1.0,
+            1.0 / 3.0,
+            1.0 / 5.0,
+            1.0 / 7.0,
+            1.0 / 9.0,
+            1.0 / 11.0,
+            1.0 / 13.0,
+            1.0 / 15.0,
+            1.0 / 17.0,
+            1.0 / 19.0,
+        ],
+        1.0 / 21.0 + s2 / 23.0,
+    );
     e * LN2_HI + (2.0 * s * series + e * LN2_LO)
 }
 

@@ -7,46 +7,24 @@
 //! should later join the crate's shared linear algebra (`math::linalg`) once that exists.
 
 /// In-place Cholesky A = L Lᵀ (lower triangle, row-major n × n). False if not positive definite.
-/// The kernel's sizes (2, 4, 6: one to three stars' tip/tilt) go through a copy of the loops
-/// with n a constant (the same operations in the same order, so the same bits: tested), which
-/// the compiler unrolls: docs/performance.md "Batch kernel, 2026-12-22 (third pass)".
+/// The kernel's sizes (2, 4, 6: one to three stars' tip/tilt) call the loops with n a constant,
+/// which the compiler unrolls (the same operations in the same order, so the same bits: tested):
+/// docs/performance.md "Batch kernel, 2026-12-22 (third pass)".
 #[inline]
 pub fn cholesky(a: &mut [f64], n: usize) -> bool {
     match n {
-        2 => cholesky_n::<2>(a),
-        4 => cholesky_n::<4>(a),
-        6 => cholesky_n::<6>(a),
-        _ => cholesky_dyn(a, n),
+        2 => cholesky_loops(a, 2),
+        4 => cholesky_loops(a, 4),
+        6 => cholesky_loops(a, 6),
+        _ => cholesky_loops(a, n),
     }
 }
 
-/// [`cholesky`] for n = N known at compile time: the loops of [`cholesky_dyn`], unchanged.
+/// The factorisation's loops; inlined into each arm of [`cholesky`], so a constant n there
+/// gives its unrolled copy.
 #[inline(always)]
-fn cholesky_n<const N: usize>(a: &mut [f64]) -> bool {
-    let a = &mut a[..N * N];
-    for j in 0..N {
-        let mut d = a[j * N + j];
-        for k in 0..j {
-            d -= a[j * N + k] * a[j * N + k];
-        }
-        if d.is_nan() || d <= 0.0 || !d.is_finite() {
-            return false;
-        }
-        let d = d.sqrt();
-        a[j * N + j] = d;
-        for i in j + 1..N {
-            let mut s = a[i * N + j];
-            for k in 0..j {
-                s -= a[i * N + k] * a[j * N + k];
-            }
-            a[i * N + j] = s / d;
-        }
-    }
-    true
-}
-
-/// [`cholesky`] for any n.
-fn cholesky_dyn(a: &mut [f64], n: usize) -> bool {
+fn cholesky_loops(a: &mut [f64], n: usize) -> bool {
+    let a = &mut a[..n * n];
     for j in 0..n {
         let mut d = a[j * n + j];
         for k in 0..j {
@@ -73,36 +51,12 @@ fn cholesky_dyn(a: &mut [f64], n: usize) -> bool {
 #[inline]
 pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64], nrhs: usize) {
     if nrhs == 2 {
-        // n a constant at the kernel's sizes (as in `cholesky`)
+        // the kernel's case (the two science axes), n a constant at its sizes (as in `cholesky`)
         match n {
-            2 => return solve2_n::<2>(l, b),
-            4 => return solve2_n::<4>(l, b),
-            6 => return solve2_n::<6>(l, b),
-            _ => {}
-        }
-        // the kernel's case (the two science axes): the pairs in registers
-        let b = &mut b[..2 * n];
-        for i in 0..n {
-            let li = &l[i * n..i * n + i];
-            let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
-            for (k, &lik) in li.iter().enumerate() {
-                s0 -= lik * b[2 * k];
-                s1 -= lik * b[2 * k + 1];
-            }
-            let d = l[i * n + i];
-            b[2 * i] = s0 / d;
-            b[2 * i + 1] = s1 / d;
-        }
-        for i in (0..n).rev() {
-            let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
-            for k in i + 1..n {
-                let lki = l[k * n + i];
-                s0 -= lki * b[2 * k];
-                s1 -= lki * b[2 * k + 1];
-            }
-            let d = l[i * n + i];
-            b[2 * i] = s0 / d;
-            b[2 * i + 1] = s1 / d;
+            2 => solve2_loops(l, b, 2),
+            4 => solve2_loops(l, b, 4),
+            6 => solve2_loops(l, b, 6),
+            _ => solve2_loops(l, b, n),
         }
         return;
     }
@@ -124,31 +78,31 @@ pub fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64], nrhs: usize) {
     }
 }
 
-/// [`cholesky_solve`] with two right-hand sides for n = N known at compile time: its loops for
-/// nrhs = 2, unchanged.
+/// [`cholesky_solve`]'s loops for two right-hand sides, the pairs in registers; inlined into
+/// each arm there (a constant n gives its unrolled copy).
 #[inline(always)]
-fn solve2_n<const N: usize>(l: &[f64], b: &mut [f64]) {
-    let l = &l[..N * N];
-    let b = &mut b[..2 * N];
-    for i in 0..N {
+fn solve2_loops(l: &[f64], b: &mut [f64], n: usize) {
+    let l = &l[..n * n];
+    let b = &mut b[..2 * n];
+    for i in 0..n {
         let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
         for k in 0..i {
-            let lik = l[i * N + k];
+            let lik = l[i * n + k];
             s0 -= lik * b[2 * k];
             s1 -= lik * b[2 * k + 1];
         }
-        let d = l[i * N + i];
+        let d = l[i * n + i];
         b[2 * i] = s0 / d;
         b[2 * i + 1] = s1 / d;
     }
-    for i in (0..N).rev() {
+    for i in (0..n).rev() {
         let (mut s0, mut s1) = (b[2 * i], b[2 * i + 1]);
-        for k in i + 1..N {
-            let lki = l[k * N + i];
+        for k in i + 1..n {
+            let lki = l[k * n + i];
             s0 -= lki * b[2 * k];
             s1 -= lki * b[2 * k + 1];
         }
-        let d = l[i * N + i];
+        let d = l[i * n + i];
         b[2 * i] = s0 / d;
         b[2 * i + 1] = s1 / d;
     }
@@ -244,9 +198,9 @@ mod tests {
 
     #[test]
     fn the_fixed_size_path_is_the_general_one_bit_for_bit_and_agrees_with_faer() {
-        // The kernel's sizes n = 2, 4, 6 run a copy of the loops with n a constant: the same
+        // The kernel's sizes n = 2, 4, 6 run the loops with n a constant (unrolled): the same
         // operations in the same order, so the factor and the two-column solve must equal the
-        // general loops' bit for bit (200 random SPD matrices per size, seed 11). Independent
+        // loops run with a size the compiler cannot see (black_box) bit for bit (200 random SPD matrices per size, seed 11). Independent
         // truth: faer's LLᵀ solve of the same systems, within 1e-12 relative to the largest
         // |x| (condition numbers here ≤ ≈ 10: rounding is ≈ 1e-15).
         use faer::linalg::solvers::Solve;
@@ -256,21 +210,14 @@ mod tests {
                 let a = random_spd(&mut rng, n);
                 let rhs: Vec<f64> = (0..2 * n).map(|_| 2.0 * rng.uniform() - 1.0).collect();
                 let (mut fixed, mut general) = (a.clone(), a.clone());
-                assert!(cholesky(&mut fixed, n) && cholesky_dyn(&mut general, n));
+                assert!(cholesky(&mut fixed, n) && cholesky_loops(&mut general, std::hint::black_box(n)));
                 let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
                 assert_eq!(bits(&fixed), bits(&general), "factor, n {n}");
                 let mut x = rhs.clone();
                 cholesky_solve(&fixed, n, &mut x, 2);
                 let mut y = rhs.clone();
-                // the general nrhs = 2 loops: through a size the dispatch does not fix
-                let mut big = vec![0.0; (n + 1) * (n + 1)];
-                for i in 0..n {
-                    big[i * (n + 1)..i * (n + 1) + n].copy_from_slice(&general[i * n..(i + 1) * n]);
-                }
-                big[n * (n + 1) + n] = 1.0;
-                y.extend_from_slice(&[0.0, 0.0]);
-                cholesky_solve(&big, n + 1, &mut y, 2);
-                assert_eq!(bits(&x), bits(&y[..2 * n]), "solve, n {n}");
+                solve2_loops(&general, &mut y, std::hint::black_box(n));
+                assert_eq!(bits(&x), bits(&y), "solve, n {n}");
                 let m = faer::Mat::<f64>::from_fn(n, n, |i, j| a[i * n + j]);
                 let b = faer::Mat::<f64>::from_fn(n, 2, |i, c| rhs[2 * i + c]);
                 let want = m.llt(faer::Side::Lower).unwrap().solve(&b);
